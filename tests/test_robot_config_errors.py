@@ -1,0 +1,96 @@
+"""Each kind of bad robot.yaml fails with one clear line naming the file and the field."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+import yaml
+
+from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot
+
+
+def _broken_copy(tmp_path: Path, edit: Callable[[dict], None]) -> Path:
+    directory = tmp_path / "hi"
+    shutil.copytree(DEFAULT_ROBOT_DIR, directory)
+    data = yaml.safe_load((directory / "robot.yaml").read_text())
+    edit(data)
+    (directory / "robot.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    return directory
+
+
+def _joint(data: dict, name: str) -> dict:
+    return next(j for j in data["joints"] if j["name"] == name)
+
+
+CASES = {
+    "missing field": (
+        lambda d: _joint(d, "l_knee").pop("kp"),
+        r"joints\[3\] \(l_knee\)\.kp: missing required field",
+    ),
+    "unknown field": (
+        lambda d: _joint(d, "l_knee").update(stifness=3.0),
+        r"joints\[3\] \(l_knee\): unknown field 'stifness'",
+    ),
+    "unknown joint": (
+        lambda d: d["parallel_ankles"][0].update(pitch="l_ankle_pitchh"),
+        r"parallel_ankles\[0\]\.pitch: unknown joint 'l_ankle_pitchh'",
+    ),
+    "duplicate CAN id": (
+        lambda d: _joint(d, "l_knee")["motor"].update(id=2),
+        r"joints\[3\] \(l_knee\)\.motor\.id: CAN id 2 on can0 is already used by l_hip_roll",
+    ),
+    "limit lower > upper": (
+        lambda d: _joint(d, "l_hip_yaw").update(position_limits=[1.0, -1.0]),
+        r"joints\[2\] \(l_hip_yaw\)\.position_limits: lower limit 1.0 > upper limit -1.0",
+    ),
+    "joint missing from a model file": (
+        lambda d: _joint(d, "r_wrist_yaw").update(name="r_wrist_roll"),
+        r"hi\.xml: joint r_wrist_roll of robot.yaml is missing from the model",
+    ),
+    "wrong type": (
+        lambda d: d["control"].update(policy_rate_hz="fast"),
+        r"control\.policy_rate_hz: expected a finite number, got 'fast'",
+    ),
+    "unknown motor model": (
+        lambda d: _joint(d, "l_knee")["motor"].update(model="9999"),
+        r"motor\.model: unknown motor model '9999'",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_bad_yaml_fails_with_one_clear_line(tmp_path, case):
+    edit, expected = CASES[case]
+    directory = _broken_copy(tmp_path, edit)
+    with pytest.raises(RobotConfigError, match=expected) as info:
+        load_robot(directory)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith(str(directory / "robot.yaml")) or "hi.xml" in message
+
+
+def test_limits_in_yaml_that_disagree_with_the_model_are_caught(tmp_path):
+    directory = _broken_copy(tmp_path, lambda d: _joint(d, "l_knee").update(position_limits=[0.0, 2.0]))
+    with pytest.raises(
+        RobotConfigError, match=r"joint l_knee: position_limits is \[0.0, 2.23\] in the model"
+    ):
+        load_robot(directory)
+
+
+def test_the_cli_reports_a_bad_file_in_one_line(tmp_path):
+    directory = _broken_copy(tmp_path, lambda d: d.pop("can"))
+    result = subprocess.run(
+        [sys.executable, "-m", "hiwalk.standing", "--robot", str(directory), "--seconds", "0.1"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 2
+    assert result.stderr.strip().count("\n") == 0
+    assert "can: missing required field" in result.stderr
+    assert "Traceback" not in result.stderr
