@@ -1,0 +1,1 @@
+"""Hardware abstraction layer: CAN wire protocol, IMU frames and drivers for the Hi robot."""
