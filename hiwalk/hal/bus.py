@@ -1,0 +1,484 @@
+"""The motor bus: every motor of the robot over python-can, one cycle = one command out, one reply back.
+
+One python-can bus per robot port (`robot.can.ports`). `send` writes a command frame to every motor (or
+one-to-many frames); `receive` polls the ports until every motor has answered or the deadline passes. There
+is no reader thread (nothing can die unnoticed) and no unbounded queue: the kernel socket (SocketCAN) or a
+bounded rx queue (virtual) holds frames until `receive` reads them, and only the latest state per motor is
+kept. Commands go joint -> motor and states motor -> joint through the Transmission.
+
+Cycle accounting: a reply that comes before `receive` gives up on its motor is fresh; one that comes after
+is late (it still updates the state); a motor that has not answered when the next command goes out is lost.
+"""
+
+from __future__ import annotations
+
+import errno
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import can
+import numpy as np
+
+from hiwalk.hal.errors import HalError
+from hiwalk.hal.imu import CanImu
+from hiwalk.hal.imu_frames import IMU_FRAME_ID
+from hiwalk.hal.protocol import (
+    CommandTimeout,
+    DataType,
+    FrameKind,
+    ManyAction,
+    Mode,
+    MotorCommand,
+    MotorState,
+    ProtocolError,
+    Query,
+    StateRequest,
+    Version,
+    VersionItem,
+    VersionQuery,
+    decode_model_reply,
+    decode_reply,
+    decode_version_reply,
+    describe_fault,
+    encode_command,
+    encode_enable_many,
+    encode_mit_many,
+    encode_system_command,
+    firmware_table,
+    frame_kind,
+)
+from hiwalk.hal.transmission import Transmission
+from hiwalk.robot import Robot
+
+INTERFACES = ("socketcan", "virtual")
+COMMAND_MODES = (Mode.MIT, Mode.BRAKE, Mode.STOP)
+CAN_ERR_BUSOFF = 0x40  # linux/can/error.h: the error class bit SocketCAN sets when a controller goes bus-off
+VIRTUAL_RX_QUEUE = 1024  # frames a virtual channel buffers per reader: several cycles of 23 replies + IMU
+_POLL_SLICE_S = 0.0002  # wait per port while several ports still owe replies
+_ENABLE_ACTIONS = {Mode.STOP: ManyAction.STOP, Mode.BRAKE: ManyAction.BRAKE}
+
+
+def socketcan_missing(where: str) -> str | None:
+    """The sentence to show when this machine cannot open AF_CAN sockets, else None."""
+    try:
+        socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW).close()
+    except (AttributeError, OSError) as error:
+        if isinstance(error, AttributeError) or error.errno == errno.EAFNOSUPPORT:
+            return (f"{where}: this machine has no SocketCAN support (AF_CAN sockets fail); "
+                    "run against the simulated robot instead: hiwalk-deploy --mock")
+    return None
+
+
+def open_can_channel(interface: str, channel: str, *, fd: bool) -> can.BusABC:
+    """A python-can bus with every setting explicit (python-can's env vars and config files stay out)."""
+    if interface not in INTERFACES:
+        raise HalError(f"CAN interface {interface!r}: expected one of {', '.join(INTERFACES)}")
+    try:
+        if interface == "virtual":
+            return can.Bus(interface="virtual", channel=channel, rx_queue_size=VIRTUAL_RX_QUEUE,
+                           receive_own_messages=False, protocol=can.CanProtocol.CAN_FD if fd else
+                           can.CanProtocol.CAN_20)
+        return can.Bus(interface="socketcan", channel=channel, fd=fd, receive_own_messages=False)
+    except (OSError, can.CanError) as error:
+        code = getattr(error, "errno", None) or getattr(error, "error_code", None)
+        if code == errno.EAFNOSUPPORT:
+            raise HalError(socketcan_missing(f"CAN channel {channel}") or str(error)) from None
+        if code == errno.ENODEV:
+            raise HalError(f"CAN channel {channel}: no such network interface (see `ip link`; a virtual one: "
+                           f"ip link add {channel} type vcan && ip link set {channel} up)") from None
+        raise HalError(f"CAN channel {channel}: python-can {interface} cannot open it ({error})") from None
+
+
+def parse_channels(robot: Robot, text: str) -> dict[str, str]:
+    """`--can` text to {port: channel}: one channel per port in robot.yaml order, or port=channel pairs."""
+    ports = robot.can.ports
+    items = [item.strip() for item in text.split(",") if item.strip()]
+    if items and all("=" in item for item in items):
+        channels = dict(item.split("=", 1) for item in items)
+        unknown = sorted(set(channels) - set(ports))
+        if unknown:
+            raise HalError(f"--can {text}: unknown port {unknown[0]!r} (robot.yaml lists {', '.join(ports)})")
+        missing = [port for port in ports if port not in channels]
+        if missing:
+            raise HalError(f"--can {text}: no channel for port {missing[0]} "
+                           f"(robot.yaml lists {', '.join(ports)})")
+        return channels
+    if len(items) != len(ports) or any("=" in item for item in items):
+        raise HalError(f"--can {text}: expected {len(ports)} channels, one per port of robot.yaml "
+                       f"({', '.join(ports)}), e.g. --can {','.join(f'v{p}' for p in ports)}")
+    return dict(zip(ports, items, strict=True))
+
+
+@dataclass
+class JointCommand:
+    """One command for every motor, in joint space and model order; BRAKE and STOP ignore the arrays."""
+
+    mode: Mode
+    position: np.ndarray
+    velocity: np.ndarray
+    torque: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+
+    @classmethod
+    def idle(cls, mode: Mode, n: int) -> JointCommand:
+        """A BRAKE or STOP command for n motors."""
+        return cls(mode, *(np.zeros(n) for _ in range(5)))
+
+
+@dataclass
+class JointState:
+    """The latest reply of every motor in joint space; per-motor fields are indexed like the joints."""
+
+    position: np.ndarray  # rad; nan until the motor (both motors for an ankle joint) answered
+    velocity: np.ndarray  # rad/s
+    torque: np.ndarray  # Nm
+    temperature: np.ndarray  # °C of motor i; nan if never read (the query does not carry it)
+    fault: np.ndarray  # fault byte of motor i
+    age_s: np.ndarray  # seconds since motor i last answered; inf if never
+    mode: list[Mode | None]
+    stamp: float  # clock() when the state was assembled
+
+
+@dataclass
+class BusStats:
+    sent: int = 0  # frames written
+    received: int = 0  # state replies decoded
+    late: int = 0  # replies that came after receive() had given up on their motor
+    lost: int = 0  # motors that had not answered when the next command went out
+    error_frames: int = 0  # CAN error frames (SocketCAN reports bus-off only this way)
+    bus_off: int = 0  # error frames with the bus-off flag
+    decode_errors: int = 0  # frames no decoder accepted, or replies from motors robot.yaml does not list
+    send_errors: int = 0  # frames python-can could not queue (TX buffer or a reader's queue full)
+
+
+@dataclass(frozen=True)
+class MotorInfo:
+    joint: str
+    port: str
+    motor_id: int
+    model: str | None  # as the motor reports it, e.g. "5047_36"
+    firmware: Version | None
+    hardware: Version | None
+    mode: Mode | None
+    fault: int
+    fault_text: str
+    temperature: float  # °C, nan if not read
+
+
+@dataclass
+class _Identity:
+    model: str | None = None
+    versions: dict[VersionItem, Version] = field(default_factory=dict)
+
+
+class MotorBus:
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        interface: str = "socketcan",
+        channels: dict[str, str] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        imu: CanImu | None = None,
+        query: Query = Query.STATE_TEMP,
+        dtype: DataType = DataType.INT16,
+        one_to_many: bool = False,
+        wait: Callable[[float], None] | None = None,
+    ) -> None:
+        """`clock` stamps replies and ages. While replies are owed, `wait(remaining_s)` lets time pass; None
+        blocks on the bus in wall time. In lockstep with a mock give both: `clock=lambda: mock.sim_time,
+        wait=lambda s: mock.advance(mock.physics_dt)`, so deadlines count simulated time."""
+        if interface not in INTERFACES:
+            raise HalError(f"CAN interface {interface!r}: expected one of {', '.join(INTERFACES)}")
+        if not robot.can.fd:
+            raise HalError(f"{robot.directory / 'robot.yaml'}: can.fd is false; MotorBus speaks the CAN-FD "
+                           "firmware only (its MIT and state frames exceed 8 bytes)")
+        channels = dict(channels) if channels is not None else {port: port for port in robot.can.ports}
+        missing = [port for port in robot.can.ports if port not in channels]
+        if missing:
+            raise HalError(f"MotorBus channels: no channel for port {missing[0]} (robot.yaml lists "
+                           f"{', '.join(robot.can.ports)})")
+        self.robot, self.interface, self.channels = robot, interface, channels
+        self.imu, self.query, self.dtype, self.one_to_many = imu, query, dtype, one_to_many
+        self.table = firmware_table(robot.can.firmware)
+        self.transmission = Transmission(robot)
+        self.stats = BusStats()
+        self._clock = clock
+        self._wait = wait
+        self._buses: dict[str, can.BusABC] = {}
+        self._fd = robot.can.fd
+        self._ports = [j.motor.port for j in robot.joints]
+        self._ids = [j.motor.id for j in robot.joints]
+        self._index = {(j.motor.port, j.motor.id): i for i, j in enumerate(robot.joints)}
+        self._on_port = {port: [i for i, p in enumerate(self._ports) if p == port]
+                         for port in robot.can.ports}
+        n = len(robot.joints)
+        self._position = np.full(n, np.nan)
+        self._velocity = np.full(n, np.nan)
+        self._torque = np.full(n, np.nan)
+        self._temperature = np.full(n, np.nan)
+        self._fault = np.zeros(n, dtype=int)
+        self._mode: list[Mode | None] = [None] * n
+        self._replied_at = np.full(n, -np.inf)
+        self._awaiting = np.zeros(n, dtype=bool)
+        self._gave_up = False
+        self._identity: dict[int, _Identity] = {}
+        # Which joints a missing motor makes unknown: a nan motor must not spread through the linkage's zeros.
+        self._depends = np.abs(self.transmission.motor_to_joint_matrix) > 0
+
+    # ----------------------------------------------------------------------------------------------------
+    def open(self) -> None:
+        try:
+            for port in self.robot.can.ports:
+                self._buses[port] = open_can_channel(self.interface, self.channels[port], fd=self._fd)
+        except HalError:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        for bus in self._buses.values():
+            bus.shutdown()
+        self._buses.clear()
+
+    def __enter__(self) -> MotorBus:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ----------------------------------------------------------------------------------------------------
+    def send(self, command: JointCommand) -> None:
+        """One command to every motor on every port; never blocks (a full TX buffer counts a send error)."""
+        self._start_cycle(self._encode(command))
+
+    def request_state(self) -> None:
+        """Ask every motor for its state without commanding it (the motors' command timeout keeps running);
+        collect the answers with receive()."""
+        request, table, dtype = StateRequest(self.query), self.table, self.dtype
+        self._start_cycle([(port, *encode_system_command(motor_id, request, table=table, dtype=dtype))
+                           for port, motor_id in zip(self._ports, self._ids, strict=True)])
+
+    def _start_cycle(self, frames: list[tuple[str, int, bytes]]) -> None:
+        self._drain()
+        self.stats.lost += int(self._awaiting.sum())
+        self._awaiting[:] = True
+        self._gave_up = False
+        for port, arbitration_id, data in frames:
+            self._transmit(port, arbitration_id, data)
+
+    def receive(self, timeout_s: float) -> JointState:
+        """Replies until every motor has answered or timeout_s passed; 0 only drains (never blocks)."""
+        self._collect(lambda: not self._awaiting.any(), timeout_s, self._awaiting)
+        if self._awaiting.any():
+            self._gave_up = True
+        return self.state()
+
+    def cycle(self, command: JointCommand, timeout_s: float) -> JointState:
+        self.send(command)
+        return self.receive(timeout_s)
+
+    def state(self) -> JointState:
+        """The latest state without reading the bus."""
+        t = self.transmission
+        known = ~np.isnan(self._position)
+        unknown_joint = self._depends @ ~known > 0
+
+        def to_joint(values: np.ndarray, mapping: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+            result = mapping(np.where(known, values, 0.0))
+            result[unknown_joint] = np.nan
+            return result
+
+        now = self._clock()
+        return JointState(
+            position=to_joint(self._position, t.motor_to_joint_position),
+            velocity=to_joint(self._velocity, t.motor_to_joint_velocity),
+            torque=to_joint(self._torque, t.motor_to_joint_torque),
+            temperature=self._temperature.copy(),
+            fault=self._fault.copy(),
+            age_s=now - self._replied_at,
+            mode=list(self._mode),
+            stamp=now,
+        )
+
+    def probe(self, timeout_s: float = 0.1) -> dict[str, MotorInfo]:
+        """Ask every motor for its model, versions and state; HalError names the motors that stay silent."""
+        self._identity.clear()
+        self._drain()
+        n = len(self.robot.joints)
+        answered_before = self._replied_at.copy()
+        for i in range(n):
+            for request in (VersionQuery(VersionItem.FIRMWARE), VersionQuery(VersionItem.HARDWARE),
+                            VersionQuery(VersionItem.MODEL), StateRequest(self.query)):
+                arbitration_id, data = encode_system_command(self._ids[i], request, table=self.table)
+                self._transmit(self._ports[i], arbitration_id, data)
+
+        def complete(i: int) -> bool:
+            identity = self._identity.get(i)
+            return (self._replied_at[i] > answered_before[i] and identity is not None
+                    and identity.model is not None and len(identity.versions) == 2)
+
+        self._collect(lambda: all(complete(i) for i in range(n)), timeout_s, None)
+        silent = [i for i in range(n) if self._replied_at[i] <= answered_before[i]]
+        if silent:
+            names = ", ".join(self._describe(i) for i in silent)
+            raise HalError(f"no reply within {timeout_s:g} s from {len(silent)} of {n} motors: {names}; "
+                           "check power, wiring and the ids in robot.yaml")
+        infos: dict[str, MotorInfo] = {}
+        for i, joint in enumerate(self.robot.joints):
+            identity = self._identity.get(i, _Identity())
+            if identity.model is not None and identity.model != joint.motor.model.name:
+                raise HalError(f"{self._describe(i)} reports motor model {identity.model}, robot.yaml says "
+                               f"{joint.motor.model.name}: check the wiring and the ids")
+            infos[joint.name] = MotorInfo(
+                joint.name, self._ports[i], self._ids[i], identity.model,
+                identity.versions.get(VersionItem.FIRMWARE), identity.versions.get(VersionItem.HARDWARE),
+                self._mode[i], int(self._fault[i]), describe_fault(int(self._fault[i])),
+                float(self._temperature[i]),
+            )
+        return infos
+
+    def set_command_timeout(self, ms: int) -> None:
+        """Every motor brakes when no command reaches it for `ms` milliseconds."""
+        frames = []
+        for motor_id in self._ids:
+            try:
+                frames.append(encode_system_command(motor_id, CommandTimeout(ms), table=self.table))
+            except ProtocolError as error:
+                raise ValueError(f"command timeout {ms!r} ms: {error}") from None
+        for port, (arbitration_id, data) in zip(self._ports, frames, strict=True):
+            self._transmit(port, arbitration_id, data)
+
+    # ----------------------------------------------------------------------------------------------------
+    def _encode(self, command: JointCommand) -> list[tuple[str, int, bytes]]:
+        if command.mode not in COMMAND_MODES:
+            raise ValueError(f"JointCommand.mode must be MIT, BRAKE or STOP, got {command.mode!r}")
+        frames: list[tuple[str, int, bytes]] = []
+        table, dtype, query = self.table, self.dtype, self.query
+        if command.mode is not Mode.MIT:
+            for port, indices in self._on_port.items():
+                ids = [self._ids[i] for i in indices]
+                if self.one_to_many:
+                    action = _ENABLE_ACTIONS[command.mode]
+                    frames.append((port, *encode_enable_many(action, ids, table=table, query=query)))
+                else:
+                    idle = MotorCommand(command.mode)
+                    frames += [(port, *encode_command(motor_id, idle, table=table, dtype=dtype, query=query))
+                               for motor_id in ids]
+            return frames
+        n = len(self.robot.joints)
+        arrays = [np.asarray(getattr(command, name), dtype=float)
+                  for name in ("position", "velocity", "torque", "kp", "kd")]
+        for name, values in zip(("position", "velocity", "torque", "kp", "kd"), arrays, strict=True):
+            if values.shape != (n,) or not np.isfinite(values).all():
+                raise ValueError(f"JointCommand.{name}: expected {n} finite values in model order, "
+                                 f"got {values}")
+        t = self.transmission
+        kp, kd = t.joint_to_motor_gains(arrays[3], arrays[4])
+        motor = np.stack([t.joint_to_motor_position(arrays[0]), t.joint_to_motor_velocity(arrays[1]),
+                          t.joint_to_motor_torque(arrays[2]), kp, kd], axis=1).tolist()
+        try:
+            for port, indices in self._on_port.items():
+                commands = {self._ids[i]: MotorCommand(Mode.MIT, *motor[i]) for i in indices}
+                if self.one_to_many:
+                    many = encode_mit_many(commands, table=table, query=query)
+                    frames += [(port, *frame) for frame in many]
+                else:
+                    frames += [(port, *encode_command(motor_id, mit, table=table, dtype=dtype, query=query))
+                               for motor_id, mit in commands.items()]
+        except ProtocolError as error:
+            raise ValueError(f"JointCommand does not encode: {error}") from None
+        return frames
+
+    def _transmit(self, port: str, arbitration_id: int, data: bytes) -> None:
+        bus = self._bus(port)
+        message = can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=True, is_fd=self._fd,
+                              bitrate_switch=self._fd)
+        try:
+            bus.send(message, timeout=0)
+            self.stats.sent += 1
+        except can.CanOperationError:
+            self.stats.send_errors += 1
+
+    def _bus(self, port: str) -> can.BusABC:
+        try:
+            return self._buses[port]
+        except KeyError:
+            raise HalError("MotorBus is not open: call open() first") from None
+
+    def _collect(self, done: Callable[[], bool], timeout_s: float, owing: np.ndarray | None) -> None:
+        # Without a wait hook the deadline is wall time: a clock nobody advances must not stall the loop.
+        clock = time.monotonic if self._wait is None else self._clock
+        deadline = clock() + timeout_s
+        while True:
+            self._drain()
+            remaining = deadline - clock()
+            if done() or remaining <= 0:
+                return
+            if self._wait is not None:
+                self._wait(remaining)
+                continue
+            waiting = [p for p in self.robot.can.ports if owing is None or owing[self._on_port[p]].any()]
+            port = waiting[0] if waiting else self.robot.can.ports[0]
+            # One port owing: block on it; several: short slices so no port's replies wait on another's.
+            message = self._bus(port).recv(remaining if len(waiting) == 1 else min(remaining, _POLL_SLICE_S))
+            if message is not None:
+                self._handle(port, message)
+
+    def _drain(self) -> None:
+        for port in self.robot.can.ports:
+            bus = self._bus(port)
+            for _ in range(VIRTUAL_RX_QUEUE):
+                message = bus.recv(0)
+                if message is None:
+                    break
+                self._handle(port, message)
+
+    def _handle(self, port: str, message: can.Message) -> None:
+        if message.is_error_frame:
+            self.stats.error_frames += 1
+            self.stats.bus_off += bool(message.arbitration_id & CAN_ERR_BUSOFF)
+            return
+        if message.arbitration_id == IMU_FRAME_ID:
+            if self.imu is not None:
+                self.imu.feed(message.data)
+            return
+        data = bytes(message.data)
+        try:
+            kind = frame_kind(message.arbitration_id, data)
+            if kind is FrameKind.STATE_REPLY:
+                self._on_state(port, decode_reply(message.arbitration_id, data, table=self.table))
+            elif kind is FrameKind.VERSION_REPLY:
+                motor_id, item, version = decode_version_reply(message.arbitration_id, data)
+                self._identify(port, motor_id).versions[item] = version
+            elif kind is FrameKind.MODEL_REPLY:
+                motor_id, model = decode_model_reply(message.arbitration_id, data)
+                self._identify(port, motor_id).model = model
+            # Commands from another host on the bus are none of our business.
+        except (ProtocolError, KeyError):
+            self.stats.decode_errors += 1
+
+    def _describe(self, i: int) -> str:
+        return f"{self.robot.joints[i].name} ({self._ports[i]} id {self._ids[i]})"
+
+    def _identify(self, port: str, motor_id: int) -> _Identity:
+        return self._identity.setdefault(self._index[port, motor_id], _Identity())
+
+    def _on_state(self, port: str, reply: MotorState) -> None:
+        i = self._index[port, reply.motor_id]
+        self.stats.received += 1
+        if self._awaiting[i]:
+            self._awaiting[i] = False
+            self.stats.late += self._gave_up
+        if reply.position is not None:
+            self._position[i], self._velocity[i] = reply.position, reply.velocity
+            self._torque[i] = reply.torque
+        if reply.temperature is not None:
+            self._temperature[i] = reply.temperature
+        if reply.mode is not None:
+            self._mode[i] = reply.mode
+        self._fault[i] = reply.fault
+        self._replied_at[i] = self._clock()

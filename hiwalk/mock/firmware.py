@@ -1,0 +1,104 @@
+"""The motor firmware as the mock runs it: each motor's mode law at the physics rate, its command timeout and
+its faults. Vectorised over the motors (index i = motor i = joint i); all quantities are in motor space.
+
+- STOP: no torque (phases open).
+- BRAKE: phases shorted, tau = -BRAKE_DAMPING * velocity.
+- MIT: tau = kp (p* - p) + kd (v* - v) + tau_ff, saturated at the motor model's torque limit.
+- Command timeout: when no motor command (any mode) arrives for the timeout, the motor brakes and reports
+  COMMUNICATION_TIMEOUT. The state latches, as moteus' watchdog does: MIT commands are refused until a STOP
+  or BRAKE command acknowledges it. State requests and version queries do not feed the watchdog.
+- An injected fault code disables the output (no torque) and the motor reports Mode.FAULT with the code.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hiwalk.hal.protocol import Fault, Mode, MotorCommand, MotorState
+
+# Shorted-phase damping at the output shaft. Estimated as (output torque constant)^2 / phase resistance for a
+# 36:1 5047 (about 1.5 Nm/A, 1 ohm): order 2 Nm·s/rad; not measured on a motor.
+BRAKE_DAMPING = 2.0  # Nm·s/rad
+AMBIENT_TEMPERATURE = 30.0  # °C, a motor's temperature before any ramp
+SUPPORTED_MODES = (Mode.STOP, Mode.BRAKE, Mode.MIT)
+_COUNTER = 1 << 16  # the firmware's command counter wraps like a uint16
+
+
+class MotorFirmware:
+    def __init__(
+        self, torque_limits: np.ndarray, velocity_limits: np.ndarray, command_timeout_s: float
+    ) -> None:
+        n = len(torque_limits)
+        self.torque_limits = np.asarray(torque_limits, dtype=float)
+        self.velocity_limits = np.asarray(velocity_limits, dtype=float)
+        self.mode: list[Mode] = [Mode.STOP] * n
+        self._mit = np.zeros(n, dtype=bool)
+        self._brake = np.zeros(n, dtype=bool)
+        self._target = np.zeros((5, n))  # position, velocity, feed-forward torque, kp, kd
+        self.timeout_s = np.full(n, float(command_timeout_s))
+        self.last_command_s = np.full(n, np.nan)  # nan: no command yet, the watchdog is not armed
+        self.timed_out = np.zeros(n, dtype=bool)
+        self.injected_fault = np.zeros(n, dtype=int)
+        self.zero = np.zeros(n)  # what SetZero subtracted from the encoder
+        self.count = np.zeros(n, dtype=int)
+        self.torque = np.zeros(n)  # what the last step applied
+        self.temperature = np.full(n, AMBIENT_TEMPERATURE)
+
+    def command(self, i: int, command: MotorCommand, now: float) -> bool:
+        """Apply one motor command; False when the firmware refuses it (unsupported mode, latched timeout)."""
+        self.count[i] = (self.count[i] + 1) % _COUNTER
+        self.last_command_s[i] = now
+        if command.mode not in SUPPORTED_MODES:
+            return False
+        if command.mode is Mode.MIT and self.timed_out[i]:
+            return False
+        self.timed_out[i] = False
+        self.mode[i] = command.mode
+        self._mit[i] = command.mode is Mode.MIT
+        self._brake[i] = command.mode is Mode.BRAKE
+        self._target[:, i] = (command.position, command.velocity, command.torque, command.kp, command.kd)
+        return True
+
+    def reboot(self, i: int) -> None:
+        self.mode[i] = Mode.STOP
+        self._mit[i] = self._brake[i] = self.timed_out[i] = False
+        self.last_command_s[i] = np.nan
+
+    def set_timeout(self, i: int, seconds: float) -> None:
+        self.timeout_s[i] = seconds
+
+    def set_zero(self, i: int, encoder_position: float) -> None:
+        self.zero[i] = encoder_position
+
+    def step(self, encoder_position: np.ndarray, velocity: np.ndarray, now: float) -> np.ndarray:
+        """The torque every motor applies for the next physics step."""
+        silent_for = now - self.last_command_s
+        self.timed_out |= silent_for > self.timeout_s  # nan (never commanded) compares False
+        position = encoder_position - self.zero
+        p, v, tff, kp, kd = self._target
+        mit = kp * (p - position) + kd * (v - velocity) + tff
+        brake = -BRAKE_DAMPING * velocity
+        torque = np.where(self._mit, mit, np.where(self._brake, brake, 0.0))
+        torque = np.where(self.timed_out, brake, torque)
+        torque = np.where(self.injected_fault != 0, 0.0, torque)
+        self.torque = np.clip(torque, -self.torque_limits, self.torque_limits)
+        return self.torque
+
+    def reported_mode(self, i: int) -> Mode:
+        if self.injected_fault[i]:
+            return Mode.FAULT
+        return Mode.BRAKE if self.timed_out[i] else self.mode[i]
+
+    def reported_fault(self, i: int) -> int:
+        if self.injected_fault[i]:
+            return int(self.injected_fault[i])
+        return Fault.COMMUNICATION_TIMEOUT if self.timed_out[i] else Fault.NONE
+
+    def state(self, i: int, motor_id: int, encoder_position: float, velocity: float) -> MotorState:
+        """Everything a reply may carry; the encoder reads what it can (velocity within the motor's limit)."""
+        limit = self.velocity_limits[i]
+        return MotorState(
+            motor_id=motor_id, mode=self.reported_mode(i), fault=self.reported_fault(i),
+            position=float(encoder_position - self.zero[i]), velocity=float(np.clip(velocity, -limit, limit)),
+            torque=float(self.torque[i]), temperature=float(self.temperature[i]), count=int(self.count[i]),
+        )
