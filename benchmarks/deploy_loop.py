@@ -1,0 +1,143 @@
+"""The deploy loop's timing in real time with the MuJoCo mock in the same process, over N seconds of walking.
+
+    .venv/bin/python benchmarks/deploy_loop.py [--seconds 60] [--policy policies/hi_lstm.onnx] [--one-to-many]
+
+The session is `hiwalk-deploy --mock` (real time): one cycle per 20 ms; the mock simulates each period in the
+loop's thread before the clock sleeps to the period's start, so its physics is measured apart from the loop.
+Figures over the walking cycles:
+
+    own work    from the replies being in to the next command being ready and recorded (safety checks,
+                state machine, observation, inference, filter, telemetry row): everything but the bus
+    inference   the policy's onnxruntime call alone
+    bus send    MotorBus.send (encoding every motor's frame); bus receive: MotorBus.receive (decoding)
+    flush       telemetry written after the command is ready (CAN log lines, a cycle chunk every second)
+    mock        the simulator's share of each period (physics, firmware, answering frames)
+    jitter      how late each period started against its schedule; deadline misses: periods that started
+                late because the previous one ran over
+
+Without --policy (and no policies/hi_lstm.onnx) an untrained LSTM policy is exported first: its timing is that
+of the trained one (same network); it may fall, which ends the run early (the tilt trips), so give it a
+generous --max-tilt if it does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from hiwalk.deploy.cli import DEFAULT_POLICY, Session, SessionOptions
+from hiwalk.deploy.loop import STATES, LoopConfig
+from hiwalk.deploy.safety import SafetyConfig
+from hiwalk.deploy.state_machine import State
+from hiwalk.deploy.telemetry import read_cycles
+from hiwalk.robot import load_robot
+
+
+def untrained_policy(folder: Path) -> Path:
+    import torch
+    from rsl_rl.models import RNNModel
+    from tensordict import TensorDict
+
+    from hiwalk.export import export_policy
+    from hiwalk.train.config import preset
+    from hiwalk.train.models import model_cfgs
+
+    cfg = preset("default")
+    robot = load_robot()
+    actor_cfg, _ = model_cfgs("lstm", actor_frames=cfg.observation.actor_frames,
+                              critic_frames=cfg.observation.critic_frames)
+    actor_cfg.pop("class_name")
+    torch.manual_seed(0)
+    obs = TensorDict({"policy": torch.zeros(1, cfg.observation.actor_dim)}, batch_size=[1])
+    actor = RNNModel(obs, {"actor": ["policy"]}, "actor", len(robot.policy_joints), **actor_cfg)
+    path = folder / "untrained_lstm.onnx"
+    export_policy(actor, cfg, robot, path)
+    return path
+
+
+def row(name: str, values_ms: np.ndarray) -> str:
+    if values_ms.size == 0:
+        return f"{name:<14}{'-':>10}"
+    p50, p99, worst = np.percentile(values_ms, 50), np.percentile(values_ms, 99), values_ms.max()
+    return f"{name:<14}{p50:>10.3f}{p99:>10.3f}{worst:>10.3f}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--seconds", type=float, default=60.0, help="seconds of walking to measure")
+    parser.add_argument("--policy", type=Path, default=None)
+    parser.add_argument("--command", default="0.3,0,0")
+    parser.add_argument("--one-to-many", action="store_true")
+    parser.add_argument("--max-tilt", type=float, default=SafetyConfig.max_tilt_rad)
+    parser.add_argument("--overrun-budget-ms", type=float, default=SafetyConfig.max_lateness_s * 1e3,
+                        help="the lateness that trips (a loaded machine may need more to finish a run)")
+    args = parser.parse_args(argv)
+
+    with tempfile.TemporaryDirectory() as scratch:
+        policy = args.policy or (DEFAULT_POLICY if DEFAULT_POLICY.is_file()
+                                 else untrained_policy(Path(scratch)))
+        stand_s, ramp_s = 0.5, 2.0
+        options = SessionOptions(
+            policy=policy, mock=True, command=args.command, one_to_many=args.one_to_many,
+            can=",".join(f"bench-{p}" for p in load_robot().can.ports), stand_time=stand_s,
+            runs=Path(scratch) / "runs", safety=replace(SafetyConfig(), max_tilt_rad=args.max_tilt,
+                                                                max_lateness_s=args.overrun_budget_ms / 1e3),
+            loop=LoopConfig(ramp_min_s=ramp_s, duration_s=0.02 + ramp_s + stand_s + args.seconds),
+        )
+        session = Session(options)
+        mock_time: list[float] = []
+        try:
+            session.open()
+            advance = session.mock.advance
+
+            def timed_advance(seconds: float) -> None:
+                started = time.perf_counter()
+                advance(seconds)
+                mock_time.append(time.perf_counter() - started)
+
+            session.mock.advance = timed_advance  # type: ignore[method-assign]
+            session.connect()
+            mock_time.clear()
+            started = time.monotonic()
+            ending = session.run()
+            wall = time.monotonic() - started
+        finally:
+            session.close("finished", None)
+        loop = session.loop
+        cycles = read_cycles(session.folder)
+
+    walking = cycles["state"] == STATES.index(State.WALK)
+    times = loop.times
+    ms = {name: np.asarray(getattr(times, name))[walking] * 1e3
+          for name in ("work", "send", "receive", "flush", "lateness")}
+    # Per cycle: the rest of the previous period (none before the first), then one step before the replies.
+    pairs = np.asarray([0.0, *mock_time])
+    per_cycle = pairs[: 2 * (len(pairs) // 2)].reshape(-1, 2).sum(axis=1)[: len(walking)] * 1e3
+    mock_ms = per_cycle[walking[: len(per_cycle)]]
+    inference = np.asarray(times.inference) * 1e3
+    misses = int(cycles["missed"][walking].sum())
+    walked_s = walking.sum() / load_robot().policy_rate_hz
+    cause = next((t.cause for t in reversed(loop.machine.history) if t.target is State.DAMP), "")
+    print(f"deploy loop, real time with the in-process mock: {walking.sum()} walking cycles "
+          f"({walked_s:.1f} s) of {len(walking)}, session {wall:.1f} s wall, ended: {ending} ({cause})")
+    print(f"policy {policy.name}, bus {'one-to-many' if args.one_to_many else 'one frame per motor'}")
+    print(f"{'ms':<14}{'p50':>10}{'p99':>10}{'max':>10}")
+    print(row("own work", ms["work"]))
+    print(row("inference", inference))
+    print(row("bus send", ms["send"]))
+    print(row("bus receive", ms["receive"]))
+    print(row("flush", ms["flush"]))
+    print(row("mock", mock_ms))
+    print(row("jitter", ms["lateness"]))
+    print(f"deadline misses while walking: {misses}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,171 @@
+"""Training throughput on this machine: the environment alone, the learner alone, and PPO end to end.
+
+    .venv/bin/python benchmarks/train_throughput.py [--layouts lean paper] [--envs 512] [--iterations 3]
+
+Two sections, one owner each, meeting at `measure_env(cfg, robot, steps) -> steps/s`:
+    ENVIRONMENT (owner: env)   HiWalkEnv stepping with zero actions: physics, rewards, observations.
+    LEARNER (owner: learner)   the same runner and networks on the zero-cost NullVecEnv (rollout inference,
+                               storage, PPO update), then end-to-end PPO on HiWalkEnv with its time split.
+The floor: end-to-end steps/s >= 80% of 1 / (1/env + 1/learner), i.e. wiring the two together costs little.
+Figures are env-steps (one policy step of one robot) per second of wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from mujoco import batch as mujoco_batch
+
+from hiwalk.robot import Robot, load_robot
+from hiwalk.train.cli import set_torch_threads
+from hiwalk.train.config import TrainConfig, apply_overrides, control_timing, preset
+from hiwalk.train.env import HiWalkEnv
+from hiwalk.train.null_env import null_env_for
+from hiwalk.train.runner import HiWalkRunner
+
+FLOOR = 0.8
+
+
+# ------------------------------------------------------------------ ENVIRONMENT (owner: env)
+
+def _actions(env: HiWalkEnv, kind: str, generator: torch.Generator) -> torch.Tensor:
+    """"zero": the robots stand; "random": N(0, 1), an untrained policy: robots fall, reset, re-randomise."""
+    if kind == "zero":
+        return torch.zeros(env.num_envs, env.num_actions, device=env.device)
+    return torch.randn(env.num_envs, env.num_actions, device=env.device, generator=generator)
+
+
+def measure_env(cfg: TrainConfig, robot: Robot, steps: int, actions: str = "zero") -> float:
+    """HiWalkEnv steps/s (physics, rewards, observations, resets, randomisation) after a short warm-up."""
+    env = HiWalkEnv(cfg, robot, device=cfg.runner.device)
+    generator = torch.Generator(device=env.device).manual_seed(0)
+    for _ in range(3):
+        env.step(_actions(env, actions, generator))
+    start = time.perf_counter()
+    for _ in range(steps):
+        env.step(_actions(env, actions, generator))
+    return steps * env.num_envs / (time.perf_counter() - start)
+
+
+def compare_env_to_physics(cfg: TrainConfig, robot: Robot, steps: int, actions: str = "zero",
+                           chunk: int = 10) -> tuple[float, float]:
+    """(raw physics steps/s, env steps/s), each the best of chunks of `chunk` policy steps taken in turns.
+
+    Raw physics is mujoco.batch.Batch alone on the same model, simulations, threads, timestep and decimation,
+    with targets set every policy step as the env sets them. Taking turns and keeping the best chunk makes the
+    ratio robust to other load on the machine.
+    """
+    timing = control_timing(cfg.env, robot)
+    env = HiWalkEnv(cfg, robot, device=cfg.runner.device)
+    batch = mujoco_batch.Batch(env.backend.model, cfg.env.num_envs, cfg.env.num_threads)
+    batch.reset(None, keyframe=env.backend.model.key("default").id)
+    ctrl, qpos = batch.bind("ctrl"), batch.bind("qpos")
+    default = env.backend.model.key("default").ctrl
+    generator = torch.Generator(device=env.device).manual_seed(0)
+    rng = np.random.default_rng(0)
+    best_raw = best_env = 0.0
+    for _ in range(max(1, steps // chunk)):
+        start = time.perf_counter()
+        for _ in range(chunk):
+            ctrl[:] = default if actions == "zero" else default + 0.25 * rng.standard_normal(ctrl.shape)
+            batch.step(nstep=timing.decimation)
+            fallen = np.flatnonzero(qpos[:, 2] < cfg.env.fall_height)
+            if fallen.size:
+                batch.reset(fallen, keyframe=env.backend.model.key("default").id)
+        best_raw = max(best_raw, chunk * cfg.env.num_envs * timing.decimation / (time.perf_counter() - start))
+        start = time.perf_counter()
+        for _ in range(chunk):
+            env.step(_actions(env, actions, generator))
+        best_env = max(best_env, chunk * cfg.env.num_envs / (time.perf_counter() - start))
+    return best_raw, best_env
+
+
+def report_env(cfg: TrainConfig, robot: Robot, steps: int, env_counts: list[int]) -> bool:
+    """Print environment vs raw physics throughput per number of envs; True if every ratio is at the floor."""
+    decimation = control_timing(cfg.env, robot).decimation
+    threads = cfg.env.num_threads or os.cpu_count()
+    print(f"ENVIRONMENT vs raw physics: {threads} physics threads, decimation {decimation}, layout "
+          f"{cfg.observation.layout}; env physics = env steps/s x {decimation}; best of interleaved chunks")
+    print(f"{'envs':>6} {'actions':8} {'raw physics':>12} {'env steps/s':>12} {'env physics':>12} "
+          f"{'ratio':>6}")
+    ok = True
+    for num_envs in env_counts:
+        for actions in ("zero", "random"):
+            sized = apply_overrides(cfg, [f"env.num_envs={num_envs}"])
+            raw, env = compare_env_to_physics(sized, robot, steps, actions)
+            ratio = env * decimation / raw
+            ok &= ratio >= FLOOR
+            print(f"{num_envs:6} {actions:8} {raw:12,.0f} {env:12,.0f} {env * decimation:12,.0f} {ratio:6.2f}"
+                  f"{'' if ratio >= FLOOR else '  below the floor'}", flush=True)
+    return ok
+
+
+# ------------------------------------------------------------------ LEARNER (owner: learner)
+
+def measure_runner(cfg: TrainConfig, robot: Robot, iterations: int, null: bool) -> tuple[float, float, float]:
+    """(steps/s, collect s, learn s) per iteration, median over `iterations` after one warm-up iteration."""
+    env = null_env_for(cfg, robot) if null else HiWalkEnv(cfg, robot, device=cfg.runner.device)
+    with tempfile.TemporaryDirectory() as run_dir, contextlib.redirect_stdout(io.StringIO()):
+        runner = HiWalkRunner(env, cfg, robot, Path(run_dir), run_name="null" if null else "env")
+        runner.learn(iterations + 1)
+        runner.close()
+    collect, learn = (statistics.median(t[i] for t in runner.logger.timings[1:]) for i in (0, 1))
+    return runner.env_steps_per_iteration / (collect + learn), collect, learn
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--layouts", nargs="+", default=["lean", "paper"], choices=["lean", "paper"])
+    parser.add_argument("--arch", default="lstm")
+    parser.add_argument("--envs", type=int, default=512)
+    parser.add_argument("--iterations", type=int, default=3)
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--env-only", action="store_true", help="only the environment vs raw physics table")
+    parser.add_argument("--env-counts", nargs="+", type=int, default=[512, 2048], help="with --env-only")
+    parser.add_argument("--torch-threads", type=int, default=0, help="as hiwalk-train's (0: half the cores)")
+    args = parser.parse_args()
+    set_torch_threads(args.torch_threads)
+    robot = load_robot()
+    if args.env_only:
+        cfg = apply_overrides(preset("default"), [f"observation.layout={args.layouts[0]}", *args.overrides])
+        steps = cfg.runner.num_steps_per_env * args.iterations
+        return 0 if report_env(cfg, robot, steps, args.env_counts) else 1
+    rows = []
+    for layout in args.layouts:
+        cfg = apply_overrides(preset("default"), [
+            f"observation.layout={layout}", f"model.arch={args.arch}", f"env.num_envs={args.envs}",
+            f"runner.save_interval={10 * args.iterations}", *args.overrides])
+        steps = cfg.runner.num_steps_per_env
+        # A fresh policy acts like noise and its robots fall: the env's "random" case is the fair reference.
+        env_rate = measure_env(cfg, robot, steps * args.iterations, actions="random")
+        learner_rate, learner_collect, learner_learn = measure_runner(cfg, robot, args.iterations, null=True)
+        e2e_rate, e2e_collect, e2e_learn = measure_runner(cfg, robot, args.iterations, null=False)
+        predicted = 1.0 / (1.0 / env_rate + 1.0 / learner_rate)
+        rows.append((layout, env_rate, learner_rate, learner_collect, learner_learn, e2e_rate, e2e_collect,
+                     e2e_learn, predicted))
+    print(f"\n{args.arch}, {args.envs} envs x {cfg.runner.num_steps_per_env} steps, "
+          f"{cfg.algorithm.num_learning_epochs} epochs x {cfg.algorithm.num_mini_batches} mini-batches, "
+          f"{torch.get_num_threads()} torch threads (env-steps/s; times per iteration)")
+    print(f"{'layout':7} {'env':>8} {'learner':>8} {'(infer/update s)':>17} {'end2end':>8} "
+          f"{'(collect/update s)':>19} {'predicted':>9} {'ratio':>6}")
+    ok = True
+    for layout, env_rate, lr, lc, ll, er, ec, el, predicted in rows:
+        ratio = er / predicted
+        ok &= ratio >= FLOOR
+        print(f"{layout:7} {env_rate:8,.0f} {lr:8,.0f} {lc:8.2f}/{ll:<8.2f} {er:8,.0f} {ec:9.2f}/{el:<9.2f} "
+              f"{predicted:9,.0f} {ratio:6.2f}{'' if ratio >= FLOOR else '  below the floor'}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,402 @@
+"""The fixed-rate controller: one cycle per policy period; the state machine decides what each cycle commands.
+
+One cycle (see clock.py for what waiting means in real time and in lockstep):
+
+    tick -> send the command computed last cycle -> receive every motor's reply -> read the IMU
+         -> safety.assess (trips -> DAMP) -> operator requests, schedule -> compute the next command
+         -> safety filter -> record
+
+A trip or any other entry into DAMP sends the brake at once, without waiting for the next tick. Timed every
+cycle: the loop's own work (from the replies being in to the next command being ready and recorded: the
+controller, everything but the bus), the bus send (encoding the frames) and receive (waiting for and decoding
+the replies), the tick's lateness (jitter) and the policy's inference; `CycleTimes.summary()` gives the
+figures the benchmark prints.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hiwalk.deploy.clock import ControlClock, Tick
+from hiwalk.deploy.commands import CommandSource
+from hiwalk.deploy.safety import FilterReport, SafeBus, SafeCommand, SafetyLayer, Trip, TripCause
+from hiwalk.deploy.state_machine import EndReason, Event, Schedule, State, StateMachine, Transition
+from hiwalk.deploy.telemetry import RunLog
+from hiwalk.hal.bus import JointState
+from hiwalk.hal.imu import ImuSource
+from hiwalk.hal.imu_frames import ImuSample
+from hiwalk.hal.protocol import Mode
+from hiwalk.observation import FrameStack, ObservationSpec, actor_frame, gait_phase
+from hiwalk.policy import OnnxPolicy
+from hiwalk.robot import Robot
+
+STATES = tuple(State)
+MODES = (Mode.STOP, Mode.BRAKE, Mode.MIT)
+TRIP_CAUSES = (None, *TripCause)  # index 0: no trip
+COMMAND_RANGES = ("lin_vel_x", "lin_vel_y", "ang_vel_z")  # CommandConfig fields, in command order
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    ramp_min_s: float = 2.0  # the ramp to the default pose never takes less
+    ramp_speed_rad_s: float = 0.5  # peak joint speed of the ramp: a long way takes longer than ramp_min_s
+    stop_settle_s: float = 1.0  # a session that ends while walking: zero command this long, then DAMP
+    damp_hold_s: float = 0.2  # brake commands keep going out this long before the loop returns
+    duration_s: float | None = None  # the session ends by itself this long after it started
+
+
+def cycle_fields(joints: int, actions: int) -> dict[str, tuple[tuple[int, ...], Any]]:
+    """What the loop records each cycle (telemetry rows); indices into STATES, MODES, TRIP_CAUSES."""
+    per_joint = ("position", "velocity", "torque", "temperature", "age", "target", "torque_estimate")
+    flags = ("position_clamped", "rate_limited", "effort_limited")
+    return {
+        "time": ((), np.float64), "state": ((), np.int8), "mode": ((), np.int8), "trip": ((), np.int8),
+        "lateness": ((), np.float32), "missed": ((), np.bool_), "work": ((), np.float32),
+        "send": ((), np.float32), "receive": ((), np.float32), "inference": ((), np.float32),
+        **{name: ((joints,), np.float32) for name in per_joint},
+        "fault": ((joints,), np.int16), **{name: ((joints,), np.bool_) for name in flags},
+        "action": ((actions,), np.float32), "command": ((3,), np.float32),
+        "imu_quaternion": ((4,), np.float32), "imu_gyro": ((3,), np.float32), "tilt": ((), np.float32),
+        "lost": ((), np.int32), "late": ((), np.int32),
+    }
+
+
+@dataclass
+class CycleTimes:
+    """Per-cycle timings (s), kept whole for the summary."""
+
+    work: list[float] = field(default_factory=list)  # own work, recording the row included
+    send: list[float] = field(default_factory=list)
+    receive: list[float] = field(default_factory=list)
+    flush: list[float] = field(default_factory=list)  # telemetry written after the command is ready
+    lateness: list[float] = field(default_factory=list)
+    inference: list[float] = field(default_factory=list)  # walking cycles only
+    missed: int = 0
+
+    def summary(self) -> dict[str, float]:
+        def stats(name: str, values: list[float]) -> dict[str, float]:
+            if not values:
+                return {}
+            array = np.asarray(values) * 1e3
+            return {f"{name}_p50_ms": float(np.percentile(array, 50)),
+                    f"{name}_p99_ms": float(np.percentile(array, 99)), f"{name}_max_ms": float(array.max())}
+
+        return {"cycles": len(self.work), "deadline_misses": self.missed, **stats("work", self.work),
+                **stats("send", self.send), **stats("receive", self.receive), **stats("flush", self.flush),
+                **stats("jitter", self.lateness), **stats("inference", self.inference)}
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What one cycle decided: the command, what the filter did, and the policy's part when walking."""
+
+    command: SafeCommand
+    report: FilterReport | None = None
+    action: np.ndarray | None = None
+    velocity: np.ndarray | None = None  # the velocity command the policy saw
+    inference: float | None = None  # s
+
+
+def _or_nan(value: Any) -> Any:
+    return math.nan if value is None else value
+
+
+class PolicyDriver:
+    """State -> observation -> policy -> joint targets, with the observation code training uses."""
+
+    def __init__(self, robot: Robot, policy: OnnxPolicy, spec: ObservationSpec) -> None:
+        metadata = policy.metadata
+        self.policy, self.spec = policy, spec
+        self.index = robot.policy_to_model
+        self.default = np.array(metadata.default_joint_pos)
+        self.kp, self.kd = np.array(metadata.kp), np.array(metadata.kd)
+        self.action_scale, self.action_clip = metadata.action_scale, metadata.action_clip
+        self.cycle_time = metadata.cycle_time
+        self.stack = FrameStack(np, 1, self.spec.actor_frames, self.spec.actor_frame_dim,
+                                like=np.zeros(1, np.float32))
+        self.last_action = np.zeros(metadata.action_dim)
+        self._fresh = True
+
+    def reset(self) -> None:
+        """A new episode: zero recurrent state, empty history, no last action."""
+        self.policy.reset()
+        self.last_action = np.zeros_like(self.last_action)
+        self._fresh = True
+
+    def observe(self, walk_time_s: float, command: np.ndarray, state: JointState, imu: ImuSample
+                ) -> np.ndarray:
+        frame = actor_frame(
+            np, self.spec, phase=gait_phase(walk_time_s, self.cycle_time), command=command,
+            joint_pos_rel=state.position[self.index] - self.default, joint_vel=state.velocity[self.index],
+            last_action=self.last_action, base_ang_vel=np.asarray(imu.gyro),
+            base_quat=np.asarray(imu.quaternion),
+        ).astype(np.float32)[None]
+        if self._fresh:
+            # As training does at a reset: the history starts filled with the first frame.
+            self.stack.reset(np.array([0]), frame[0])
+            self._fresh = False
+        return self.stack.push(frame)[0]
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        return np.asarray(self.policy(observation), dtype=float)
+
+    def targets(self, action: np.ndarray) -> np.ndarray:
+        """Policy-joint targets (action order): default + scale * clip(action); keeps the clipped action."""
+        self.last_action = np.clip(action, -self.action_clip, self.action_clip)
+        return self.default + self.action_scale * self.last_action
+
+
+class Ramp:
+    """Minimum-jerk move from `start` to `goal` (model order): at least `ramp_min_s`, and long enough that no
+    joint moves faster than `ramp_speed_rad_s`."""
+
+    def __init__(self, start: np.ndarray, goal: np.ndarray, began: float, config: LoopConfig) -> None:
+        self.start, self.goal, self.began = start, goal, began
+        distance = float(np.max(np.abs(goal - start)))
+        # Minimum jerk peaks at 1.875 x the mean speed.
+        self.duration = max(config.ramp_min_s, 1.875 * distance / config.ramp_speed_rad_s)
+
+    def at(self, now: float) -> np.ndarray:
+        s = min(max((now - self.began) / self.duration, 0.0), 1.0)
+        blend = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+        return self.start + (self.goal - self.start) * blend
+
+    def done(self, now: float) -> bool:
+        return now - self.began >= self.duration
+
+
+class DeployLoop:
+    def __init__(self, robot: Robot, driver: PolicyDriver, bus: SafeBus, imu: ImuSource, safety: SafetyLayer,
+                 clock: ControlClock, commands: CommandSource, log: RunLog, schedule: Schedule,
+                 config: LoopConfig, command_ranges: dict[str, Any] | None = None) -> None:
+        self.robot, self.driver, self.bus, self.imu, self.safety = robot, driver, bus, imu, safety
+        self.clock, self.commands, self.log, self.config = clock, commands, log, config
+        self.machine = StateMachine(schedule, clock.now())
+        self.times = CycleTimes()
+        self.default = robot.array("default_position")
+        self.kp, self.kd = robot.array("kp"), robot.array("kd")
+        self.kp[driver.index], self.kd[driver.index] = driver.kp, driver.kd
+        ranges = command_ranges or {}
+        self._command_low = np.array([ranges.get(k, (-math.inf, math.inf))[0] for k in COMMAND_RANGES])
+        self._command_high = np.array([ranges.get(k, (-math.inf, math.inf))[1] for k in COMMAND_RANGES])
+        self._pending: list[tuple[Event, str, EndReason]] = []
+        self._command: SafeCommand = safety.passive()
+        self._ramp: Ramp | None = None
+        self.started_at = math.nan
+        self._walk_started_at = math.nan
+        self._stopping_since: float | None = None
+        self._targets = self.default.copy()  # the last PD target sent: where a ramp back from WALK starts
+        self._flags = np.zeros((2, len(robot.joints)), dtype=bool)
+        self._command_clipped = False
+        self.cycle_index = 0
+
+    # ----------------------------------------------------------------------------------------------------
+    # Requests from outside the loop (operator keys, signals): taken at the next cycle
+
+    def request(self, event: Event, cause: str, end_reason: EndReason = EndReason.FINISHED) -> None:
+        self._pending.append((event, cause, end_reason))
+
+    def begin(self) -> None:
+        """The connect checks passed: CONNECT -> PASSIVE; the session clock starts."""
+        now = self.clock.now()
+        self.started_at = now
+        self._take(self.machine.request(Event.CONNECTED, now, "motors and IMU answer, no faults"), now)
+        self.clock.start()
+
+    # ----------------------------------------------------------------------------------------------------
+    def run(self) -> EndReason:
+        """Cycles until DAMP has held `damp_hold_s`; any exception ends in DAMP with the motors braking."""
+        try:
+            while self.step():
+                pass
+        except (Exception, KeyboardInterrupt) as exc:
+            self._fail(exc)
+        assert self.machine.end_reason is not None
+        return self.machine.end_reason
+
+    def step(self) -> bool:
+        """One control cycle; False once the session is over."""
+        tick = self.clock.wait_next_tick()
+        t0 = time.perf_counter()
+        self.bus.send(self._command)
+        t1 = time.perf_counter()
+        self.clock.wait_for_replies()
+        t2 = time.perf_counter()
+        state = self.bus.receive(self.clock.reply_timeout_s)
+        t3 = time.perf_counter()
+        now = self.clock.now()
+        imu = self.imu.latest()
+        trip = self.safety.assess(state, imu, self.imu.age_s(), tick)
+        if trip is not None:
+            self._trip(trip, now)
+        self._take_requests(now)
+        ramp_done = self._ramp is not None and self._ramp.done(now)
+        self._take(self.machine.automatic(now, ramp_done=ramp_done), now)
+        decision = self._compute(now, state, imu)
+        if self.machine.state is State.DAMP and self._command.mode is not Mode.BRAKE:
+            self.bus.send(decision.command)  # brake now, not a period from now
+        self._command = decision.command
+        self._record(now, tick, state, imu, decision, trip, time.perf_counter() - t3, t1 - t0, t3 - t2)
+        t4 = time.perf_counter()
+        self.log.flush()  # slack time: the command is ready and goes out at the next tick
+        # The summary's work includes recording the row; the row itself holds the part before.
+        self.times.work.append(t4 - t3)
+        self.times.flush.append(time.perf_counter() - t4)
+        self.cycle_index += 1
+        return not (self.machine.state is State.DAMP
+                    and self.machine.time_in_state(now) >= self.config.damp_hold_s)
+
+    # ----------------------------------------------------------------------------------------------------
+    def _trip(self, trip: Trip, now: float) -> None:
+        if self.machine.state is State.DAMP:
+            return
+        self.log.event(now - self.started_at, "trip", cause=trip.cause, detail=trip.detail,
+                       joints=trip.joints, state=self.machine.state)
+        transition = self.machine.request(Event.DAMP, now, f"safety: {trip.detail}", EndReason.SAFETY)
+        self._take(transition, now)
+
+    def _take_requests(self, now: float) -> None:
+        for event in self.commands.operator_events():
+            self._pending.append((event, "operator key", EndReason.FINISHED))
+        elapsed = now - self.started_at
+        duration = self.config.duration_s
+        if duration is not None and elapsed >= duration and self._stopping_since is None:
+            self._stopping_since = now
+            if self.machine.state is not State.WALK:
+                self._pending.append((Event.DAMP, f"duration {duration:g} s over", EndReason.FINISHED))
+            else:
+                self.log.event(elapsed, "stopping", detail=f"duration {duration:g} s over: zero command for "
+                                                           f"{self.config.stop_settle_s:g} s")
+        if (self._stopping_since is not None and self.machine.state is State.WALK
+                and now - self._stopping_since >= self.config.stop_settle_s):
+            self._pending.append((Event.DAMP, "stopped after the zero command", EndReason.FINISHED))
+        pending, self._pending = self._pending, []
+        for event, cause, end_reason in pending:
+            transition = self.machine.request(event, now, cause, end_reason)
+            if transition is None:
+                self.log.event(elapsed, "request_ignored", event=event, state=self.machine.state, cause=cause)
+            self._take(transition, now)
+
+    def _take(self, transition: Transition | None, now: float) -> None:
+        """Log a transition and do what entering its target state needs."""
+        if transition is None:
+            return
+        self.log.event(now - self.started_at, "transition", source=transition.source,
+                       target=transition.target, trigger=transition.event, cause=transition.cause)
+        if transition.target is State.RAMP:
+            # From PASSIVE: from where the robot is; from WALK: from the last target, so nothing jumps.
+            start = self._targets if transition.source is State.WALK else self.safety.measured_position()
+            self._ramp = Ramp(start, self.default, now, self.config)
+        elif transition.target is State.WALK:
+            self.driver.reset()
+            self._walk_started_at = now
+
+    def _velocity_command(self, now: float) -> np.ndarray:
+        if self._stopping_since is not None:
+            return np.zeros(3)
+        wanted = self.commands.command(now - self._walk_started_at)
+        command = np.clip(wanted, self._command_low, self._command_high)
+        clipped = bool(np.any(command != wanted))
+        if clipped and not self._command_clipped:
+            self.log.event(now - self.started_at, "command_clipped", wanted=wanted, sent=command)
+        self._command_clipped = clipped
+        return command
+
+    def _compute(self, now: float, state: JointState, imu: ImuSample | None) -> Decision:
+        current = self.machine.state
+        if current is State.PASSIVE:
+            return Decision(self.safety.passive())
+        if current is State.DAMP:
+            return Decision(self.safety.brake())
+        assert imu is not None  # assess() trips to DAMP without one
+        if current is State.RAMP:
+            assert self._ramp is not None
+            return Decision(*self.safety.mit(self._ramp.at(now), self.kp, self.kd))
+        if current is State.STAND:
+            return Decision(*self.safety.mit(self.default, self.kp, self.kd))
+        velocity = self._velocity_command(now)
+        observation = self.driver.observe(now - self._walk_started_at, velocity, state, imu)
+        trip = self.safety.check_finite("observation", observation)
+        if trip is not None:
+            self._trip(trip, now)
+            return Decision(self.safety.brake(), velocity=velocity)
+        started = time.perf_counter()
+        action = self.driver.act(observation)
+        inference = time.perf_counter() - started
+        trip = self.safety.check_finite("action", action)
+        if trip is not None:
+            self._trip(trip, now)
+            return Decision(self.safety.brake(), None, action, velocity, inference)
+        target = self.default.copy()
+        target[self.driver.index] = self.driver.targets(action)
+        return Decision(*self.safety.mit(target, self.kp, self.kd), action, velocity, inference)
+
+    def _record(self, now: float, tick: Tick, state: JointState, imu: ImuSample | None, decision: Decision,
+                trip: Trip | None, work: float, send: float, receive: float) -> None:
+        times = self.times
+        times.send.append(send)
+        times.receive.append(receive)
+        times.lateness.append(tick.lateness)
+        times.missed += tick.missed
+        if decision.inference is not None:
+            times.inference.append(decision.inference)
+        command = decision.command.command
+        mit = command.mode is Mode.MIT
+        if mit:
+            self._targets = command.position
+        elapsed = now - self.started_at
+        row: dict[str, Any] = {
+            "time": elapsed, "state": STATES.index(self.machine.state), "mode": MODES.index(command.mode),
+            "trip": TRIP_CAUSES.index(trip.cause if trip is not None else None), "lateness": tick.lateness,
+            "missed": tick.missed, "work": work, "send": send, "receive": receive,
+            "inference": _or_nan(decision.inference),
+            "position": state.position, "velocity": state.velocity, "torque": state.torque,
+            "temperature": state.temperature, "age": state.age_s, "fault": state.fault,
+            "target": command.position if mit else math.nan,
+            "action": _or_nan(decision.action), "command": _or_nan(decision.velocity),
+            "imu_quaternion": _or_nan(imu and imu.quaternion), "imu_gyro": _or_nan(imu and imu.gyro),
+            "tilt": self.safety.tilt, "lost": self.bus.stats.lost, "late": self.bus.stats.late,
+        }
+        report = decision.report
+        if report is not None:
+            row.update(position_clamped=report.position_clamped, rate_limited=report.rate_limited,
+                       effort_limited=report.effort_limited, torque_estimate=report.torque_estimate)
+            self._log_limit_onsets(elapsed, report)
+        else:
+            row["torque_estimate"] = math.nan
+        self.log.cycle(row)
+
+    def _log_limit_onsets(self, elapsed: float, report: FilterReport) -> None:
+        """An event when a joint starts being clamped or pulled back (the cycle rows have every cycle)."""
+        flags = np.stack([report.position_clamped, report.effort_limited])
+        onsets = flags & ~self._flags
+        self._flags = flags
+        for kind, row in zip(("position_clamped", "effort_limited"), onsets, strict=True):
+            if row.any():
+                self.log.event(elapsed, kind, joints=[self.robot.joint_names[i] for i in np.flatnonzero(row)],
+                               state=self.machine.state)
+
+    def _fail(self, exc: BaseException) -> None:
+        """An exception ended the loop: DAMP, brake for damp_hold_s as far as the bus still works."""
+        now = self.clock.now()
+        interrupted = isinstance(exc, KeyboardInterrupt)
+        reason = EndReason.INTERRUPT if interrupted else EndReason.ERROR
+        detail = "KeyboardInterrupt" if interrupted else "".join(traceback.format_exception_only(exc)).strip()
+        self.log.event(now - self.started_at, "exception" if not interrupted else "interrupt", detail=detail,
+                       traceback=None if interrupted else traceback.format_exc(), state=self.machine.state)
+        self._take(self.machine.request(Event.DAMP, now, detail, reason), now)
+        brake = self.safety.brake()
+        try:
+            self.bus.send(brake)
+            for _ in range(max(1, math.ceil(self.config.damp_hold_s / self.clock.period_s))):
+                self.clock.wait_next_tick()
+                self.bus.send(brake)
+                self.bus.receive(self.clock.reply_timeout_s)
+        except Exception as second:  # the motors' command timeout brakes them from here
+            self.log.event(self.clock.now() - self.started_at, "brake_failed", detail=repr(second))

@@ -1,0 +1,152 @@
+"""hiwalk-plot RUN: PNG plots of a deploy run folder (written into RUN/plots/).
+
+    joints.png         target vs measured position of each policy joint, states shaded
+    torques.png        measured torque and the safety layer's estimate
+    orientation.png    base roll, pitch, yaw from the IMU, and the tilt against its trip threshold
+    arm_leg_phase.png  shoulder pitch against the opposite hip pitch while walking (arm-leg coordination)
+    timing.png         the loop's own work, bus send and receive, and the tick lateness per cycle
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only; no display needed
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from hiwalk.deploy.telemetry import read_cycles, read_events, read_meta
+from hiwalk.observation import quat_to_rpy
+
+STATE_COLOURS = {"passive": "#dddddd", "ramp": "#fde2b3", "stand": "#cfe8cf", "walk": "#cfe0f5",
+                 "damp": "#f5c6c6"}
+ARM_LEG_PAIRS = (("l_shoulder_pitch", "r_hip_pitch"), ("r_shoulder_pitch", "l_hip_pitch"))
+
+
+class PlotError(ValueError):
+    """A folder that is not a deploy run; the message names it."""
+
+
+def _shade_states(axis: plt.Axes, time: np.ndarray, states: np.ndarray, names: list[str]) -> None:
+    edges = np.flatnonzero(np.diff(states)) + 1
+    starts = np.concatenate([[0], edges])
+    ends = np.concatenate([edges, [len(states)]])
+    for start, end in zip(starts, ends, strict=True):
+        colour = STATE_COLOURS.get(names[states[start]])
+        if colour is not None:
+            axis.axvspan(time[start], time[min(end, len(time) - 1)], color=colour, alpha=0.6, lw=0)
+
+
+def _joint_grid(count: int) -> tuple[plt.Figure, np.ndarray]:
+    columns = 4
+    rows = -(-count // columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(4 * columns, 2.4 * rows), sharex=True, squeeze=False)
+    for axis in axes.flat[count:]:
+        axis.set_visible(False)
+    return figure, axes.flat
+
+
+def plot_run(folder: str | Path) -> list[Path]:
+    """Write every plot of the run; returns the PNG paths."""
+    folder = Path(folder)
+    if not (folder / "meta.json").is_file():
+        raise PlotError(f"{folder}: not a deploy run folder (no meta.json)")
+    meta = read_meta(folder)
+    cycles = read_cycles(folder)
+    if not cycles:
+        raise PlotError(f"{folder}: the run recorded no cycles (it ended before the loop started)")
+    out = folder / "plots"
+    out.mkdir(exist_ok=True)
+    time, states, names = cycles["time"], cycles["state"], meta["states"]
+    joints = meta["joint_names"]
+    policy = [joints.index(name) for name in meta["policy_joint_names"]]
+    written = []
+
+    def save(figure: plt.Figure, name: str) -> None:
+        figure.tight_layout()
+        path = out / name
+        figure.savefig(path, dpi=90)
+        plt.close(figure)
+        written.append(path)
+
+    figure, axes = _joint_grid(len(policy))
+    for axis, i in zip(axes, policy, strict=False):
+        _shade_states(axis, time, states, names)
+        axis.plot(time, cycles["target"][:, i], label="target", lw=1.0)
+        axis.plot(time, cycles["position"][:, i], label="measured", lw=1.0)
+        axis.set_title(joints[i], fontsize=9)
+    axes[0].legend(fontsize=7)
+    figure.suptitle(f"{folder.name}: joint targets vs positions (rad)")
+    save(figure, "joints.png")
+
+    figure, axes = _joint_grid(len(policy))
+    for axis, i in zip(axes, policy, strict=False):
+        _shade_states(axis, time, states, names)
+        axis.plot(time, cycles["torque"][:, i], label="measured", lw=1.0)
+        axis.plot(time, cycles["torque_estimate"][:, i], label="safety estimate", lw=0.8)
+        axis.set_title(joints[i], fontsize=9)
+    axes[0].legend(fontsize=7)
+    figure.suptitle(f"{folder.name}: joint torques (Nm)")
+    save(figure, "torques.png")
+
+    rpy = quat_to_rpy(np, cycles["imu_quaternion"].astype(float))
+    figure, (top, bottom) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for axis in (top, bottom):
+        _shade_states(axis, time, states, names)
+    for k, label in enumerate(("roll", "pitch", "yaw")):
+        top.plot(time, rpy[:, k], label=label, lw=1.0)
+    top.set_ylabel("IMU orientation (rad)")
+    top.legend(fontsize=8)
+    bottom.plot(time, cycles["tilt"], lw=1.0, label="base tilt")
+    bottom.axhline(meta["safety"]["max_tilt_rad"], color="r", ls="--", lw=0.8, label="trip threshold")
+    bottom.set_ylabel("tilt (rad)")
+    bottom.set_xlabel("time (s)")
+    bottom.legend(fontsize=8)
+    save(figure, "orientation.png")
+
+    walking = states == names.index("walk")
+    figure, axes_pair = plt.subplots(1, 2, figsize=(10, 4.5))
+    for axis, (arm, leg) in zip(axes_pair, ARM_LEG_PAIRS, strict=True):
+        if arm in joints and leg in joints:
+            a, b = joints.index(arm), joints.index(leg)
+            axis.plot(cycles["position"][walking, b], cycles["position"][walking, a], lw=0.8)
+        axis.set_xlabel(f"{leg} (rad)")
+        axis.set_ylabel(f"{arm} (rad)")
+        axis.set_title(f"{arm} vs {leg}" + ("" if walking.any() else " (no walking)"), fontsize=9)
+    figure.suptitle(f"{folder.name}: arm-leg phase while walking")
+    save(figure, "arm_leg_phase.png")
+
+    figure, axis = plt.subplots(figsize=(10, 4))
+    for name in ("work", "send", "receive", "lateness"):
+        axis.plot(time, cycles[name] * 1e3, lw=0.8, label=name)
+    for event in read_events(folder):
+        if event["kind"] == "trip":
+            axis.axvline(event["t"], color="r", lw=0.8)
+    axis.set_ylabel("ms")
+    axis.set_xlabel("time (s)")
+    axis.legend(fontsize=8)
+    axis.set_title(f"{folder.name}: loop timing (red: safety trips)")
+    save(figure, "timing.png")
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="hiwalk-plot", description="PNG plots of a deploy run folder.")
+    parser.add_argument("run", type=Path, help="a run folder, e.g. runs/deploy/20250101-120000")
+    args = parser.parse_args(argv)
+    try:
+        paths = plot_run(args.run)
+    except PlotError as exc:
+        print(f"hiwalk-plot: {exc}", file=sys.stderr)
+        return 2
+    print("\n".join(str(p) for p in paths))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

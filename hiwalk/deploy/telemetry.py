@@ -1,0 +1,233 @@
+"""The run folder a deploy session writes, so a run that ends by a fault keeps its logs whole.
+
+    runs/deploy/<YYYYmmdd-HHMMSS>/
+        meta.json          what ran: robot, policy metadata, options, cycle fields; how and why it ended
+        events.jsonl       one JSON object a line (transitions, trips, clamps, checks), flushed as written
+        cycles/NNNNNN.npz  per-cycle arrays, `chunk_cycles` rows a file, each written whole (tmp + rename)
+        can.log            every frame on every port, both directions, candump format (CanutilsLogWriter)
+
+No thread: a writer thread would compete with the control loop for the interpreter exactly when the loop
+runs (frames arrive while it sends and receives). The loop records a row into preallocated arrays during
+its cycle and calls `flush()` after the next command is ready, in the period's slack: that drains the CAN
+sniffer into can.log and writes a full chunk. A crash loses at most one chunk (a second by default); any
+exception that reaches `close()` still saves it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Mapping, Sequence
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+
+from hiwalk.hal.bus import open_can_channel
+from hiwalk.hal.protocol import ProtocolError, parse_id
+
+DEFAULT_RUNS_DIR = Path("runs") / "deploy"
+CYCLES_DIR = "cycles"
+EVENTS_FILE = "events.jsonl"
+META_FILE = "meta.json"
+CAN_LOG_FILE = "can.log"
+_MAX_DRAIN = 4096  # frames read per port and flush: more than a second of traffic
+
+
+def new_run_folder(root: str | Path = DEFAULT_RUNS_DIR) -> Path:
+    """A fresh folder named by the local start time (a suffix keeps two runs in one second apart)."""
+    root = Path(root)
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    for suffix in ("", *(f"-{i}" for i in range(1, 1000))):
+        folder = root / f"{stamp}{suffix}"
+        try:
+            folder.mkdir(parents=True)
+        except FileExistsError:
+            continue
+        return folder
+    raise FileExistsError(f"{root}: could not create a run folder for {stamp}")
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    if hasattr(value, "value") and hasattr(value, "name"):  # enums
+        return value.value
+    raise TypeError(f"cannot write {type(value).__name__} to JSON")
+
+
+def write_meta(folder: Path, meta: Mapping[str, Any]) -> None:
+    """(Re)write meta.json whole: a reader never sees half a file."""
+    tmp = folder / f".{META_FILE}.tmp"
+    tmp.write_text(json.dumps(meta, indent=2, default=_jsonable))
+    os.replace(tmp, folder / META_FILE)
+
+
+def read_meta(folder: Path) -> dict[str, Any]:
+    return json.loads((folder / META_FILE).read_text())
+
+
+class EventLog:
+    def __init__(self, folder: Path) -> None:
+        self._file = (folder / EVENTS_FILE).open("a")
+
+    def write(self, time_s: float, kind: str, **fields: Any) -> None:
+        record = {"t": round(time_s, 6), "wall": time.time(), "kind": kind, **fields}
+        self._file.write(json.dumps(record, default=_jsonable) + "\n")
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def read_events(folder: Path) -> list[dict[str, Any]]:
+    path = folder / EVENTS_FILE
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+class CycleLog:
+    """Per-cycle rows of fixed-shape fields, saved as .npz chunks of `chunk_cycles` rows."""
+
+    def __init__(self, folder: Path, fields: Mapping[str, tuple[tuple[int, ...], Any]],
+                 chunk_cycles: int = 50) -> None:
+        self.folder = folder / CYCLES_DIR
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.fields = dict(fields)
+        self.chunk_cycles = chunk_cycles
+        self._buffers = {name: np.zeros((chunk_cycles, *shape), dtype=dtype)
+                         for name, (shape, dtype) in self.fields.items()}
+        self._rows = 0
+        self._chunk = 0
+
+    def record(self, values: Mapping[str, Any]) -> None:
+        """One cycle's row; fields not given stay zero. A full chunk must be flushed before the next row."""
+        if self._rows == self.chunk_cycles:
+            self.flush()
+        row = self._rows
+        for name, value in values.items():
+            self._buffers[name][row] = value
+        self._rows += 1
+
+    @property
+    def full(self) -> bool:
+        return self._rows == self.chunk_cycles
+
+    def flush(self) -> None:
+        """Write the rows held (a whole file, atomically) and start a new chunk."""
+        if not self._rows:
+            return
+        tmp = self.folder / f".{self._chunk:06d}.tmp.npz"
+        np.savez(tmp, **{name: buffer[: self._rows] for name, buffer in self._buffers.items()})
+        os.replace(tmp, self.folder / f"{self._chunk:06d}.npz")
+        self._chunk += 1
+        self._rows = 0
+        for buffer in self._buffers.values():
+            buffer.fill(0)
+
+
+def read_cycles(folder: Path) -> dict[str, np.ndarray]:
+    """Every chunk of a run, concatenated in cycle order."""
+    files = sorted((folder / CYCLES_DIR).glob("[0-9]*.npz"))
+    if not files:
+        return {}
+    chunks = [dict(np.load(f)) for f in files]
+    return {name: np.concatenate([c[name] for c in chunks]) for name in chunks[0]}
+
+
+def _listening_bus(interface: str, channel: str, fd: bool) -> can.BusABC:
+    if interface == "virtual":
+        # Unbounded on purpose: a full virtual queue makes the *sender* fail, so a log that fell behind would
+        # cost the motors their commands. flush() drains it every cycle.
+        return can.Bus(interface="virtual", channel=channel, rx_queue_size=0, receive_own_messages=False,
+                       protocol=can.CanProtocol.CAN_FD if fd else can.CanProtocol.CAN_20)
+    return open_can_channel(interface, channel, fd=fd)  # a full socket buffer drops for this socket alone
+
+
+class CanTrafficLog:
+    """A listening socket per port beside the motor bus: it sees the host's commands and the motors' replies
+    (both directions) without touching the control loop's sockets; `drain()` writes what it saw."""
+
+    def __init__(self, path: Path, interface: str, channels: Sequence[str], fd: bool) -> None:
+        self.path = path
+        self._buses = [_listening_bus(interface, channel, fd) for channel in channels]
+        self._writer = can.CanutilsLogWriter(path)
+        # python-can's virtual bus hands a listener every frame as rx; SocketCAN marks local sends itself.
+        self._mark_direction = interface == "virtual"
+        self.frames = 0
+
+    def drain(self) -> None:
+        for bus in self._buses:
+            for _ in range(_MAX_DRAIN):
+                message = bus.recv(0)
+                if message is None:
+                    break
+                if self._mark_direction:
+                    message.is_rx = not _is_host_command(message.arbitration_id)
+                self._writer.on_message_received(message)
+                self.frames += 1
+
+    def flush(self) -> None:
+        """Drain, then push the file's buffer to the OS, so a crash loses no more than the frames since."""
+        self.drain()
+        self._writer.file.flush()
+
+    def close(self) -> None:
+        try:
+            self.drain()
+        finally:
+            self._writer.stop()
+            for bus in self._buses:
+                bus.shutdown()
+
+
+def _is_host_command(arbitration_id: int) -> bool:
+    try:
+        return parse_id(arbitration_id).is_command
+    except ProtocolError:  # not a motor frame: the mock's IMU, which the robot side sends
+        return False
+
+
+class RunLog:
+    """The run folder's writers together: events, cycle rows and (when attached) the CAN traffic log."""
+
+    def __init__(self, folder: Path, fields: Mapping[str, tuple[tuple[int, ...], Any]],
+                 chunk_cycles: int = 50) -> None:
+        self.folder = folder
+        self.events = EventLog(folder)
+        self.cycles = CycleLog(folder, fields, chunk_cycles)
+        self.can_log: CanTrafficLog | None = None
+
+    def event(self, time_s: float, kind: str, **fields: Any) -> None:
+        self.events.write(time_s, kind, **fields)
+
+    def cycle(self, values: Mapping[str, Any]) -> None:
+        self.cycles.record(values)
+
+    def flush(self) -> None:
+        """The slack-time part of logging: the CAN frames seen so far, and the cycle chunk once full."""
+        if self.cycles.full:
+            self.cycles.flush()
+            if self.can_log is not None:
+                self.can_log.flush()
+        elif self.can_log is not None:
+            self.can_log.drain()
+
+    def close(self) -> None:
+        """Everything to disk; each writer is closed even when another fails."""
+        try:
+            self.cycles.flush()
+        finally:
+            try:
+                if self.can_log is not None:
+                    self.can_log.close()
+            finally:
+                self.events.close()

@@ -1,0 +1,1 @@
+"""Training: the MuJoCo environment, rewards, models and the rsl-rl runner."""

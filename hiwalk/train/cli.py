@@ -1,0 +1,189 @@
+"""Command lines: `hiwalk-train` (train, resume, run in the background), `hiwalk-export` (checkpoint -> ONNX).
+
+    hiwalk-train --preset default --arch lstm --run-name walk1 --background
+    tail -f runs/walk1/train.log
+    hiwalk-train --run-name walk1 --resume [--max-iterations 3000]
+    hiwalk-export runs/walk1 [--checkpoint model_500.pt] [--output walk1.onnx]
+
+A bad argument or setting ends with one line naming it (exit code 2), never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from types import FrameType
+
+import torch
+from rsl_rl.env import VecEnv
+
+from hiwalk.export import ExportParityError, export_policy
+from hiwalk.policy import PolicyFileError
+from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
+from hiwalk.train.config import PRESETS, ConfigError, TrainConfig, apply_overrides, preset
+from hiwalk.train.models import ARCHS, ModelSetupError
+from hiwalk.train.null_env import null_env_for
+from hiwalk.train.runner import (
+    CONFIG_FILE,
+    POLICY_FILE,
+    HiWalkRunner,
+    build_train_cfg,
+    check_run_dir,
+    checkpoints,
+    load_config,
+    train,
+)
+
+LOG_FILE = "train.log"
+_USER_ERRORS = (ConfigError, RobotConfigError, ModelSetupError, PolicyFileError)
+
+
+def _train_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hiwalk-train", description="Train the walking policy with PPO.")
+    parser.add_argument("--preset", choices=PRESETS, help="starting config (default: default)")
+    parser.add_argument("--arch", choices=ARCHS, help="network family (default: the preset's, lstm)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config value, e.g. --set env.num_envs=256 (repeatable)")
+    parser.add_argument("--run-name", help="runs/NAME holds the run (default: <preset>_<arch>_<time>)")
+    parser.add_argument("--runs-dir", type=Path, default=Path("runs"), help="where runs live (default: runs)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue runs/NAME from its latest checkpoint with its config.yaml")
+    parser.add_argument("--max-iterations", type=int, help="train until this iteration (whole run, resumes "
+                                                           "included)")
+    parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+    parser.add_argument("--torch-threads", type=int, default=0,
+                        help="torch intra-op threads (default 0: half the cores, at least one)")
+    parser.add_argument("--background", action="store_true",
+                        help="detach: train in a new session, output to runs/NAME/train.log")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _train_parser()
+    args = parser.parse_args(argv)
+    try:
+        robot = load_robot(args.robot)
+        cfg, run_dir = _resolve_run(args)
+    except _USER_ERRORS as exc:
+        parser.exit(2, f"hiwalk-train: error: {exc}\n")
+    if args.background:
+        return _spawn_background(argv if argv is not None else sys.argv[1:], run_dir)
+    set_torch_threads(args.torch_threads)
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        train(cfg, robot, run_dir, _make_env, resume=args.resume)
+    except _USER_ERRORS as exc:
+        parser.exit(2, f"hiwalk-train: error: {exc}\n")
+    except KeyboardInterrupt:
+        return 130
+    print(f"[{run_dir.name}] done: {run_dir / POLICY_FILE}", flush=True)
+    return 0
+
+
+def _resolve_run(args: argparse.Namespace) -> tuple[TrainConfig, Path]:
+    """The config and run directory, checked before anything is written or spawned."""
+    if args.max_iterations is not None and args.max_iterations < 1:
+        raise ConfigError(f"--max-iterations: expected an integer >= 1, got {args.max_iterations}")
+    if args.resume:
+        if not args.run_name:
+            raise ConfigError("--resume: name the run to continue with --run-name")
+        if args.preset or args.arch or args.overrides:
+            raise ConfigError(f"--resume continues with {args.runs_dir / args.run_name / CONFIG_FILE}; "
+                              "--preset, --arch and --set apply to new runs only")
+        run_dir = args.runs_dir / args.run_name
+        check_run_dir(run_dir, resume=True)
+        cfg = load_config(run_dir)
+    else:
+        name = args.preset or "default"
+        cfg = preset(name)
+        arch = args.arch or cfg.model.arch
+        cfg = apply_overrides(cfg, [f"model.arch={arch}", *args.overrides])
+        stamp = datetime.datetime.now().strftime("%Y%m%d_%H%M%S")
+        run_dir = args.runs_dir / (args.run_name or f"{name}_{arch}_{stamp}")
+        check_run_dir(run_dir, resume=False)
+    if args.max_iterations is not None:
+        cfg = apply_overrides(cfg, [f"runner.max_iterations={args.max_iterations}"])
+    build_train_cfg(cfg)  # refuses model/batch settings that cannot be built, before the run starts
+    return cfg, run_dir
+
+
+def _spawn_background(argv: list[str], run_dir: Path) -> int:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    child_args = [a for a in argv if a != "--background"]
+    if "--run-name" not in child_args and not any(a.startswith("--run-name=") for a in child_args):
+        child_args += ["--run-name", run_dir.name]
+    with (run_dir / LOG_FILE).open("a") as log:
+        process = subprocess.Popen([sys.executable, "-m", "hiwalk.train.cli", *child_args], stdout=log,
+                                   stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+    print(f"hiwalk-train: training in the background, pid {process.pid}\n"
+          f"  follow:  tail -f {run_dir / LOG_FILE}\n"
+          f"  stop:    kill {process.pid}   (saves a checkpoint first)\n"
+          f"  resume:  hiwalk-train --run-name {run_dir.name} --runs-dir {run_dir.parent} --resume")
+    return 0
+
+
+def set_torch_threads(threads: int) -> None:
+    # Physics and network take turns, so on an idle machine each could use every core; but on a shared one
+    # OpenMP threads that wait for a descheduled sibling cost 3-10x (measured on 2 cores under load), so the
+    # default leaves a core's worth of slack.
+    torch.set_num_threads(threads if threads > 0 else max(1, len(os.sched_getaffinity(0)) // 2))
+
+
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt
+
+
+def _make_env(cfg: TrainConfig, robot: Robot, seed: int) -> VecEnv:
+    from hiwalk.train.env import HiWalkEnv  # here, so that argument errors and --help skip loading MuJoCo
+
+    return HiWalkEnv(cfg, robot, device=cfg.runner.device, seed=seed)
+
+
+def export_main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="hiwalk-export", description="Export a checkpoint to ONNX.")
+    parser.add_argument("run", type=Path, help="the run directory (runs/NAME)")
+    parser.add_argument("--checkpoint", help="model_<it>.pt in the run (default: the latest)")
+    parser.add_argument("--output", type=Path, help="the .onnx file (default: beside the checkpoint)")
+    parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+    args = parser.parse_args(argv)
+    try:
+        robot = load_robot(args.robot)
+        cfg = load_config(args.run)
+        checkpoint = _pick_checkpoint(args.run, args.checkpoint)
+        output = args.output or checkpoint.with_suffix(".onnx")
+        # The networks need observation shapes only: build them on the zero-cost environment.
+        runner = HiWalkRunner(null_env_for(cfg, robot, num_envs=1), cfg, robot, run_dir=None)
+        infos = runner.load(str(checkpoint), map_location=cfg.runner.device) or {}
+        trained_on = infos.get("description_hash")
+        if trained_on is not None and trained_on != robot.description_hash:
+            raise PolicyFileError(f"{checkpoint}: trained on robot description {trained_on}, {args.robot} is "
+                                  f"{robot.description_hash}")
+        metadata = export_policy(runner, cfg, robot, output, iteration=runner.current_learning_iteration,
+                                 env_steps=int(infos.get("env_steps", 0)))
+    except (*_USER_ERRORS, ExportParityError) as exc:
+        parser.exit(2, f"hiwalk-export: error: {exc}\n")
+    print(f"{output}: {metadata.arch} policy, iteration {metadata.iteration}, {metadata.obs_dim} -> "
+          f"{metadata.action_dim}, parity checked")
+    return 0
+
+
+def _pick_checkpoint(run_dir: Path, name: str | None) -> Path:
+    found = checkpoints(run_dir)
+    if name is None:
+        if not found:
+            raise ConfigError(f"{run_dir}: no checkpoints (model_<it>.pt) yet")
+        return found[-1][1]
+    path = run_dir / name
+    if path not in {p for _, p in found}:
+        listed = ", ".join(p.name for _, p in found[-5:]) or "none"
+        raise ConfigError(f"--checkpoint: {path} is not a checkpoint of the run (latest: {listed})")
+    return path
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,37 @@
+"""Velocity commands (vx, vy, wz in the base frame), drawn per environment and redrawn on an interval."""
+
+from __future__ import annotations
+
+import torch
+
+from hiwalk.train.config import CommandConfig
+
+
+class CommandSampler:
+    def __init__(self, cfg: CommandConfig, num_envs: int, device: torch.device | str, policy_dt: float,
+                 generator: torch.Generator) -> None:
+        self.cfg = cfg
+        self._generator = generator
+        self._interval_steps = max(1, round(cfg.resample_interval_s / policy_dt))
+        ranges = (cfg.lin_vel_x, cfg.lin_vel_y, cfg.ang_vel_z)
+        self._low = torch.tensor([r[0] for r in ranges], device=device)
+        self._span = torch.tensor([r[1] - r[0] for r in ranges], device=device)
+        self.command = torch.zeros(num_envs, 3, device=device)
+        self.standing = torch.zeros(num_envs, dtype=torch.bool, device=device)
+        self._steps_since_draw = torch.zeros(num_envs, dtype=torch.long, device=device)
+
+    def resample(self, env_ids: torch.Tensor) -> None:
+        n = env_ids.numel()
+        device = self.command.device
+        draw = self._low + self._span * torch.rand(n, 3, device=device, generator=self._generator)
+        standing = torch.rand(n, device=device, generator=self._generator) < self.cfg.standing_fraction
+        self.command[env_ids] = draw * (~standing)[:, None]
+        self.standing[env_ids] = standing
+        self._steps_since_draw[env_ids] = 0
+
+    def step(self) -> None:
+        """Advance one policy step; redraw the commands whose interval is over."""
+        self._steps_since_draw += 1
+        due = (self._steps_since_draw >= self._interval_steps).nonzero().squeeze(-1)
+        if due.numel():
+            self.resample(due)

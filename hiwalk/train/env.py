@@ -1,0 +1,298 @@
+"""HiWalkEnv: the rsl-rl VecEnv over many randomised simulations of the Hi.
+
+One policy step: clip the actions, turn them into joint targets around the default pose, delay them per
+environment, subtract the encoder bias (the motors see biased positions), run `decimation` physics steps with the
+PD in MuJoCo's actuators, measure, reward, end fallen and timed-out episodes, reset them with new randomisation,
+and observe. Every step is vectorised over environments; physics, gait, commands, randomisation, rewards and
+observations each live in their own module.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import mujoco
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from hiwalk.observation import ACTOR_TERMS, FrameStack, actor_frame, critic_frame
+from hiwalk.robot import Robot
+from hiwalk.train.backend import MujocoBatchBackend, PhysicsBackend
+from hiwalk.train.commands import CommandSampler
+from hiwalk.train.config import ConfigError, TrainConfig, control_timing
+from hiwalk.train.gait import GaitReference
+from hiwalk.train.randomization import ActionDelay, DomainRandomizer
+from hiwalk.train.rewards import RewardManager, RewardState
+
+T = TypeVar("T")
+IMU_SENSORS = ("imu_quat", "imu_gyro")
+DERIVED_FIELDS = ("sensordata", "site_xpos", "xpos", "cvel", "subtree_com", "cfrc_ext", "actuator_force")
+
+
+class _ModelIndex:
+    """Where the env's quantities sit in the MuJoCo model, from robot.yaml's names."""
+
+    def __init__(self, model: mujoco.MjModel, robot: Robot, device: torch.device) -> None:
+        def tensor(values: list[int]) -> torch.Tensor:
+            return torch.tensor(values, dtype=torch.long, device=device)
+
+        def site_on(body: str) -> int:
+            body_id = model.body(body).id
+            sites = [s for s in range(model.nsite) if model.site_bodyid[s] == body_id]
+            if not sites:
+                raise ConfigError(f"{robot.mjcf_path}: body {body} carries no site (expected a sole/hand site)")
+            return sites[0]
+
+        policy = robot.policy_joint_names
+        self.policy_qpos = tensor([int(model.jnt_qposadr[model.joint(j).id]) for j in policy])
+        self.policy_dofs = tensor([int(model.jnt_dofadr[model.joint(j).id]) for j in policy])
+        self.policy_actuators = [model.actuator(j).id for j in policy]
+        # column of the model-order target vector that drives each actuator
+        self.actuator_joint = tensor([robot.joint_names.index(model.joint(model.actuator_trnid[a, 0]).name)
+                                      for a in range(model.nu)])
+        self.imu = []
+        for name in IMU_SENSORS:
+            sensor = model.sensor(name)
+            self.imu += list(range(int(sensor.adr[0]), int(sensor.adr[0] + sensor.dim[0])))
+        self.sites = [site_on(b) for b in (*robot.links.feet, *robot.links.hands)]
+        self.site_bodies = [model.body(b).id for b in (*robot.links.feet, *robot.links.hands)]
+        self.root_body = int(model.body_rootid[model.body(robot.links.base).id])
+        self.knees = [model.body(b).id for b in robot.links.knees]
+        foot_bodies = [model.body(b).id for b in robot.links.feet]
+        colliding = sorted({int(model.geom_bodyid[g]) for g in range(model.ngeom)
+                            if model.geom_bodyid[g] != 0 and (model.geom_contype[g] or model.geom_conaffinity[g])})
+        self.contact_bodies = foot_bodies + [b for b in colliding if b not in foot_bodies]
+
+
+def _one_torch_thread(method: Callable[..., T]) -> Callable[..., T]:
+    """Run on one torch thread on the CPU: the env's tensors are small, and torch's worker threads would only
+    compete with the physics threads for the cores (and spin in barriers while the cores are busy)."""
+    @functools.wraps(method)
+    def wrapper(self: HiWalkEnv, *args: Any, **kwargs: Any) -> T:
+        if self.device.type != "cpu":
+            return method(self, *args, **kwargs)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            return method(self, *args, **kwargs)
+        finally:
+            torch.set_num_threads(threads)
+    return wrapper
+
+
+@dataclass
+class _Snapshot:
+    """One measurement: the rewards' state plus what only the observations use."""
+
+    state: RewardState
+    base_world_vel: torch.Tensor    # (N, 3)
+    imu_quat: torch.Tensor          # (N, 4) w x y z, torso IMU site in the world
+    imu_gyro: torch.Tensor          # (N, 3) IMU frame
+
+
+class HiWalkEnv(VecEnv):
+    """rsl-rl 5.5 VecEnv; observations {"policy": actor (N, actor_dim), "critic": critic (N, critic_dim)}."""
+
+    def __init__(self, cfg: TrainConfig, robot: Robot, device: str | torch.device = "cpu", seed: int = 0) -> None:
+        cfg.validate()
+        spec = cfg.observation
+        if len(robot.policy_joints) != dict(ACTOR_TERMS)["last_action"]:
+            raise ConfigError(f"{robot.directory}: {len(robot.policy_joints)} policy joints, but the observation "
+                              f"layout is built for {dict(ACTOR_TERMS)['last_action']}")
+        timing = control_timing(cfg.env, robot)
+        self.cfg, self.robot, self.device = cfg, robot, torch.device(device)
+        self.num_envs, self.num_actions = cfg.env.num_envs, len(robot.policy_joints)
+        self.policy_dt, self.decimation = timing.policy_dt, timing.decimation
+        self.max_episode_length = math.ceil(cfg.env.episode_length_s / self.policy_dt)
+        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
+        generator = torch.Generator(device=self.device).manual_seed(seed)
+        self._generator = generator
+
+        model = mujoco.MjModel.from_xml_path(str(robot.mjcf_path))
+        model.opt.timestep = timing.physics_timestep
+        self.backend: PhysicsBackend = MujocoBatchBackend(model, self.num_envs, cfg.env.num_threads, self.device,
+                                                          DERIVED_FIELDS)
+        self._index = _ModelIndex(model, robot, self.device)
+        self.gait = GaitReference(cfg.gait, robot, self.device)
+        self.commands = CommandSampler(cfg.commands, self.num_envs, self.device, self.policy_dt, generator)
+        self.randomizer = DomainRandomizer(cfg.randomization, robot, self.backend, self.policy_dt, generator)
+        self.rewards = RewardManager(cfg.rewards, self.num_envs, self.device, self.policy_dt, cfg.gait.cycle_time,
+                                     generator, policy_joint_names=robot.policy_joint_names)
+
+        def constant(values: object) -> torch.Tensor:
+            return torch.as_tensor(values, dtype=torch.float32, device=self.device)
+
+        joints = robot.policy_joints
+        self._policy_to_model = torch.as_tensor(robot.policy_to_model, device=self.device)
+        self._default_model = constant(robot.array("default_position"))
+        self._default = constant(robot.array("default_position", joints))
+        self._limits = dict(position_limits=constant([j.position_limits for j in joints]),
+                            velocity_limits=constant(robot.array("velocity_limit", joints)),
+                            effort_limits=constant(robot.array("effort_limit", joints)))
+        self._arm_index, self._thigh_index = self.gait.arm_index, self.gait.leg_index[:, 0]
+        self._delay = ActionDelay(self.num_envs, self.randomizer.max_latency, self._default_model)
+        self._noise = constant(spec.noise_vector()) if cfg.randomization.enabled else None
+        slots = dict(zip([name for name, _ in ACTOR_TERMS], _slices(ACTOR_TERMS), strict=True))
+        self._joint_pos_slot = slots["joint_pos"]
+        self._joint_pos_scale = constant(spec.scale_vector(ACTOR_TERMS)[self._joint_pos_slot])
+
+        n = self.num_envs
+        self.actions = torch.zeros(n, self.num_actions, device=self.device)
+        self._last_actions = torch.zeros_like(self.actions)
+        self._last_last_actions = torch.zeros_like(self.actions)
+        self._feet_air_time = torch.zeros(n, 2, device=self.device)
+        self._last_base_vel = torch.zeros(n, 3, device=self.device)
+        self._last_joint_vel = torch.zeros(n, self.num_actions, device=self.device)
+        like = self.actions
+        self._actor_stack = FrameStack(torch, n, spec.actor_frames, spec.actor_frame_dim, like=like)
+        self._critic_stack = FrameStack(torch, n, spec.critic_frames, spec.critic_frame_dim, like=like)
+
+        everyone = torch.arange(n, device=self.device)
+        self._reset(everyone)
+        self._observations = self._observe(self._measure(), reset_ids=everyone)
+
+    # ----------------------------------------------------------------- VecEnv
+
+    def get_observations(self) -> TensorDict:
+        return self._observations
+
+    @_one_torch_thread
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        clip = self.cfg.env.action_clip
+        self._last_last_actions, self._last_actions = self._last_actions, self.actions
+        self.actions = actions.to(self.device, torch.float32).clamp(-clip, clip)
+        target = self._default_model.expand(self.num_envs, -1).clone()
+        target.index_add_(1, self._policy_to_model, self.cfg.env.action_scale * self.actions)
+        delayed = self._delay(target, self.randomizer.latency)
+        self.backend.set_ctrl((delayed - self.randomizer.encoder_bias)[:, self._index.actuator_joint])
+        self.backend.step(self.decimation)
+        self.episode_length_buf += 1
+        self.commands.step()
+
+        snapshot = self._measure()
+        state = snapshot.state
+        rewards = self.rewards.compute(state)
+        self._feet_air_time = state.feet_air_time * ~state.foot_contact
+        self._last_base_vel, self._last_joint_vel = snapshot.base_world_vel, state.joint_vel
+
+        fallen = (state.base_height < self.cfg.env.fall_height) | self.backend.unstable()
+        fallen |= torch.acos(torch.clamp(-state.projected_gravity[:, 2], -1.0, 1.0)) > self.cfg.env.fall_tilt
+        time_outs = (self.episode_length_buf >= self.max_episode_length) & ~fallen
+        dones = fallen | time_outs
+        extras: dict = {"time_outs": time_outs, "log": {}}
+        reset_ids = dones.nonzero().squeeze(-1)
+        if reset_ids.numel():
+            extras["log"] = self._reset(reset_ids, fallen)
+            snapshot = self._measure()
+            self._last_base_vel[reset_ids] = snapshot.base_world_vel[reset_ids]
+            self._last_joint_vel[reset_ids] = snapshot.state.joint_vel[reset_ids]
+        self.randomizer.push()
+        self._observations = self._observe(snapshot, reset_ids)
+        return self._observations, rewards, dones.long(), extras
+
+    # ----------------------------------------------------------------- internals
+
+    def _reset(self, env_ids: torch.Tensor, fallen: torch.Tensor | None = None) -> dict[str, float]:
+        log = {f"/rewards/{term}": value for term, value in self.rewards.reset(env_ids).items()}
+        log["/env/episode_length_s"] = float(self.episode_length_buf[env_ids].float().mean()) * self.policy_dt
+        if fallen is not None:
+            log["/env/fall_fraction"] = float(fallen[env_ids].float().mean())
+        self.randomizer.randomize(env_ids)
+        qpos, qvel = self.randomizer.initial_state(env_ids)
+        self.backend.reset(env_ids, qpos, qvel)
+        self.commands.resample(env_ids)
+        self.episode_length_buf[env_ids] = 0
+        for buffer in (self.actions, self._last_actions, self._last_last_actions, self._feet_air_time):
+            buffer[env_ids] = 0.0
+        self._delay.reset(env_ids, self._default_model)
+        return log
+
+    def _measure(self) -> _Snapshot:
+        """Everything rewards and observations need, from the simulations' current state; changes nothing."""
+        index, read = self._index, self.backend.read
+        qpos, qvel = read("qpos"), read("qvel")
+        base_pos, base_quat = qpos[:, 0:3], qpos[:, 3:7]
+        base_vel, base_ang_vel = qvel[:, 0:3], qvel[:, 3:6]
+        imu = read("sensordata", index.imu)
+        sites = read("site_xpos", index.sites)
+        cvel = read("cvel", index.site_bodies)
+        root_com = read("subtree_com", [index.root_body])
+        # cvel is the body's spatial velocity about the tree's centre of mass; move it to each site
+        site_vel = cvel[..., 3:] + torch.linalg.cross(cvel[..., :3], sites - root_com, dim=-1)
+        hand_rel = _rotate_inverse(base_quat, site_vel[:, 2:] - base_vel[:, None]) \
+            - torch.linalg.cross(base_ang_vel[:, None].expand(-1, 2, -1),
+                                 _rotate_inverse(base_quat, sites[:, 2:] - base_pos[:, None]), dim=-1)
+        forces = read("cfrc_ext", index.contact_bodies)
+        foot_force = forces[:, :2, 5]
+        foot_contact = foot_force > self.cfg.env.contact_force
+        body_contact = (torch.linalg.vector_norm(forces[:, 2:, 3:], dim=-1) > self.cfg.env.contact_force).sum(1)
+        first_contact = (self._feet_air_time > 0.0) & foot_contact
+        joint_pos, joint_vel = qpos[:, index.policy_qpos], qvel[:, index.policy_dofs]
+        phase = self.gait.phase(self.episode_length_buf * self.policy_dt)
+        standing = self.commands.standing
+        ref, stance = self.gait.reference(phase, standing)
+        gravity = torch.zeros_like(base_pos)
+        gravity[:, 2] = -1.0
+        state = RewardState(
+            dt=self.policy_dt, command=self.commands.command,
+            base_lin_vel=_rotate_inverse(base_quat, base_vel), base_ang_vel=base_ang_vel,
+            projected_gravity=_rotate_inverse(base_quat, gravity), base_height=base_pos[:, 2],
+            base_lin_acc=(base_vel - self._last_base_vel) / self.policy_dt, base_quat=base_quat,
+            joint_pos=joint_pos, joint_vel=joint_vel,
+            joint_acc=(joint_vel - self._last_joint_vel) / self.policy_dt, default_joint_pos=self._default,
+            ref_joint_pos=ref, joint_torque=read("actuator_force", index.policy_actuators), **self._limits,
+            actions=self.actions, last_actions=self._last_actions, last_last_actions=self._last_last_actions,
+            foot_pos=sites[:, :2], foot_vel=site_vel[:, :2], foot_contact=foot_contact,
+            foot_contact_force=foot_force, feet_air_time=self._feet_air_time + self.policy_dt,
+            first_contact=first_contact, knee_pos=read("xpos", index.knees), stance_mask=stance,
+            gait_phase=phase, body_contact=body_contact, hand_vel=hand_rel,
+            arm_pos=joint_pos[:, self._arm_index], arm_vel=joint_vel[:, self._arm_index],
+            thigh_pos=joint_pos[:, self._thigh_index], thigh_vel=joint_vel[:, self._thigh_index],
+            arm_default_pos=self._default[self._arm_index], thigh_default_pos=self._default[self._thigh_index],
+            standing=standing,
+        )
+        return _Snapshot(state, base_vel, imu[:, 0:4], imu[:, 4:7])
+
+    def _observe(self, snapshot: _Snapshot, reset_ids: torch.Tensor) -> TensorDict:
+        spec, state = self.cfg.observation, snapshot.state
+        # the policy reads the motors' biased encoders; the critic the true joint positions
+        bias = self.randomizer.encoder_bias[:, self._policy_to_model]
+        common = dict(phase=state.gait_phase, command=state.command, joint_vel=state.joint_vel,
+                      last_action=self.actions, base_ang_vel=snapshot.imu_gyro, base_quat=snapshot.imu_quat)
+        clean = actor_frame(torch, spec, joint_pos_rel=state.joint_pos - self._default, **common)
+        actor = clean.clone()
+        actor[:, self._joint_pos_slot] += bias * self._joint_pos_scale
+        if self._noise is not None:
+            actor = actor + self._noise * (2.0 * torch.rand(actor.shape, device=self.device,
+                                                            generator=self._generator) - 1.0)
+        critic = critic_frame(
+            torch, spec, clean, ref_joint_pos_error=state.joint_pos - state.ref_joint_pos,
+            base_lin_vel=state.base_lin_vel, base_height=state.base_height[:, None],
+            foot_contact=state.foot_contact.float(), stance_mask=state.stance_mask.float(),
+            foot_height=state.foot_pos[..., 2], **self.randomizer.privileged())
+        self._actor_stack.push(actor)
+        self._critic_stack.push(critic)
+        if reset_ids.numel():
+            self._actor_stack.reset(reset_ids, actor[reset_ids])
+            self._critic_stack.reset(reset_ids, critic[reset_ids])
+        return TensorDict({"policy": self._actor_stack.flat, "critic": self._critic_stack.flat},
+                          batch_size=[self.num_envs], device=self.device)
+
+
+def _slices(terms: tuple[tuple[str, int], ...]) -> list[slice]:
+    ends = [sum(dim for _, dim in terms[:i + 1]) for i in range(len(terms))]
+    return [slice(end - dim, end) for end, (_, dim) in zip(ends, terms, strict=True)]
+
+
+def _rotate_inverse(quat_wxyz: torch.Tensor, vectors: torch.Tensor) -> torch.Tensor:
+    """Express world vectors (N, ..., 3) in the frame of the rotations (N, 4)."""
+    shape = (quat_wxyz.shape[0],) + (1,) * (vectors.dim() - 2) + (4,)
+    q = quat_wxyz.reshape(shape).expand(*vectors.shape[:-1], 4)
+    w, u = q[..., :1], q[..., 1:]
+    t = 2.0 * torch.linalg.cross(u, vectors, dim=-1)
+    return vectors - w * t + torch.linalg.cross(u, t, dim=-1)

@@ -1,0 +1,251 @@
+"""rsl-rl's OnPolicyRunner, wired for long unattended runs: a run directory that survives the session.
+
+    runs/NAME/config.yaml       the TrainConfig (the run's single source of truth, reread on --resume)
+    runs/NAME/model_<it>.pt     checkpoints every runner.save_interval iterations, at the end and on interrupt
+    runs/NAME/latest.onnx       the policy of the newest checkpoint, parity-checked (hiwalk.export)
+    runs/NAME/metrics.csv       every logged scalar: iteration, tag, value (tensorboard events beside it)
+    runs/NAME/rsl_rl.log        rsl-rl's own per-iteration report (losses, reward terms)
+stdout gets one flushed progress line per iteration. `model_<it>.pt` holds the state after iteration `it`,
+so a resumed run continues at `it + 1`; checkpoints and exports are written to a side file and renamed into
+place, so an interrupted write never leaves a broken file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import datetime
+import os
+import re
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TextIO
+
+import torch
+import yaml
+from rsl_rl.env import VecEnv
+from rsl_rl.runners import OnPolicyRunner
+from rsl_rl.utils.log_writer import LogWriter
+from rsl_rl.utils.logger import Logger
+
+from hiwalk.export import export_policy
+from hiwalk.robot import Robot
+from hiwalk.train.config import ConfigError, TrainConfig
+from hiwalk.train.models import model_cfgs
+
+CONFIG_FILE = "config.yaml"
+POLICY_FILE = "latest.onnx"
+METRICS_FILE = "metrics.csv"
+DETAILS_FILE = "rsl_rl.log"
+_CHECKPOINT = re.compile(r"model_(\d+)\.pt")
+
+
+def build_train_cfg(cfg: TrainConfig, run_name: str | None = None) -> dict[str, Any]:
+    """The rsl-rl 5.5 train_cfg dict (runner keys, obs_groups, algorithm, actor, critic, logger)."""
+    model, algorithm = cfg.model, cfg.algorithm
+    actor, critic = model_cfgs(
+        model.arch, actor_frames=cfg.observation.actor_frames, critic_frames=cfg.observation.critic_frames,
+        rnn_hidden_dim=model.rnn_hidden_dim, actor_hidden_dims=model.actor_hidden_dims,
+        critic_hidden_dims=model.critic_hidden_dims, critic_temporal=model.critic_temporal,
+        conv_channels=model.conv_channels, kernel_size=model.kernel_size, activation=model.activation,
+        init_noise_std=model.init_noise_std, obs_normalization=model.obs_normalization)
+    # Recurrent mini-batches split environments, flat ones split samples; either way every batch needs one.
+    recurrent = "RNNModel" in (actor["class_name"], critic["class_name"])
+    units = cfg.env.num_envs if recurrent else cfg.env.num_envs * cfg.runner.num_steps_per_env
+    if algorithm.num_mini_batches > units:
+        what = "environments" if recurrent else "samples per iteration"
+        raise ConfigError(f"algorithm.num_mini_batches: {algorithm.num_mini_batches} mini-batches need at "
+                          f"least as many {what}, the run has {units}")
+    return {
+        "num_steps_per_env": cfg.runner.num_steps_per_env,
+        "save_interval": cfg.runner.save_interval,
+        "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
+        "algorithm": {"class_name": "PPO", **dataclasses.asdict(algorithm)},
+        "actor": actor,
+        "critic": critic,
+        "logger": {"class_name": f"{__name__}:RunLogWriter",
+                   "tensorboard": cfg.runner.logger == "tensorboard"},
+        "run_name": run_name,
+        "check_for_nan": True,
+    }
+
+
+class RunLogWriter(LogWriter):
+    """rsl-rl's log writer interface onto metrics.csv (always) and tensorboard (optional)."""
+
+    def __init__(self, log_dir: str, tensorboard: bool = True) -> None:
+        path = Path(log_dir) / METRICS_FILE
+        fresh = not path.exists()
+        self._file = path.open("a", newline="", buffering=1)
+        self._csv = csv.writer(self._file)
+        if fresh:
+            self._csv.writerow(["iteration", "tag", "value"])
+        self._tensorboard = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._tensorboard = SummaryWriter(log_dir=log_dir, flush_secs=10)
+
+    def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
+        value = float(scalar_value)
+        self._csv.writerow([global_step, tag, f"{value:.6g}"])
+        if self._tensorboard is not None:
+            self._tensorboard.add_scalar(tag, value, global_step)
+
+    def stop(self) -> None:
+        self._file.close()
+        if self._tensorboard is not None:
+            self._tensorboard.close()
+
+
+class ProgressLogger(Logger):
+    """rsl-rl's logger with its multi-line report sent to rsl_rl.log and one progress line on stdout."""
+
+    def __init__(self, run_name: str, details: TextIO | None, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.run_name = run_name
+        self.details = details
+        self.iterations_logged = 0
+        self.timings: list[tuple[float, float]] = []  # (collect, learn) seconds per iteration of this session
+        self._session_start = time.monotonic()
+
+    def log(self, it: int, start_it: int, total_it: int, collect_time: float, learn_time: float,
+            **kwargs: Any) -> None:
+        with contextlib.redirect_stdout(self.details) if self.details else contextlib.nullcontext():
+            super().log(it=it, start_it=start_it, total_it=total_it, collect_time=collect_time,
+                        learn_time=learn_time, **kwargs)
+        self.iterations_logged += 1
+        self.timings.append((collect_time, learn_time))
+        steps_per_iteration = self.cfg["num_steps_per_env"] * self.num_envs
+        elapsed = time.monotonic() - self._session_start
+        eta = elapsed / self.iterations_logged * (total_it - it - 1)
+        reward = f"{statistics.mean(self.rewbuffer):.3f}" if self.rewbuffer else "-"
+        length = f"{statistics.mean(self.lenbuffer):.0f}" if self.lenbuffer else "-"
+        print(f"[{self.run_name}] it {it + 1}/{total_it}  steps {(it + 1) * steps_per_iteration:,}  "
+              f"{steps_per_iteration / (collect_time + learn_time):,.0f} steps/s "
+              f"(collect {collect_time:.2f}s, learn {learn_time:.2f}s)  reward {reward}  episode {length}  "
+              f"ETA {datetime.timedelta(seconds=round(eta))}", flush=True)
+
+
+class HiWalkRunner(OnPolicyRunner):
+    """OnPolicyRunner + atomic checkpoints, an ONNX export per checkpoint and the progress logger."""
+
+    def __init__(self, env: VecEnv, cfg: TrainConfig, robot: Robot, run_dir: Path | None,
+                 run_name: str = "run") -> None:
+        self.train_config = cfg
+        self.robot = robot
+        super().__init__(env, build_train_cfg(cfg, run_name), log_dir=str(run_dir) if run_dir else None,
+                         device=cfg.runner.device)
+        self._details = (run_dir / DETAILS_FILE).open("a", buffering=1) if run_dir else None
+        self.logger = ProgressLogger(
+            run_name, self._details, log_dir=self.logger.log_dir, cfg=self.cfg, env_cfg=self.env.cfg,
+            num_envs=self.env.num_envs, is_distributed=self.is_distributed,
+            gpu_world_size=self.gpu_world_size, gpu_global_rank=self.gpu_global_rank, device=self.device)
+        self.add_git_repo_to_log(__file__)
+        self._saved_iteration: int | None = None
+
+    @property
+    def env_steps_per_iteration(self) -> int:
+        return self.cfg["num_steps_per_env"] * self.env.num_envs
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        it = self.current_learning_iteration
+        if it == self._saved_iteration and Path(path).exists():
+            return  # rsl-rl saves the last iteration twice when it falls on the save interval
+        env_steps = (it + 1) * self.env_steps_per_iteration
+        infos = {**(infos or {}), "env_steps": env_steps, "description_hash": self.robot.description_hash,
+                 "config": self.train_config.to_dict()}
+        partial = Path(path).with_name(f".{Path(path).name}.partial")
+        super().save(str(partial), infos)
+        os.replace(partial, path)
+        export_policy(self, self.train_config, self.robot, Path(path).parent / POLICY_FILE, iteration=it,
+                      env_steps=env_steps)
+        self._saved_iteration = it
+
+    def resume(self, checkpoint: Path) -> None:
+        """Load a checkpoint and continue with the iteration after it."""
+        self.load(str(checkpoint), map_location=self.device)
+        self.current_learning_iteration += 1
+
+    def close(self) -> None:
+        self.logger.stop_logging_writer()
+        if self._details:
+            self._details.close()
+
+
+def checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
+    """The run's checkpoints, oldest first."""
+    found = [(int(m.group(1)), p) for p in run_dir.glob("model_*.pt") if (m := _CHECKPOINT.fullmatch(p.name))]
+    return sorted(found)
+
+
+def check_run_dir(run_dir: Path, resume: bool) -> None:
+    """A new run must not land on an old one; a resumed run must exist."""
+    found = checkpoints(run_dir) if run_dir.is_dir() else []
+    if not resume and found:
+        raise ConfigError(f"{run_dir}: already holds a run ({found[-1][1].name}); pass --resume to continue "
+                          "it, or pick another --run-name")
+    if resume and not (run_dir / CONFIG_FILE).is_file():
+        raise ConfigError(f"{run_dir / CONFIG_FILE}: no such file (not a hiwalk run directory?)")
+
+
+def save_config(cfg: TrainConfig, run_dir: Path) -> None:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / CONFIG_FILE).write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+
+
+def load_config(run_dir: Path) -> TrainConfig:
+    path = run_dir / CONFIG_FILE
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such file (not a hiwalk run directory?)")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+    try:
+        return TrainConfig.from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+def train(
+    cfg: TrainConfig,
+    robot: Robot,
+    run_dir: Path,
+    make_env: Callable[[TrainConfig, Robot, int], VecEnv],
+    *,
+    resume: bool = False,
+    run_name: str | None = None,
+) -> HiWalkRunner:
+    """Train until cfg.runner.max_iterations (counted over the whole run, resumed sessions included).
+
+    Writes `cfg` to the run's config.yaml first. `make_env(cfg, robot, seed)` builds the environment.
+    Ctrl-C or SIGTERM (as KeyboardInterrupt) saves a checkpoint of the last finished iteration, then
+    re-raises.
+    """
+    check_run_dir(run_dir, resume)
+    save_config(cfg, run_dir)
+    found = checkpoints(run_dir) if resume else []
+    start = found[-1][0] + 1 if found else 0
+    torch.manual_seed(cfg.runner.seed + start)
+    env = make_env(cfg, robot, cfg.runner.seed + start)
+    runner = HiWalkRunner(env, cfg, robot, run_dir, run_name or run_dir.name)
+    if found:
+        runner.resume(found[-1][1])
+    remaining = cfg.runner.max_iterations - start
+    try:
+        if remaining > 0:
+            runner.learn(remaining, init_at_random_ep_len=True)
+    except KeyboardInterrupt:
+        if runner.logger.iterations_logged:
+            it = runner.current_learning_iteration
+            runner.save(str(run_dir / f"model_{it}.pt"))
+            print(f"[{runner.logger.run_name}] interrupted: saved model_{it}.pt and {POLICY_FILE}",
+                  flush=True)
+        raise
+    finally:
+        runner.close()
+    return runner

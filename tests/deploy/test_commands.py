@@ -1,0 +1,86 @@
+"""Velocity command sources: fixed, scripted (YAML, CSV), keyboard (on a pseudo terminal)."""
+
+from __future__ import annotations
+
+import os
+import pty
+
+import numpy as np
+import pytest
+
+from hiwalk.deploy.commands import (
+    CommandError,
+    FixedCommand,
+    KeyboardCommand,
+    ScriptedCommand,
+    command_source,
+)
+from hiwalk.deploy.state_machine import Event
+
+
+def test_fixed_command_parses_three_numbers():
+    assert np.array_equal(command_source("0.3,-0.1,0.2").command(5.0), [0.3, -0.1, 0.2])
+
+
+@pytest.mark.parametrize("text", ["0.3,0", "a,b,c", "0.3,0,nan", "1,2,3,4"])
+def test_a_bad_fixed_command_names_the_option(text):
+    with pytest.raises(CommandError, match="--command"):
+        FixedCommand.parse(text)
+
+
+def test_yaml_script_holds_each_row_until_the_next(tmp_path):
+    path = tmp_path / "walk.yaml"
+    path.write_text("- {time: 1.0, vx: 0.3, vy: 0.0, wz: 0.0}\n- [3.0, 0.0, 0.1, -0.2]\n")
+    script = command_source(str(path))
+    assert np.array_equal(script.command(0.5), [0, 0, 0])  # before the first row: stand still
+    assert np.array_equal(script.command(1.0), [0.3, 0, 0])
+    assert np.array_equal(script.command(2.99), [0.3, 0, 0])
+    assert np.array_equal(script.command(60.0), [0.0, 0.1, -0.2])
+
+
+def test_csv_script_reads_the_same_as_yaml(tmp_path):
+    (tmp_path / "walk.csv").write_text("time,vx,vy,wz\n0,0.2,0,0\n2.5,0,0,0.4\n")
+    script = ScriptedCommand.from_file(tmp_path / "walk.csv")
+    assert np.array_equal(script.command(1.0), [0.2, 0, 0])
+    assert np.array_equal(script.command(2.5), [0, 0, 0.4])
+
+
+@pytest.mark.parametrize(("name", "text", "expected"), [
+    ("bad.csv", "t,vx,vy,wz\n0,0,0,0\n", "row 1: expected the header"),
+    ("bad.csv", "time,vx,vy,wz\n0,0,0\n", "row 2: expected 4 values"),
+    ("bad.csv", "time,vx,vy,wz\n1,0,0,0\n0.5,0,0,0\n", "row 3: times must start >= 0 and increase"),
+    ("bad.yaml", "- {time: 0, vx: 0, vy: 0}\n", "row 1: expected keys"),
+    ("bad.yaml", "- {time: 0, vx: fast, vy: 0, wz: 0}\n", "row 1: expected numbers"),
+    ("bad.yaml", "time: 0\n", "expected a list of rows"),
+])
+def test_a_bad_script_names_file_and_row(tmp_path, name, text, expected):
+    path = tmp_path / name
+    path.write_text(text)
+    with pytest.raises(CommandError, match=expected) as error:
+        ScriptedCommand.from_file(path)
+    assert str(path) in str(error.value)
+
+
+def test_a_missing_script_is_a_clear_error(tmp_path):
+    with pytest.raises(CommandError, match="no such command script"):
+        command_source(str(tmp_path / "nothing.yaml"))
+
+
+def test_keyboard_nudges_the_command_and_passes_operator_requests():
+    leader, follower = pty.openpty()
+    with os.fdopen(follower, "r") as terminal:
+        keys = KeyboardCommand(terminal)
+        try:
+            os.write(leader, b"wwdq")
+            assert np.allclose(keys.command(0.0), [0.2, -0.1, 0.1])
+            os.write(leader, b"g x")
+            assert keys.operator_events() == [Event.WALK, Event.DAMP]
+            assert np.allclose(keys.command(0.0), [0, 0, 0])  # space: zero command
+            assert keys.operator_events() == []
+        finally:
+            keys.close()
+
+
+def test_keyboard_needs_a_terminal(tmp_path):
+    with (tmp_path / "not-a-tty").open("w+") as stream, pytest.raises(CommandError, match="not a terminal"):
+        KeyboardCommand(stream)

@@ -1,0 +1,43 @@
+"""Velocity commands: drawn per environment within their ranges, a share of standing, redrawn on an interval."""
+
+from __future__ import annotations
+
+import torch
+
+from hiwalk.train.commands import CommandSampler
+from hiwalk.train.config import CommandConfig
+
+
+def sampler(n: int, **cfg: object) -> CommandSampler:
+    return CommandSampler(CommandConfig(**cfg), n, "cpu", 0.02, torch.Generator().manual_seed(0))
+
+
+def test_draws_cover_the_ranges_with_a_share_of_standing() -> None:
+    commands = sampler(20000, standing_fraction=0.25)
+    commands.resample(torch.arange(20000))
+    moving = commands.command[~commands.standing]
+    for axis, (low, high) in enumerate(((-0.3, 0.6), (-0.3, 0.3), (-0.6, 0.6))):
+        assert moving[:, axis].min() >= low and moving[:, axis].max() <= high
+        assert moving[:, axis].min() < low + 0.01 and moving[:, axis].max() > high - 0.01
+    assert abs(commands.standing.float().mean().item() - 0.25) < 0.02
+    assert torch.all(commands.command[commands.standing] == 0)
+
+
+def test_commands_hold_until_their_interval_then_change() -> None:
+    commands = sampler(8, resample_interval_s=0.1)   # 5 policy steps
+    commands.resample(torch.arange(8))
+    first = commands.command.clone()
+    for _ in range(4):
+        commands.step()
+        assert torch.equal(commands.command, first)
+    commands.step()
+    assert torch.all(torch.any(commands.command != first, dim=1) | commands.standing)
+
+
+def test_resampling_some_envs_leaves_the_others() -> None:
+    commands = sampler(4, standing_fraction=0.0)
+    commands.resample(torch.arange(4))
+    before = commands.command.clone()
+    commands.resample(torch.tensor([1, 3]))
+    assert torch.equal(commands.command[[0, 2]], before[[0, 2]])
+    assert torch.all(commands.command[[1, 3]] != before[[1, 3]])

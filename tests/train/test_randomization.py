@@ -1,0 +1,273 @@
+"""Each randomisation knob: drawn per environment within its range, and changing what the simulation does.
+
+Every test turns one knob on and leaves the others at the nominal robot (NEUTRAL), so environments
+differ only by that knob; all start from the same state and get the same actions.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import pytest
+import torch
+
+from hiwalk.observation import DEFAULT_NOISE, ObservationSpec
+from hiwalk.robot import load_robot
+from hiwalk.train.config import ConfigError, RandomizationConfig, preset
+from hiwalk.train.env import HiWalkEnv
+
+ROBOT = load_robot()
+
+# Every range collapsed onto the nominal robot: all environments simulate the same thing.
+NEUTRAL: dict[str, Any] = dict(
+    friction=(1.0, 1.0), link_mass_scale=(1.0, 1.0), added_base_mass=(0.0, 0.0), base_com_offset=(0.0, 0.0),
+    kp_scale=(1.0, 1.0), kd_scale=(1.0, 1.0), motor_strength=(1.0, 1.0), joint_damping_scale=(1.0, 1.0),
+    joint_armature_scale=(1.0, 1.0), joint_frictionloss=(0.0, 0.0), encoder_bias=(0.0, 0.0),
+    action_latency_steps=(0, 0), push_lin_vel=0.0, push_ang_vel=0.0, init_joint_pos=0.0, init_joint_vel=0.0,
+    init_base_lin_vel=0.0, init_base_ang_vel=0.0, init_base_yaw=0.0,
+)
+
+
+def make_env(num_envs: int = 4, *, seed: int = 0, randomization: dict[str, Any] | None = None,
+             observation: ObservationSpec | None = None, **env: Any) -> HiWalkEnv:
+    cfg = preset("default")
+    cfg.env.num_envs = num_envs
+    cfg.env.num_threads = 1
+    for key, value in env.items():
+        setattr(cfg.env, key, value)
+    cfg.randomization = RandomizationConfig(**{**NEUTRAL, **(randomization or {})})
+    cfg.observation = observation or ObservationSpec(layout="lean", noise={})
+    return HiWalkEnv(cfg, ROBOT, seed=seed)
+
+
+def policy_joint(name: str) -> int:
+    return ROBOT.policy_joint_names.index(name)
+
+
+def joint_positions(env: HiWalkEnv) -> torch.Tensor:
+    """True positions of the policy joints (N, 14), action order."""
+    return env.backend.read("qpos")[:, 7 + torch.as_tensor(ROBOT.policy_to_model)]
+
+
+
+ARM = policy_joint("l_shoulder_pitch")
+SCALAR_KNOBS = {
+    "friction": (0.1, 1.5), "added_mass": (-0.4, 1.5), "kp_scale": (0.5, 1.5), "kd_scale": (0.5, 1.5),
+    "motor_strength": (0.5, 1.5), "joint_damping_scale": (0.5, 1.5), "joint_armature_scale": (0.5, 1.5),
+    "joint_frictionloss": (0.0, 0.2),
+}
+CONFIG_NAME = {"added_mass": "added_base_mass"}
+
+
+def spearman_sign(x: torch.Tensor, y: torch.Tensor) -> int:
+    """+1 if y strictly increases with x, -1 if it strictly decreases, 0 otherwise."""
+    ys = y[torch.argsort(x)]
+    steps = torch.sign(ys[1:] - ys[:-1])
+    return int(steps[0]) if torch.all(steps == steps[0]) else 0
+
+
+def test_neutral_environments_are_identical() -> None:
+    env = make_env(3)
+    actions = torch.randn(3, 14, generator=torch.Generator().manual_seed(0)).clamp(-1, 1)
+    actions[:] = actions[0]
+    for _ in range(10):
+        env.step(actions)
+    state = torch.cat([env.backend.read("qpos"), env.backend.read("qvel")], dim=1)
+    assert torch.equal(state[0], state[1]) and torch.equal(state[0], state[2])
+
+
+@pytest.mark.parametrize("knob", list(SCALAR_KNOBS))
+def test_draws_are_per_env_and_within_range(knob: str) -> None:
+    low, high = SCALAR_KNOBS[knob]
+    env = make_env(8, randomization={CONFIG_NAME.get(knob, knob): (low, high)})
+    values = getattr(env.randomizer, knob)
+    assert torch.all((values >= low) & (values <= high))
+    assert values.unique().numel() == 8
+
+
+def test_draws_reach_the_model_fields_of_each_simulation() -> None:
+    knobs = {"friction": (0.2, 1.2), "kp_scale": (0.5, 1.5), "kd_scale": (0.5, 1.5), "motor_strength": (0.5, 1.5),
+             "joint_damping_scale": (0.5, 1.5), "joint_armature_scale": (0.5, 1.5), "joint_frictionloss": (0.0, 0.1)}
+    env = make_env(4, randomization=knobs)
+    r, model, field = env.randomizer, env.backend.model, env.backend.model_field
+    dofs = [model.jnt_dofadr[model.joint(j).id] for j in ROBOT.joint_names]
+    close = dict(rtol=1e-5, atol=1e-7)
+    torch.testing.assert_close(field("geom_friction")[:, model.geom("floor").id, 0], r.friction, **close)
+    kp = torch.tensor(ROBOT.array("kp")[None] * r.kp_scale[:, None].numpy(), dtype=torch.float32)
+    torch.testing.assert_close(field("actuator_gainprm")[:, :, 0], kp, **close)
+    torch.testing.assert_close(field("actuator_biasprm")[:, :, 1], -kp, **close)
+    kd = torch.tensor(ROBOT.array("kd")[None] * r.kd_scale[:, None].numpy(), dtype=torch.float32)
+    torch.testing.assert_close(field("actuator_biasprm")[:, :, 2], -kd, **close)
+    effort = torch.tensor(ROBOT.array("effort_limit")[None] * r.motor_strength[:, None].numpy(), dtype=torch.float32)
+    torch.testing.assert_close(field("actuator_forcerange")[:, :, 1], effort, **close)
+    damping = torch.tensor([j.motor.model.damping for j in ROBOT.joints]) * r.joint_damping_scale[:, None]
+    torch.testing.assert_close(field("dof_damping")[:, dofs], damping, **close)
+    armature = torch.tensor([j.motor.model.armature for j in ROBOT.joints]) * r.joint_armature_scale[:, None]
+    torch.testing.assert_close(field("dof_armature")[:, dofs], armature, **close)
+    torch.testing.assert_close(field("dof_frictionloss")[:, dofs], r.joint_frictionloss[:, None].expand(-1, 23),
+                               **close)
+
+
+def test_low_friction_slides_further() -> None:
+    env = make_env(4, randomization={"friction": (0.05, 1.5)})
+    kick = torch.zeros(4, env.backend.model.nv, dtype=torch.float64)
+    kick[:, 1] = 1.0   # sideways, every environment alike
+    env.backend.add_qvel(torch.arange(4), kick)
+    start = env.backend.read("site_xpos")[:, 0].clone()
+    for _ in range(25):
+        env.step(torch.zeros(4, 14))
+    slide = torch.linalg.vector_norm(env.backend.read("site_xpos")[:, 0] - start, dim=-1)
+    friction = env.randomizer.friction
+    assert slide[friction.argmin()] > 1.5 * slide[friction.argmax()]
+    assert spearman_sign(friction, slide) == -1
+
+
+def test_link_and_added_masses_change_the_weight_on_the_feet() -> None:
+    env = make_env(4, randomization={"link_mass_scale": (0.7, 1.3), "added_base_mass": (0.0, 2.0)})
+    mass = env.backend.model_field("body_mass").sum(dim=1)
+    assert mass.max() - mass.min() > 0.05 * mass.mean()
+    forces = []
+    for _ in range(40):
+        env.step(torch.zeros(4, 14))
+        forces.append(env.backend.read("cfrc_ext")[:, :, 5].sum(dim=1))
+    weight = torch.stack(forces[20:]).mean(dim=0)
+    torch.testing.assert_close(weight, mass * 9.81, rtol=0.03, atol=0.0)
+
+
+def test_base_com_offset_moves_the_centre_of_mass() -> None:
+    env = make_env(4, randomization={"base_com_offset": (-0.05, 0.05)})
+    offset = env.randomizer.com_offset
+    assert torch.all(offset.abs() <= 0.05) and offset.unique().numel() == 12
+    base = env.backend.model.body(ROBOT.links.base).id
+    share = float(env.backend.model.body_mass[base] / env.backend.model.body_mass.sum())
+    com = env.backend.read("subtree_com")[:, base]
+    # same pose everywhere: the whole-body centre of mass moves by the base's share of its CoM offset
+    torch.testing.assert_close(com - com[0], (offset - offset[0]) * share, atol=1e-6, rtol=0.0)
+
+
+@pytest.mark.parametrize(("knob", "bounds", "sign"), [
+    ("kp_scale", (0.3, 2.0), +1), ("kd_scale", (0.2, 5.0), -1), ("motor_strength", (0.02, 0.2), +1),
+    ("joint_damping_scale", (0.5, 30.0), -1), ("joint_armature_scale", (1.0, 20.0), -1),
+    ("joint_frictionloss", (0.0, 1.0), -1),
+])
+def test_motor_and_joint_knobs_change_how_fast_a_joint_follows_its_target(knob: str, bounds: tuple, sign: int) -> None:
+    env = make_env(5, randomization={knob: bounds})
+    start = joint_positions(env)[:, ARM].clone()
+    actions = torch.zeros(5, 14)
+    actions[:, ARM] = 2.0   # a 0.5 rad step of the shoulder target
+    for _ in range(2):
+        env.step(actions)
+    moved = joint_positions(env)[:, ARM] - start
+    assert torch.all(moved > 0.005)
+    assert spearman_sign(getattr(env.randomizer, knob), moved) == sign
+
+
+def test_encoder_bias_offsets_what_the_policy_sees_and_where_the_motors_hold() -> None:
+    env = make_env(4, randomization={"encoder_bias": (-0.1, 0.1)})
+    bias = env.randomizer.encoder_bias[:, torch.as_tensor(ROBOT.policy_to_model)]
+    assert torch.all(bias.abs() <= 0.1) and bias.unique().numel() == 4 * 14
+    for _ in range(50):
+        obs, *_ = env.step(torch.zeros(4, 14))
+    seen, true = obs["policy"][:, 19:33], obs["critic"][:, 19:33]   # joint_vel: no bias
+    torch.testing.assert_close(seen, true)
+    seen, true = obs["policy"][:, 5:19], obs["critic"][:, 5:19]     # joint_pos: q + bias - default
+    torch.testing.assert_close(seen - true, bias, atol=1e-6, rtol=0.0)
+    # a motor holding "default" by its biased encoder holds default - bias; the waist turns about the vertical,
+    # so gravity adds nothing to that
+    waist = ROBOT.joint_names.index("waist_yaw")
+    held = env.backend.read("qpos")[:, 7 + waist] - ROBOT.joints[waist].default_position
+    waist_bias = env.randomizer.encoder_bias[:, waist]
+    assert waist_bias.max() - waist_bias.min() > 0.05
+    torch.testing.assert_close(held, -waist_bias, atol=0.01, rtol=0.0)
+
+
+def test_action_latency_delays_the_motors_by_whole_policy_steps() -> None:
+    env = make_env(12, randomization={"action_latency_steps": (0, 3)})
+    latency = env.randomizer.latency
+    assert set(latency.tolist()) == {0, 1, 2, 3}
+    start = joint_positions(env)[:, ARM].clone()
+    actions = torch.zeros(12, 14)
+    actions[:, ARM] = 10.0
+    first_motion = torch.full((12,), -1)
+    for step in range(6):
+        env.step(actions)
+        moving = (joint_positions(env)[:, ARM] - start).abs() > 0.01
+        first_motion[moving & (first_motion < 0)] = step
+    assert torch.equal(first_motion, latency)
+
+
+def test_pushes_kick_the_base_on_their_interval() -> None:
+    push = {"push_interval_s": 0.1, "push_lin_vel": 0.3, "push_ang_vel": 0.3}
+    pushed, still = make_env(4, randomization=push), make_env(4)
+    pushes = torch.zeros(4, dtype=torch.long)
+    for step in range(25):
+        before = pushed.randomizer.push_lin_vel.clone()
+        _, _, dones, _ = pushed.step(torch.zeros(4, 14))
+        still.step(torch.zeros(4, 14))
+        assert not dones.any()
+        kicked = torch.any(pushed.randomizer.push_lin_vel != before, dim=1)
+        pushes += kicked
+        if step < 4 and kicked.any() and not (pushes > 1).any():
+            # the first kicks land on identical twins: the velocity difference is exactly the kick
+            diff = pushed.backend.read("qvel") - still.backend.read("qvel")
+            ids = kicked.nonzero().squeeze(-1)
+            torch.testing.assert_close(diff[ids, 0:2], pushed.randomizer.push_lin_vel[ids], atol=1e-5, rtol=0)
+            torch.testing.assert_close(diff[ids, 3:6], pushed.randomizer.push_ang_vel[ids], atol=1e-5, rtol=0)
+    assert torch.all(pushed.randomizer.push_lin_vel.abs() <= 0.3)
+    assert torch.all(pushed.randomizer.push_ang_vel.abs() <= 0.3)
+    assert torch.all(pushes == 5)    # 25 steps of 0.02 s, one push per 0.1 s
+
+
+def test_initial_state_is_perturbed_within_range() -> None:
+    noise = {"init_joint_pos": 0.2, "init_joint_vel": 0.5, "init_base_lin_vel": 0.3, "init_base_ang_vel": 0.4,
+             "init_base_yaw": math.pi}
+    env = make_env(6, randomization=noise)
+    qpos, qvel = env.backend.read("qpos"), env.backend.read("qvel")
+    offset = qpos[:, 7:] - torch.as_tensor(env.backend.model.key("default").qpos[7:], dtype=torch.float32)
+    limits = torch.as_tensor([j.position_limits for j in ROBOT.joints], dtype=torch.float32)
+    assert torch.all(offset.abs() <= 0.2 + 1e-6) and offset.abs().max() > 0.1
+    assert torch.all((qpos[:, 7:] >= limits[:, 0] - 1e-6) & (qpos[:, 7:] <= limits[:, 1] + 1e-6))
+    assert torch.all(qvel[:, 0:3].abs() <= 0.3) and torch.all(qvel[:, 3:6].abs() <= 0.4)
+    assert torch.all(qvel[:, 6:].abs() <= 0.5)
+    yaw = 2 * torch.atan2(qpos[:, 6], qpos[:, 3])
+    assert yaw.unique().numel() == 6 and torch.all(yaw.abs() <= math.pi)
+    assert torch.all(qpos[:, 4:6] == 0)   # heading only: the robot starts upright
+
+
+def test_observation_noise_stays_within_its_amplitude() -> None:
+    spec = ObservationSpec(layout="lean", noise=dict(DEFAULT_NOISE))
+    env = make_env(4, observation=spec)
+    obs, *_ = env.step(torch.zeros(4, 14))
+    noise = obs["policy"] - obs["critic"][:, :53]
+    amplitude = torch.tensor(spec.noise_vector())
+    assert torch.all(noise.abs() <= amplitude + 1e-6)
+    assert torch.all((noise.abs() > 0) == (amplitude > 0))
+    assert not torch.equal(noise[0], noise[1])
+
+
+def test_disabled_randomization_is_the_nominal_robot() -> None:
+    env = make_env(3, randomization={"enabled": False, "friction": (0.1, 2.0), "kp_scale": (0.1, 3.0)},
+                   observation=ObservationSpec(layout="lean"))
+    model = env.backend.model
+    for name in ("geom_friction", "actuator_gainprm", "body_mass"):
+        torch.testing.assert_close(env.backend.model_field(name), torch.as_tensor(getattr(model, name)).float()
+                                   .expand(3, *getattr(model, name).shape))
+    obs, *_ = env.step(torch.zeros(3, 14))
+    torch.testing.assert_close(obs["policy"], obs["critic"][:, :53])
+
+
+def test_only_reset_environments_get_new_draws() -> None:
+    env = make_env(4, randomization={"friction": (0.1, 1.5)})
+    before = env.randomizer.friction.clone()
+    env.randomizer.randomize(torch.tensor([2]))
+    after = env.randomizer.friction
+    assert after[2] != before[2]
+    torch.testing.assert_close(after[[0, 1, 3]], before[[0, 1, 3]])
+    floor = env.backend.model.geom("floor").id
+    torch.testing.assert_close(env.backend.model_field("geom_friction")[:, floor, 0], after)
+
+
+def test_a_mass_range_that_empties_the_base_is_refused() -> None:
+    with pytest.raises(ConfigError, match=r"^randomization\.added_base_mass: -5\.0 kg would leave the base link"):
+        make_env(2, randomization={"added_base_mass": (-5.0, 0.0)})
