@@ -1,0 +1,279 @@
+"""hiwalk-play: one simulated Hi (nominal model) walks a command sequence under a policy; metrics, plots, video.
+
+    hiwalk-play POLICY [--commands "0.4,0,0@5;0,0,0.5@5"] [--seconds S] [--video out.gif|out.mp4] [--output DIR]
+
+Each `vx,vy,wz@seconds` segment (m/s, m/s, rad/s, base frame) holds for its seconds; with --seconds the last
+command holds on (or the sequence is cut). Prints the gait metrics of hiwalk-eval, writes its PNG plots to DIR
+(default: beside the policy, <policy stem>_play/) and, with --video, renders the run offscreen (320x240, 25 fps,
+camera following the base): MP4 through ffmpeg when it is installed, otherwise a GIF (Pillow). POLICY is an
+exported .onnx file, or a run's checkpoint (runs/NAME/model_<it>.pt), exported on the fly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from hiwalk.eval.cli import USER_ERRORS, OneLineParser, format_table, positive_seconds, write_plots
+from hiwalk.eval.suite import (
+    GAIT_SETTLE_S,
+    EvalError,
+    EvalReport,
+    Traces,
+    env_config,
+    gait_metrics_over,
+    load_policy,
+    make_env,
+    randomization_settings,
+    rollout,
+    tracking_metrics,
+    tracking_traces,
+)
+from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, load_robot
+from hiwalk.train.cli import export_main
+
+# Nothing above imports MuJoCo: it picks its GL backend when first imported, and main() chooses one first.
+if TYPE_CHECKING:
+    import mujoco
+
+DEFAULT_COMMANDS = "0.4,0,0@10"
+VIDEO_SIZE = (320, 240)  # width, height
+VIDEO_FPS = 25
+GL_BACKENDS = ("egl", "osmesa")
+# each candidate backend is tried in a child process: a failed one cannot be undone in this one
+_GL_PROBE = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"1\"/>"
+             "</worldbody></mujoco>'); mujoco.Renderer(m, 8, 8).render()")
+
+
+class VideoError(RuntimeError):
+    """The video cannot be made here; the message is one line."""
+
+
+@dataclass
+class PlayRun:
+    report: EvalReport
+    model: mujoco.MjModel           # the nominal model, for rendering
+    base_body: str                  # the body the camera follows
+    video_qpos: np.ndarray          # (frames, nq): the state at VIDEO_FPS, up to a fall
+
+
+@dataclass(frozen=True)
+class Segment:
+    command: tuple[float, float, float]
+    seconds: float
+
+
+def parse_commands(text: str) -> list[Segment]:
+    """'0.4,0,0@5;0,0,0.5@5' -> segments; raises argparse.ArgumentTypeError naming the bad segment."""
+    segments = []
+    for part in (p.strip() for p in text.split(";")):
+        if not part:
+            continue
+        values, at, seconds = part.partition("@")
+        try:
+            command = tuple(float(v) for v in values.split(","))
+            duration = float(seconds)
+        except ValueError:
+            command, duration = (), math.nan
+        if not at or len(command) != 3 or not all(map(math.isfinite, command)) or not duration > 0 \
+                or not math.isfinite(duration):
+            raise argparse.ArgumentTypeError(f"segment {part!r}: expected vx,vy,wz@seconds (e.g. 0.4,0,0@5)")
+        segments.append(Segment(command, duration))  # type: ignore[arg-type]
+    if not segments:
+        raise argparse.ArgumentTypeError(f"expected vx,vy,wz@seconds segments separated by ';', got {text!r}")
+    return segments
+
+
+def command_schedule(segments: list[Segment], steps: int, dt: float) -> np.ndarray:
+    """(steps, 3): the command of each policy step; the last segment holds past the end of the sequence."""
+    # boundaries in whole steps: float error cannot move a segment's end by a step
+    ends = np.round(np.cumsum([s.seconds for s in segments]) / dt)
+    index = np.searchsorted(ends, np.arange(steps), side="right").clip(max=len(segments) - 1)
+    return np.asarray([s.command for s in segments], dtype=np.float32)[index]
+
+
+def check_ranges(segments: list[Segment], trained: dict) -> None:
+    """Refuse commands outside the ranges the policy was trained on (it has never seen them)."""
+    for segment in segments:
+        for value, key in zip(segment.command, ("lin_vel_x", "lin_vel_y", "ang_vel_z"), strict=True):
+            low, high = trained.get(key, (value, value))
+            if not low <= value <= high:
+                raise EvalError(f"--commands: {key} {value:g} is outside the policy's trained range "
+                                f"[{low:g}, {high:g}]")
+
+
+def choose_gl_backend() -> str | None:
+    """MUJOCO_GL as set, else the first of egl, osmesa that renders here; None when none does."""
+    if os.environ.get("MUJOCO_GL"):
+        return os.environ["MUJOCO_GL"]
+    for backend in GL_BACKENDS:
+        try:
+            probe = subprocess.run([sys.executable, "-c", _GL_PROBE], env={**os.environ, "MUJOCO_GL": backend},
+                                   capture_output=True, timeout=120, check=False)
+        except subprocess.TimeoutExpired:
+            continue
+        if probe.returncode == 0:
+            return backend
+    return None
+
+
+@contextmanager
+def onnx_policy(path: Path) -> Iterator[Path]:
+    """The .onnx file itself, or a checkpoint exported (and parity-checked) into a temporary file."""
+    if path.suffix != ".pt":
+        yield path
+        return
+    with tempfile.TemporaryDirectory(prefix="hiwalk-play-") as directory:
+        exported = Path(directory) / f"{path.stem}.onnx"
+        try:
+            export_main([str(path.parent), "--checkpoint", path.name, "--output", str(exported)])
+        except SystemExit as exc:  # export_main has printed its one-line error
+            raise SystemExit(2) from exc
+        yield exported
+
+
+def render_frames(model: mujoco.MjModel, qpos: np.ndarray, base_body: str) -> list[np.ndarray]:
+    """One RGB frame per row of qpos, seen by a camera that follows the base."""
+    import mujoco
+
+    width, height = VIDEO_SIZE
+    data = mujoco.MjData(model)
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+    camera.trackbodyid = model.body(base_body).id
+    camera.distance, camera.elevation, camera.azimuth = 1.6, -15.0, 135.0
+    try:
+        renderer = mujoco.Renderer(model, height, width)
+    except Exception as exc:  # each GL backend fails its own way (ImportError, GL errors, FatalError)
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise VideoError(f"no video: MUJOCO_GL={os.environ.get('MUJOCO_GL', '')} does not render ({reason})") \
+            from None
+    frames = []
+    with renderer:
+        for row in qpos:
+            data.qpos[:] = row
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera)
+            frames.append(renderer.render().copy())
+    return frames
+
+
+def write_video(frames: list[np.ndarray], path: Path) -> Path:
+    """MP4 through ffmpeg when asked for and installed, else a GIF beside it; returns the file written."""
+    ffmpeg = shutil.which("ffmpeg")
+    if path.suffix == ".mp4" and ffmpeg:
+        width, height = VIDEO_SIZE
+        subprocess.run([ffmpeg, "-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24",
+                        "-s", f"{width}x{height}", "-r", str(VIDEO_FPS), "-i", "-", "-pix_fmt", "yuv420p",
+                        str(path)], input=np.stack(frames).tobytes(), check=True)
+        return path
+    from PIL import Image
+
+    gif = path.with_suffix(".gif")
+    if path.suffix != ".gif":
+        print(f"hiwalk-play: no MP4 writer (ffmpeg) here: writing {gif} instead")
+    images = [Image.fromarray(frame) for frame in frames]
+    images[0].save(gif, save_all=True, append_images=images[1:], duration=round(1000 / VIDEO_FPS), loop=0)
+    return gif
+
+
+def parser() -> OneLineParser:
+    p = OneLineParser(prog="hiwalk-play", description=__doc__.split("\n")[0].split(": ", 1)[1],
+                      formatter_class=argparse.RawDescriptionHelpFormatter,
+                      epilog="\n".join(__doc__.split("\n")[1:]))
+    p.add_argument("policy", type=Path, help="an exported .onnx policy or a run's model_<it>.pt")
+    p.add_argument("--commands", type=parse_commands, default=parse_commands(DEFAULT_COMMANDS),
+                   help=f"vx,vy,wz@seconds segments separated by ';' (default {DEFAULT_COMMANDS})")
+    p.add_argument("--seconds", type=positive_seconds, help="run length (default: the sequence's)")
+    p.add_argument("--video", type=Path, help="out.gif or out.mp4")
+    p.add_argument("--output", type=Path, metavar="DIR", help="where the plots go")
+    p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = parser()
+    args = p.parse_args(argv)
+    if args.video is not None and args.video.suffix not in (".gif", ".mp4"):
+        p.error(f"--video {args.video}: expected a .gif or .mp4 file name")
+    backend = choose_gl_backend() if args.video is not None else None
+    if args.video is not None and backend is None:
+        print(f"hiwalk-play: no OpenGL backend renders here (tried MUJOCO_GL={', '.join(GL_BACKENDS)}): "
+              "no video, plots only")
+    if backend is not None:
+        os.environ["MUJOCO_GL"] = backend
+    with onnx_policy(args.policy) as path:
+        try:
+            run = play(path, args.commands, args.seconds, load_robot(args.robot))
+        except USER_ERRORS as exc:
+            p.exit(2, f"hiwalk-play: error: {exc}\n")
+    report, frames = run.report, []
+    if backend is not None:
+        try:
+            frames = render_frames(run.model, run.video_qpos, run.base_body)
+        except VideoError as exc:
+            print(f"hiwalk-play: {exc}")
+    output = args.output or args.policy.with_name(f"{args.policy.stem}_play")
+    try:
+        written = write_plots(report, output)
+        if frames:
+            written.append(write_video(frames, args.video))
+    except (OSError, subprocess.CalledProcessError) as exc:
+        p.exit(2, f"hiwalk-play: error: cannot write the output ({exc})\n")
+    print(format_table(report))
+    if report.details["fell_at_s"] is not None:
+        print(f"fell at {report.details['fell_at_s']:.2f} s")
+    print("\n".join(str(path) for path in written))
+    return 0
+
+
+def play(policy_path: Path, segments: list[Segment], seconds: float | None, robot: Robot) -> PlayRun:
+    """Run the sequence on one robot."""
+    policy = load_policy(policy_path, robot, batch_size=1)
+    metadata = policy.metadata
+    check_ranges(segments, metadata.commands)
+    dt = 1.0 / metadata.policy_rate_hz
+    duration = seconds if seconds is not None else sum(s.seconds for s in segments)
+    steps = max(1, round(duration / dt))
+    schedule = command_schedule(segments, steps, dt)
+    first = schedule[0].tolist()
+    # the env draws the first command (so its first observation holds it) and never redraws
+    commands = {**metadata.commands, "lin_vel_x": [first[0]] * 2, "lin_vel_y": [first[1]] * 2,
+                "ang_vel_z": [first[2]] * 2, "standing_fraction": 0.0, "resample_interval_s": 2.0 * duration}
+    randomization, _ = randomization_settings("off", policy_path)
+    env = make_env(env_config(metadata, 1, duration, randomization, commands=commands), robot, seed=0)
+
+    def set_command(k: int, alive: np.ndarray) -> None:
+        env.commands.command[0] = torch.from_numpy(schedule[k])
+
+    data = rollout(env, policy, steps, before_step=set_command, keep_qpos=True)
+    moving = np.abs(data.command[:, 0]).max(1) > 0
+    rows = np.flatnonzero(data.valid[:, 0] & moving & (data.time >= GAIT_SETTLE_S))
+    metrics = {"fall_rate": float(data.fell[0]), **tracking_metrics(data, metadata.cycle_time),
+               **gait_metrics_over(data, rows, np.array([0]), min_samples=max(1, round(metadata.cycle_time / dt)))}
+    traces = Traces(gait_cycle_s=metadata.cycle_time, gait_time=data.time[rows],
+                    shoulder_pitch=data.shoulder_pitch[rows, 0], hip_pitch=data.hip_pitch[rows, 0])
+    traces.tracking_time, traces.tracking = tracking_traces(data, 0)
+    fell_at = float(data.time[np.argmin(data.valid[:, 0])]) if data.fell[0] else None
+    details = {"seconds": steps * dt, "segments": [[*s.command, s.seconds] for s in segments], "fell_at_s": fell_at}
+    report = EvalReport(str(policy_path), metrics, details, None, traces)
+    stride = max(1, round(metadata.policy_rate_hz / VIDEO_FPS))
+    until = int(np.argmin(data.valid[:, 0])) if data.fell[0] else steps
+    return PlayRun(report, env.backend.model, robot.links.base, data.qpos[:until:stride, 0].astype(np.float64))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

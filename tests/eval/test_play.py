@@ -1,0 +1,104 @@
+"""hiwalk-play: the command sequence reaches the robot, metrics and plots come out, the offscreen video, a
+checkpoint played through its export, and one-line errors for bad input."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hiwalk.eval import play
+from hiwalk.train import cli as train_cli
+from hiwalk.train.null_env import null_env_for
+
+from ..deploy.conftest import ROBOT, policy_path  # noqa: F401 (a fixture)
+
+GAIT_METRICS = ("arm_leg_correlation_left", "arm_leg_correlation_right", "swing_amplitude_deg_left",
+                "swing_amplitude_deg_right", "gait_symmetry_index")
+
+
+def test_a_command_sequence_parses_into_timed_segments():
+    segments = play.parse_commands("0.4,0,0@5; 0,0,-0.5@2.5;")
+    assert segments == [play.Segment((0.4, 0.0, 0.0), 5.0), play.Segment((0.0, 0.0, -0.5), 2.5)]
+    schedule = play.command_schedule(segments, steps=400, dt=0.02)
+    assert np.allclose(schedule[:250], [0.4, 0.0, 0.0])
+    assert np.allclose(schedule[250:], [0.0, 0.0, -0.5])  # from 5 s on, and holding after the sequence ends
+
+
+@pytest.mark.parametrize("text", ["0.4,0@5", "0.4,0,0", "0.4,0,0@0", "a,0,0@1", "0.4,0,0@-1", ";", "nan,0,0@1"])
+def test_a_bad_command_sequence_is_refused(text):
+    with pytest.raises(argparse.ArgumentTypeError, match="vx,vy,wz@seconds"):
+        play.parse_commands(text)
+
+
+def test_the_robot_gets_the_sequence_and_the_gait_is_scored(policy_path, tmp_path, capsys):  # noqa: F811
+    segments = play.parse_commands("0.3,0,0@1.5;0,0,0.4@1")
+    run = play.play(policy_path, segments, None, ROBOT)
+    report = run.report
+    assert run.video_qpos.shape[0] == 63  # 2.5 s at 25 fps (every second policy step), no fall
+    vx_command = report.traces.tracking["vx (m/s)"][1]
+    wz_command = report.traces.tracking["yaw rate (rad/s)"][1]
+    assert vx_command.size == 125
+    assert np.allclose(vx_command[:75], 0.3) and np.allclose(wz_command[75:], 0.4)
+    for name in ("fall_rate", "vx_tracking_error", "yaw_rate_tracking_error", *GAIT_METRICS):
+        assert name in report.metrics
+
+    assert play.main([str(policy_path), "--commands", "0.3,0,0@2.5", "--output", str(tmp_path / "out")]) == 0
+    for name in ("arm_leg.png", "tracking.png", "floors.png"):
+        assert (tmp_path / "out" / name).stat().st_size > 1000
+    table = capsys.readouterr().out
+    assert all(name in table for name in GAIT_METRICS)
+
+
+def test_a_video_is_rendered_offscreen(policy_path, tmp_path):  # noqa: F811
+    # a child process: MuJoCo takes its GL backend at its first import, which this process has done already
+    wanted = tmp_path / "walk.mp4"
+    result = subprocess.run([sys.executable, "-m", "hiwalk.eval.play", str(policy_path), "--commands",
+                             "0.3,0,0@1", "--video", str(wanted), "--output", str(tmp_path / "out")],
+                            capture_output=True, text=True, timeout=300, env={**os.environ}, check=False)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "out" / "tracking.png").is_file()
+    if "no OpenGL backend" in result.stdout:
+        pytest.skip("no GL backend renders on this machine (plots written without a video)")
+    if shutil.which("ffmpeg"):
+        assert wanted.stat().st_size > 0
+        return
+    from PIL import Image
+
+    assert "writing" in result.stdout and not wanted.exists()
+    with Image.open(wanted.with_suffix(".gif")) as gif:
+        assert gif.size == play.VIDEO_SIZE
+        assert gif.n_frames == play.VIDEO_FPS  # one second
+
+
+def test_a_checkpoint_is_played_through_its_export(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(train_cli, "_make_env", null_env_for)
+    settings = ["env.num_envs=4", "runner.num_steps_per_env=4", "runner.max_iterations=1", "runner.logger=csv",
+                "algorithm.num_mini_batches=2", "algorithm.num_learning_epochs=1"]
+    assert train_cli.main(["--runs-dir", str(tmp_path), "--run-name", "walk",
+                           *[arg for setting in settings for arg in ("--set", setting)]]) == 0
+    checkpoint = tmp_path / "walk" / "model_0.pt"
+    assert play.main([str(checkpoint), "--seconds", "0.5"]) == 0
+    assert (tmp_path / "walk" / "model_0_play" / "tracking.png").is_file()
+    assert "fall_rate" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--commands", "0.4,0@5"], "--commands: segment '0.4,0@5': expected vx,vy,wz@seconds"),
+    (["--commands", "2,0,0@1"], "--commands: lin_vel_x 2 is outside the policy's trained range"),
+    (["--video", "walk.avi"], "--video walk.avi: expected a .gif or .mp4"),
+    (["--seconds", "0"], "--seconds: expected a number of seconds > 0"),
+    (["MISSING"], "missing.onnx: no such file"),
+])
+def test_bad_input_is_a_one_line_error(policy_path, tmp_path, capsys, args, message):  # noqa: F811
+    argv = [str(tmp_path / "missing.onnx")] if args == ["MISSING"] else [str(policy_path), *args]
+    with pytest.raises(SystemExit) as exit_info:
+        play.main(argv)
+    assert exit_info.value.code == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and message in error
