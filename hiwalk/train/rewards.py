@@ -187,11 +187,13 @@ def joint_pos(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tens
 
 
 def default_joint_pos(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
-    """exp(-100 max(sum_legs |dq_splay| - 0.1, 0)) - 0.01 |dq|, dq = q - q_default, dq_splay a leg's hip roll
-    and yaw: keeps the legs from splaying or twisting."""
+    """exp(-100 max(sum_legs |dq_splay| - 0.1 - a |cmd_wz|, 0)) - 0.01 |dq|, dq = q - q_default, dq_splay a
+    leg's hip roll and yaw, a = splay_turn_allowance: keeps the legs from splaying or twisting, except as much
+    as a commanded turn needs."""
     offset = s.joint_pos - s.default_joint_pos
     splay = torch.linalg.vector_norm(offset[:, g.splay_joints], dim=-1).sum(dim=1)
-    return torch.exp(-100.0 * (splay - 0.1).clamp(0.0, 50.0)) - 0.01 * torch.linalg.vector_norm(offset, dim=1)
+    allowed = 0.1 + c.splay_turn_allowance * s.command[:, 2].abs()
+    return torch.exp(-100.0 * (splay - allowed).clamp(0.0, 50.0)) - 0.01 * torch.linalg.vector_norm(offset, dim=1)
 
 
 def action_smoothness(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:

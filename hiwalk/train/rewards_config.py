@@ -94,6 +94,9 @@ class RewardsConfig:
     soft_torque_limit: float = _number(0.9, positive=True, maximum=1.0)
     # Hip roll and yaw per leg: default_joint_pos keeps them near the default pose (HG's yaw_roll).
     splay_joints: tuple[tuple[str, ...], ...] = (("l_hip_roll", "l_hip_yaw"), ("r_hip_roll", "r_hip_yaw"))
+    # A turn is made with the hip yaw: at |wz| rad/s each step turns |wz| T/2 (gait cycle T), which the splay
+    # allowance grows by (s); without it the splay term outweighs yaw tracking and the policy never turns.
+    splay_turn_allowance: float = _number(0.25, minimum=0.0)
 
     # The paper's Eq. 1-2: hand speed band and optimum. At the 0.5 s gait cycle a shoulder swing of
     # amplitude A moves the hand (0.267 m from the axis) at an RMS speed of 0.267 * A * 2 pi / 0.5 / sqrt 2:

@@ -159,6 +159,9 @@ def test_joint_position_terms():
                               [NAMES.index("r_hip_roll"), NAMES.index("r_hip_yaw")]])
     close(R.joint_pos(s, g, CFG), [math.exp(-1.0) - 0.1, math.exp(-0.4) - 0.2 * 0.2])
     close(R.default_joint_pos(s, g, CFG), [1.0 - 0.005, math.exp(-10.0) - 0.002])
+    # a commanded turn of 0.4 rad/s allows 0.25 * 0.4 = 0.1 rad more splay: the 0.2 rad hip roll is then free
+    turning = replace(s, command=torch.tensor([[0.0, 0.0, 0.4], [0.0, 0.0, -0.4]]))
+    close(R.default_joint_pos(turning, g, replace(CFG, splay_turn_allowance=0.25)), [1.0 - 0.005, 1.0 - 0.002])
 
 
 def test_effort_smoothness_and_collision_terms():
