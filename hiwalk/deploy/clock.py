@@ -83,6 +83,11 @@ def _stepper(simulator: Simulator) -> Callable[[float], None]:
     return lambda _remaining_s: simulator.advance(simulator.physics_dt)
 
 
+# The last stretch before a period starts is spun, not slept: a core (or a virtual CPU) that idled the whole
+# wait wakes late and slow, which showed as twice the loop's work and as deadline misses at p99.
+SPIN_S = 0.002
+
+
 class RealTimeClock(ControlClock):
     """Wall-clock periods. A cycle that runs past the next start is a deadline miss; the periods it swallowed
     are skipped (the schedule keeps its phase) rather than run back to back."""
@@ -114,8 +119,10 @@ class RealTimeClock(ControlClock):
             tick = Tick(self._index, scheduled, now, True)
             self._index = max(self._index, math.floor((now - self._origin) / self.period_s))
             return tick
-        if now < scheduled:
-            time.sleep(scheduled - now)
+        if now < scheduled - SPIN_S:
+            time.sleep(scheduled - SPIN_S - now)
+        while time.monotonic() < scheduled:
+            pass
         return Tick(self._index, scheduled, time.monotonic(), False)
 
     def wait_for_replies(self) -> None:
