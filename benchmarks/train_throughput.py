@@ -34,6 +34,8 @@ from hiwalk.train.null_env import null_env_for
 from hiwalk.train.runner import HiWalkRunner
 
 FLOOR = 0.8
+RANDOMISED_FIELDS = ("geom_friction", "body_mass", "body_inertia", "body_ipos", "actuator_gainprm",
+                     "actuator_biasprm", "actuator_forcerange", "dof_damping", "dof_armature", "dof_frictionloss")
 
 
 # ------------------------------------------------------------------ ENVIRONMENT (owner: env)
@@ -62,12 +64,17 @@ def compare_env_to_physics(cfg: TrainConfig, robot: Robot, steps: int, actions: 
     """(raw physics steps/s, env steps/s), each the best of chunks of `chunk` policy steps taken in turns.
 
     Raw physics is mujoco.batch.Batch alone on the same model, simulations, threads, timestep and decimation,
-    with targets set every policy step as the env sets them. Taking turns and keeping the best chunk makes the
-    ratio robust to other load on the machine.
+    with targets set every policy step as the env sets them, and with the env's randomised dynamics (each
+    simulation's masses, friction, gains, joint damping, armature and friction loss: friction loss alone adds
+    constraints that cost about a fifth of the physics). Taking turns and keeping the best chunk makes the ratio
+    robust to other load on the machine.
     """
     timing = control_timing(cfg.env, robot)
     env = HiWalkEnv(cfg, robot, device=cfg.runner.device)
     batch = mujoco_batch.Batch(env.backend.model, cfg.env.num_envs, cfg.env.num_threads)
+    for name in RANDOMISED_FIELDS:
+        batch.expand(name)[:] = env.backend.model_field(name).double().numpy()
+    batch.set_const(np.arange(cfg.env.num_envs))
     batch.reset(None, keyframe=env.backend.model.key("default").id)
     ctrl, qpos = batch.bind("ctrl"), batch.bind("qpos")
     default = env.backend.model.key("default").ctrl
