@@ -40,25 +40,9 @@ from hiwalk.robot import load_robot
 
 
 def untrained_policy(folder: Path) -> Path:
-    import torch
-    from rsl_rl.models import RNNModel
-    from tensordict import TensorDict
+    from hiwalk.export import export_untrained_lstm
 
-    from hiwalk.export import export_policy
-    from hiwalk.train.config import preset
-    from hiwalk.train.models import model_cfgs
-
-    cfg = preset("default")
-    robot = load_robot()
-    actor_cfg, _ = model_cfgs("lstm", actor_frames=cfg.observation.actor_frames,
-                              critic_frames=cfg.observation.critic_frames)
-    actor_cfg.pop("class_name")
-    torch.manual_seed(0)
-    obs = TensorDict({"policy": torch.zeros(1, cfg.observation.actor_dim)}, batch_size=[1])
-    actor = RNNModel(obs, {"actor": ["policy"]}, "actor", len(robot.policy_joints), **actor_cfg)
-    path = folder / "untrained_lstm.onnx"
-    export_policy(actor, cfg, robot, path)
-    return path
+    return export_untrained_lstm(load_robot(), folder / "untrained_lstm.onnx")
 
 
 def row(name: str, values_ms: np.ndarray) -> str:

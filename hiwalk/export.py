@@ -20,13 +20,14 @@ from typing import Any
 import numpy as np
 import onnx
 import torch
-from rsl_rl.models import MLPModel
+from rsl_rl.models import MLPModel, RNNModel
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 
 from hiwalk.policy import ACTIONS_OUTPUT, METADATA_KEY, OBS_INPUT, OnnxPolicy, PolicyMetadata
 from hiwalk.robot import Robot
-from hiwalk.train.config import TrainConfig, control_timing
+from hiwalk.train.config import TrainConfig, control_timing, preset
+from hiwalk.train.models import model_cfgs
 
 OPSET = 18
 PARITY_TOLERANCE = 1e-5
@@ -162,3 +163,17 @@ def check_parity(
         raise ExportParityError(f"{path}: ONNX differs from the torch actor by {worst:.3g} "
                                 f"(tolerance {PARITY_TOLERANCE:g})")
     return worst
+
+
+def export_untrained_lstm(robot: Robot, path: str | Path, seed: int = 0) -> Path:
+    """An untrained LSTM actor of the `default` preset, exported as training exports it: a real policy's
+    shapes, metadata and inference cost, for wiring, testing and timing the deploy stack."""
+    cfg = preset("default")
+    actor_cfg, _ = model_cfgs("lstm", actor_frames=cfg.observation.actor_frames,
+                              critic_frames=cfg.observation.critic_frames)
+    actor_cfg.pop("class_name")
+    torch.manual_seed(seed)
+    obs = TensorDict({"policy": torch.zeros(1, cfg.observation.actor_dim)}, batch_size=[1])
+    actor = RNNModel(obs, {"actor": ["policy"]}, "actor", len(robot.policy_joints), **actor_cfg)
+    export_policy(actor, cfg, robot, path)
+    return Path(path)

@@ -13,18 +13,13 @@ from pathlib import Path
 import numpy as np
 import onnx
 import pytest
-import torch
-from rsl_rl.models import RNNModel
-from tensordict import TensorDict
 
 from hiwalk.deploy.cli import Session, SessionOptions
 from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.state_machine import State
-from hiwalk.export import export_policy
+from hiwalk.export import export_untrained_lstm
 from hiwalk.policy import METADATA_KEY
 from hiwalk.robot import load_robot
-from hiwalk.train.config import preset
-from hiwalk.train.models import model_cfgs
 
 ROBOT = load_robot()
 _runs = itertools.count()
@@ -33,16 +28,7 @@ _runs = itertools.count()
 @pytest.fixture(scope="session")
 def policy_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """An untrained LSTM actor exported as training exports it: enough to wire and test the deploy."""
-    cfg = preset("default")
-    actor_cfg, _ = model_cfgs("lstm", actor_frames=cfg.observation.actor_frames,
-                              critic_frames=cfg.observation.critic_frames)
-    actor_cfg.pop("class_name")
-    torch.manual_seed(0)
-    obs = TensorDict({"policy": torch.zeros(1, cfg.observation.actor_dim)}, batch_size=[1])
-    actor = RNNModel(obs, {"actor": ["policy"]}, "actor", len(ROBOT.policy_joints), **actor_cfg)
-    path = tmp_path_factory.mktemp("policy") / "untrained.onnx"
-    export_policy(actor, cfg, ROBOT, path)
-    return path
+    return export_untrained_lstm(ROBOT, tmp_path_factory.mktemp("policy") / "untrained.onnx")
 
 
 def doctored_policy(source: Path, target: Path, change: Callable[[dict], None]) -> Path:
