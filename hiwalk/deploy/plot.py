@@ -74,25 +74,22 @@ def plot_run(folder: str | Path) -> list[Path]:
         plt.close(figure)
         written.append(path)
 
-    figure, axes = _joint_grid(len(policy))
-    for axis, i in zip(axes, policy, strict=False):
-        _shade_states(axis, time, states, names)
-        axis.plot(time, cycles["target"][:, i], label="target", lw=1.0)
-        axis.plot(time, cycles["position"][:, i], label="measured", lw=1.0)
-        axis.set_title(joints[i], fontsize=9)
-    axes[0].legend(fontsize=7)
-    figure.suptitle(f"{folder.name}: joint targets vs positions (rad)")
-    save(figure, "joints.png")
+    def joint_figure(lines: tuple[tuple[str, str, float], ...], title: str, name: str) -> None:
+        """One panel per policy joint, a line per (cycle field, label, width)."""
+        figure, axes = _joint_grid(len(policy))
+        for axis, i in zip(axes, policy, strict=False):
+            _shade_states(axis, time, states, names)
+            for field, label, width in lines:
+                axis.plot(time, cycles[field][:, i], label=label, lw=width)
+            axis.set_title(joints[i], fontsize=9)
+        axes[0].legend(fontsize=7)
+        figure.suptitle(f"{folder.name}: {title}")
+        save(figure, name)
 
-    figure, axes = _joint_grid(len(policy))
-    for axis, i in zip(axes, policy, strict=False):
-        _shade_states(axis, time, states, names)
-        axis.plot(time, cycles["torque"][:, i], label="measured", lw=1.0)
-        axis.plot(time, cycles["torque_estimate"][:, i], label="safety estimate", lw=0.8)
-        axis.set_title(joints[i], fontsize=9)
-    axes[0].legend(fontsize=7)
-    figure.suptitle(f"{folder.name}: joint torques (Nm)")
-    save(figure, "torques.png")
+    joint_figure((("target", "target", 1.0), ("position", "measured", 1.0)),
+                 "joint targets vs positions (rad)", "joints.png")
+    joint_figure((("torque", "measured", 1.0), ("torque_estimate", "safety estimate", 0.8)),
+                 "joint torques (Nm)", "torques.png")
 
     rpy = quat_to_rpy(np, cycles["imu_quaternion"].astype(float))
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)

@@ -14,8 +14,9 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import NoReturn
+from typing import NoReturn, TypeVar
 
 import matplotlib
 
@@ -49,44 +50,28 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
+T = TypeVar("T", int, float)
 
 
-def non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return value
+def _argument(convert: Callable[[str], T], accept: Callable[[T], bool], expected: str,
+              rejected: str | None = None) -> Callable[[str], T]:
+    """An argparse type: `convert(text)`, refused with 'expected <expected>, got ...' when it cannot be read,
+    and with 'expected <rejected or expected>, got ...' when `accept` refuses the value."""
+    def parse(text: str) -> T:
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+        if not accept(value):
+            raise argparse.ArgumentTypeError(f"expected {rejected or expected}, got {text!r}")
+        return value
+    return parse
 
 
-def positive_seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}")
-    return value
-
-
-def speed(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a speed in m/s, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected a finite speed in m/s, got {text!r}")
-    return value
+positive_int = _argument(int, lambda v: v >= 1, "an integer >= 1")
+non_negative_int = _argument(int, lambda v: v >= 0, "an integer >= 0")
+positive_seconds = _argument(float, lambda v: math.isfinite(v) and v > 0, "a number of seconds > 0")
+speed = _argument(float, math.isfinite, "a speed in m/s", rejected="a finite speed in m/s")
 
 
 # ----------------------------------------------------------------------------------------------------------
