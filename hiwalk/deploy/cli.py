@@ -63,6 +63,7 @@ EXIT_CODES = {"finished": 0, "error": 1, "usage": 2, "refused": 3, "hardware": 4
 _END_CODES = {EndReason.FINISHED: "finished", EndReason.SAFETY: "safety", EndReason.INTERRUPT: "interrupt",
               EndReason.TERMINATE: "terminate", EndReason.ERROR: "error"}
 IMU_WAIT_S = 0.5  # the first IMU sample must come within this
+MOCK_BEHIND_NOTICE_S = 0.1  # below this the mock kept real time, near enough
 
 
 class SessionError(Exception):
@@ -286,11 +287,20 @@ class Session:
             if self.loop is not None:
                 transitions = [[t.source.value, t.target.value, t.event.value, t.time, t.cause]
                                for t in self.loop.machine.history]
-                self._meta.update(timing=self.loop.times.summary(), bus_stats=asdict(self.loop.bus.stats),
+                self._meta.update(timing=self.timing(), bus_stats=asdict(self.loop.bus.stats),
                                   transitions=transitions)
             if self.mock is not None:
                 self._meta["mock_stats"] = asdict(self.mock.stats)
             write_meta(self.folder, self._meta)
+
+
+    def timing(self) -> dict[str, Any]:
+        """The loop's timing summary; with the real-time mock also how far it fell behind the wall clock."""
+        assert self.loop is not None
+        summary: dict[str, Any] = self.loop.times.summary()
+        if isinstance(self.clock, RealTimeClock) and self.mock is not None:
+            summary["mock_behind_s"] = self.clock.stretched_s
+        return summary
 
 
 def run_session(options: SessionOptions) -> int:
@@ -330,7 +340,11 @@ def run_session(options: SessionOptions) -> int:
     if code in ("refused", "hardware", "usage", "error") and message:
         print(f"hiwalk-deploy: {message}", file=sys.stderr)
     if session is not None and session.loop is not None:
-        summary = session.loop.times.summary()
+        summary = session.timing()
+        if summary.get("mock_behind_s", 0.0) > MOCK_BEHIND_NOTICE_S:
+            print(f"hiwalk-deploy: this machine simulated the mock slower than real time: it fell "
+                  f"{summary['mock_behind_s']:.1f} s behind the wall clock (deadlines and jitter exclude the "
+                  f"simulator's time)", file=sys.stdout)
         print(f"hiwalk-deploy: ended ({code}, exit {EXIT_CODES[code]}): {message or 'no message'}; "
               f"{json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in summary.items()})}",
               file=sys.stdout)

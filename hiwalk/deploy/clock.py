@@ -12,7 +12,10 @@ The loop does the same thing with either clock, once per period:
 - RealTimeClock with the in-process mock (`--mock`): the mock simulates the rest of each period in the loop's
   own thread, then the clock sleeps to the period's wall-clock start. Simulated time keeps pace with the wall
   clock, and the simulator never competes with the loop for the interpreter (as a simulator thread would);
-  its cost shows as less sleep, or as deadline misses when it is slower than real time.
+  its cost shows as less sleep. On a machine that simulates slower than real time, a period that only ran
+  late because of the simulator's own time is not the loop's deadline miss: the schedule is pushed back by
+  that time (`stretched_s`), simulated time falls behind the wall clock, and the loop's deadlines and
+  overrun trips still measure the loop alone.
 - LockstepClock: the same without sleeping: simulated time as fast as the CPU allows (tests).
 
 `now()` is the time the bus and the IMU age their data with: simulated seconds whenever the mock is
@@ -100,21 +103,36 @@ class RealTimeClock(ControlClock):
         self.reply_timeout_s = 0.0 if simulator is not None else reply_timeout_s
         self._origin = math.nan
         self._index = -1
+        self._simulated_s = 0.0  # the simulator's wall time since the last tick
+        self.stretched_s = 0.0  # how far the schedule was pushed back for a simulator slower than real time
 
     def now(self) -> float:
         return self.simulator.sim_time if self.simulator is not None else time.monotonic()
 
     def start(self) -> None:
         self._origin, self._index = time.monotonic(), -1
+        self._simulated_s = self.stretched_s = 0.0
+
+    def _simulate(self, seconds: float) -> None:
+        assert self.simulator is not None
+        started = time.monotonic()
+        self.simulator.advance(seconds)
+        self._simulated_s += time.monotonic() - started
 
     def wait_next_tick(self) -> Tick:
         if math.isnan(self._origin):
             self.start()
         if self.simulator is not None and self._index >= 0:
-            self.simulator.advance(self.period_s - self.simulator.physics_dt)
+            self._simulate(self.period_s - self.simulator.physics_dt)
         self._index += 1
         scheduled = self._origin + self._index * self.period_s
         now = time.monotonic()
+        if now > scheduled and self._index > 0:
+            excused = min(now - scheduled, self._simulated_s)
+            self._origin += excused
+            self.stretched_s += excused
+            scheduled += excused
+        self._simulated_s = 0.0
         if now > scheduled and self._index > 0:  # the first tick is never late: start() anchors it
             tick = Tick(self._index, scheduled, now, True)
             self._index = max(self._index, math.floor((now - self._origin) / self.period_s))
@@ -128,7 +146,7 @@ class RealTimeClock(ControlClock):
     def wait_for_replies(self) -> None:
         """On the robot, receive() itself waits up to reply_timeout_s; the in-process mock steps once."""
         if self.simulator is not None:
-            self.simulator.advance(self.simulator.physics_dt)
+            self._simulate(self.simulator.physics_dt)
 
     def sleep(self, seconds: float) -> None:
         if self.simulator is not None:

@@ -54,3 +54,41 @@ def test_real_time_ticks_keep_their_phase_and_skip_what_an_overrun_swallowed():
     after = clock.wait_next_tick()
     assert after.index == 4  # period 3 was swallowed; period 4 starts on the original phase
     assert after.scheduled == pytest.approx(first.scheduled + 4 * 0.02)
+
+
+class SlowSimulator(FakeSimulator):
+    """Takes `wall_per_sim` wall seconds per simulated second: slower than real time when above 1."""
+
+    def __init__(self, wall_per_sim: float) -> None:
+        super().__init__()
+        self.wall_per_sim = wall_per_sim
+
+    def advance(self, seconds: float) -> None:
+        super().advance(seconds)
+        time.sleep(seconds * self.wall_per_sim)
+
+
+def test_a_mock_slower_than_real_time_pushes_the_schedule_back_instead_of_missing_deadlines():
+    sim = SlowSimulator(wall_per_sim=1.5)
+    clock = RealTimeClock(0.02, simulator=sim)
+    clock.start()
+    ticks = []
+    for _ in range(5):
+        ticks.append(clock.wait_next_tick())
+        clock.wait_for_replies()
+    assert not any(t.missed for t in ticks)
+    assert [t.index for t in ticks] == [0, 1, 2, 3, 4]  # no period skipped: simulated time stays whole
+    assert max(t.lateness for t in ticks) < 0.005
+    assert clock.stretched_s == pytest.approx(4 * 0.5 * 0.02, abs=0.015)  # each period ran half a period over
+
+
+def test_with_a_slow_mock_the_loop_still_misses_a_deadline_it_overran_itself():
+    sim = SlowSimulator(wall_per_sim=1.2)
+    clock = RealTimeClock(0.02, simulator=sim)
+    clock.start()
+    clock.wait_next_tick()
+    clock.wait_for_replies()
+    time.sleep(0.04)  # the loop's own work: two periods, whatever the simulator took
+    late = clock.wait_next_tick()
+    assert late.missed
+    assert 0.015 < late.lateness < 0.035  # the loop's own 20 ms overrun; the simulator's time is not counted
