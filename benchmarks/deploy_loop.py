@@ -13,7 +13,8 @@ Figures over the walking cycles:
     flush       telemetry written after the command is ready (CAN log lines, a cycle chunk every second)
     mock        the simulator's share of each period (physics, firmware, answering frames)
     jitter      how late each period started against its schedule; deadline misses: periods that started
-                late because the previous one ran over
+                late because the previous one ran over (a mock slower than real time pushes the schedule
+                back instead: the figure says by how much)
 
 Without --policy (and no policies/hi_lstm.onnx) an untrained LSTM policy is exported first: its timing is that
 of the trained one (same network); it may fall, which ends the run early (the tilt trips), so give it a
@@ -91,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
             started = time.monotonic()
             ending = session.run()
             wall = time.monotonic() - started
+            behind_s = session.timing()["mock_behind_s"]
         finally:
             session.close("finished", None)
         loop = session.loop
@@ -119,7 +121,8 @@ def main(argv: list[str] | None = None) -> int:
     print(row("flush", ms["flush"]))
     print(row("mock", mock_ms))
     print(row("jitter", ms["lateness"]))
-    print(f"deadline misses while walking: {misses}")
+    print(f"deadline misses while walking: {misses}; the mock fell {behind_s:.2f} s behind the wall clock "
+          f"(simulating slower than real time)")
     return 0
 
 

@@ -135,8 +135,25 @@ class OnnxPolicy:
             raise PolicyFileError(f"{self.path}: not a loadable ONNX model ({reason})") from None
         self.metadata = _metadata_of(self._session, self.path)
         self._state_inputs = self._check_signature()
-        self._state: dict[str, np.ndarray] = {}
-        self.reset()
+        # Every buffer is allocated once and bound to the session (onnxruntime's I/O binding): a call copies the
+        # observation in and the action out, and the state output of one call is the next call's input (the two
+        # buffers of each state swap roles). This halves the per-call overhead of session.run at batch 1.
+        self._obs = np.zeros((batch_size, self.metadata.obs_dim), np.float32)
+        self._actions = np.zeros((batch_size, self.metadata.action_dim), np.float32)
+        self._states = {name: (np.zeros((shape[0], batch_size, shape[2]), np.float32),
+                               np.zeros((shape[0], batch_size, shape[2]), np.float32))
+                        for name, shape in self._state_inputs.items()}
+        self._bindings = [self._bind(which) for which in (0, 1)]
+        self._current = 0  # which buffer of each state holds the state the next call reads
+
+    def _bind(self, which: int) -> ort.IOBinding:
+        binding = self._session.io_binding()
+        binding.bind_ortvalue_input(OBS_INPUT, ort.OrtValue.ortvalue_from_numpy(self._obs))
+        binding.bind_ortvalue_output(ACTIONS_OUTPUT, ort.OrtValue.ortvalue_from_numpy(self._actions))
+        for name, buffers in self._states.items():
+            binding.bind_ortvalue_input(name, ort.OrtValue.ortvalue_from_numpy(buffers[which]))
+            binding.bind_ortvalue_output(_output_name(name), ort.OrtValue.ortvalue_from_numpy(buffers[1 - which]))
+        return binding
 
     @property
     def is_recurrent(self) -> bool:
@@ -144,11 +161,11 @@ class OnnxPolicy:
 
     def reset(self, rows: np.ndarray | list[int] | None = None) -> None:
         """Zero the recurrent state of all rows, or of the given rows (batch indices)."""
-        if rows is None:
-            self._state = {name: np.zeros((shape[0], self.batch_size, shape[2]), np.float32)
-                           for name, shape in self._state_inputs.items()}
-        else:
-            for state in self._state.values():
+        for buffers in self._states.values():
+            state = buffers[self._current]
+            if rows is None:
+                state[...] = 0.0
+            else:
                 state[:, rows] = 0.0
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -159,10 +176,10 @@ class OnnxPolicy:
             expected = f"({self.metadata.obs_dim},)" if self.batch_size == 1 else ""
             expected += f"{' or ' if expected else ''}({self.batch_size}, {self.metadata.obs_dim})"
             raise ValueError(f"{self.path}: expected an observation of shape {expected}, got {obs.shape}")
-        names = [ACTIONS_OUTPUT, *(_output_name(n) for n in self._state_inputs)]
-        outputs = self._session.run(names, {OBS_INPUT: batch, **self._state})
-        self._state = dict(zip(self._state_inputs, outputs[1:], strict=True))
-        return outputs[0][0] if single else outputs[0]
+        self._obs[...] = batch
+        self._session.run_with_iobinding(self._bindings[self._current])
+        self._current = 1 - self._current
+        return self._actions[0].copy() if single else self._actions.copy()
 
     def _check_signature(self) -> dict[str, tuple[int, int, int]]:
         """The state inputs and their (layers, batch, hidden) shapes; the graph must match its metadata."""

@@ -52,6 +52,9 @@ def test_lstm_state_is_carried_between_calls_and_reset_restores_it(lstm_file, ob
     assert np.abs(second - first).max() > 1e-4  # same input, different memory
     policy.reset()
     np.testing.assert_array_equal(policy(obs), first)
+    policy.reset()  # after an odd number of calls as after an even one
+    np.testing.assert_array_equal(policy(obs), first)
+    np.testing.assert_array_equal(policy(obs), second)
 
 
 def test_a_stateless_policy_answers_the_same_input_the_same(tmp_path, obs):
