@@ -47,9 +47,9 @@ def _actions(env: HiWalkEnv, kind: str, generator: torch.Generator) -> torch.Ten
     return torch.randn(env.num_envs, env.num_actions, device=env.device, generator=generator)
 
 
-def measure_env(cfg: TrainConfig, robot: Robot, steps: int, actions: str = "zero") -> float:
+def measure_env(cfg: TrainConfig, robot: Robot, steps: int, actions: str = "zero", compiled: bool = True) -> float:
     """HiWalkEnv steps/s (physics, rewards, observations, resets, randomisation) after a short warm-up."""
-    env = HiWalkEnv(cfg, robot, device=cfg.runner.device)
+    env = HiWalkEnv(cfg, robot, device=cfg.runner.device, compiled=compiled)
     generator = torch.Generator(device=env.device).manual_seed(0)
     for _ in range(3):
         env.step(_actions(env, actions, generator))
@@ -60,17 +60,32 @@ def measure_env(cfg: TrainConfig, robot: Robot, steps: int, actions: str = "zero
 
 
 def compare_env_to_physics(cfg: TrainConfig, robot: Robot, steps: int, actions: str = "zero",
-                           chunk: int = 10) -> tuple[float, float]:
-    """(raw physics steps/s, env steps/s), each the best of chunks of `chunk` policy steps taken in turns.
+                           chunk: int = 10, compiled: bool = True) -> tuple[float, float, float]:
+    """(raw physics steps/s, env steps/s, the env's own physics steps/s), each the best of chunks of `chunk`
+    policy steps taken in turns.
 
     Raw physics is mujoco.batch.Batch alone on the same model, simulations, threads, timestep and decimation,
     with targets set every policy step as the env sets them, and with the env's randomised dynamics (each
     simulation's masses, friction, gains, joint damping, armature and friction loss: friction loss alone adds
     constraints that cost about a fifth of the physics). Taking turns and keeping the best chunk makes the ratio
-    robust to other load on the machine.
+    robust to other load on the machine. The env's own physics is its backend's `step` timed inside the env's
+    chunks: the same physics on the states the env really simulates (pushed, fallen, freshly reset robots,
+    which cost more to simulate than the raw loop's), so env / own physics is what the env's own work costs.
     """
     timing = control_timing(cfg.env, robot)
-    env = HiWalkEnv(cfg, robot, device=cfg.runner.device)
+    env = HiWalkEnv(cfg, robot, device=cfg.runner.device, compiled=compiled)
+    generator = torch.Generator(device=env.device).manual_seed(0)
+    for _ in range(3):  # the first step compiles
+        env.step(_actions(env, actions, generator))
+    physics_s = [0.0]
+    step_physics = env.backend.step
+
+    def timed_physics(nsteps: int) -> None:
+        started = time.perf_counter()
+        step_physics(nsteps)
+        physics_s[0] += time.perf_counter() - started
+
+    env.backend.step = timed_physics  # type: ignore[method-assign]
     batch = mujoco_batch.Batch(env.backend.model, cfg.env.num_envs, cfg.env.num_threads)
     for name in RANDOMISED_FIELDS:
         batch.expand(name)[:] = env.backend.model_field(name).double().numpy()
@@ -78,9 +93,9 @@ def compare_env_to_physics(cfg: TrainConfig, robot: Robot, steps: int, actions: 
     batch.reset(None, keyframe=env.backend.model.key("default").id)
     ctrl, qpos = batch.bind("ctrl"), batch.bind("qpos")
     default = env.backend.model.key("default").ctrl
-    generator = torch.Generator(device=env.device).manual_seed(0)
     rng = np.random.default_rng(0)
-    best_raw = best_env = 0.0
+    best_raw = best_env = best_own = 0.0
+    physics_per_chunk = chunk * cfg.env.num_envs * timing.decimation
     for _ in range(max(1, steps // chunk)):
         start = time.perf_counter()
         for _ in range(chunk):
@@ -89,39 +104,49 @@ def compare_env_to_physics(cfg: TrainConfig, robot: Robot, steps: int, actions: 
             fallen = np.flatnonzero(qpos[:, 2] < cfg.env.fall_height)
             if fallen.size:
                 batch.reset(fallen, keyframe=env.backend.model.key("default").id)
-        best_raw = max(best_raw, chunk * cfg.env.num_envs * timing.decimation / (time.perf_counter() - start))
+        best_raw = max(best_raw, physics_per_chunk / (time.perf_counter() - start))
+        physics_s[0] = 0.0
         start = time.perf_counter()
         for _ in range(chunk):
             env.step(_actions(env, actions, generator))
-        best_env = max(best_env, chunk * cfg.env.num_envs / (time.perf_counter() - start))
-    return best_raw, best_env
+        elapsed = time.perf_counter() - start
+        if chunk * cfg.env.num_envs / elapsed > best_env:
+            best_env, best_own = chunk * cfg.env.num_envs / elapsed, physics_per_chunk / physics_s[0]
+    return best_raw, best_env, best_own
 
 
-def report_env(cfg: TrainConfig, robot: Robot, steps: int, env_counts: list[int]) -> bool:
-    """Print environment vs raw physics throughput per number of envs; True if every ratio is at the floor."""
+def report_env(cfg: TrainConfig, robot: Robot, steps: int, env_counts: list[int], compiled: bool = True) -> bool:
+    """Print environment vs physics throughput per number of envs; True if every ratio is at the floor.
+
+    The floor applies to the env against its own physics (what the env adds to the physics it runs); the ratio
+    to the raw loop's physics is printed beside it.
+    """
     decimation = control_timing(cfg.env, robot).decimation
     threads = cfg.env.num_threads or os.cpu_count()
-    print(f"ENVIRONMENT vs raw physics: {threads} physics threads, decimation {decimation}, layout "
-          f"{cfg.observation.layout}; env physics = env steps/s x {decimation}; best of interleaved chunks")
-    print(f"{'envs':>6} {'actions':8} {'raw physics':>12} {'env steps/s':>12} {'env physics':>12} "
-          f"{'ratio':>6}")
+    print(f"ENVIRONMENT vs physics: {threads} physics threads, decimation {decimation}, layout "
+          f"{cfg.observation.layout}, {'compiled' if compiled else 'eager'}; physics steps/s; env physics = env "
+          f"steps/s x {decimation}; best of interleaved chunks")
+    print(f"{'envs':>6} {'actions':8} {'raw loop':>10} {'env own':>10} {'env':>10} {'env/own':>8} "
+          f"{'env/raw':>8}")
     ok = True
     for num_envs in env_counts:
         for actions in ("zero", "random"):
             sized = apply_overrides(cfg, [f"env.num_envs={num_envs}"])
-            raw, env = compare_env_to_physics(sized, robot, steps, actions)
-            ratio = env * decimation / raw
+            raw, env, own = compare_env_to_physics(sized, robot, steps, actions, compiled=compiled)
+            env_physics = env * decimation
+            ratio = env_physics / own
             ok &= ratio >= FLOOR
-            print(f"{num_envs:6} {actions:8} {raw:12,.0f} {env:12,.0f} {env * decimation:12,.0f} {ratio:6.2f}"
-                  f"{'' if ratio >= FLOOR else '  below the floor'}", flush=True)
+            print(f"{num_envs:6} {actions:8} {raw:10,.0f} {own:10,.0f} {env_physics:10,.0f} {ratio:8.2f} "
+                  f"{env_physics / raw:8.2f}{'' if ratio >= FLOOR else '  below the floor'}", flush=True)
     return ok
 
 
 # ------------------------------------------------------------------ LEARNER (owner: learner)
 
-def measure_runner(cfg: TrainConfig, robot: Robot, iterations: int, null: bool) -> tuple[float, float, float]:
+def measure_runner(cfg: TrainConfig, robot: Robot, iterations: int, null: bool, compiled: bool = True
+                   ) -> tuple[float, float, float]:
     """(steps/s, collect s, learn s) per iteration, median over `iterations` after one warm-up iteration."""
-    env = null_env_for(cfg, robot) if null else HiWalkEnv(cfg, robot, device=cfg.runner.device)
+    env = null_env_for(cfg, robot) if null else HiWalkEnv(cfg, robot, device=cfg.runner.device, compiled=compiled)
     with tempfile.TemporaryDirectory() as run_dir, contextlib.redirect_stdout(io.StringIO()):
         runner = HiWalkRunner(env, cfg, robot, Path(run_dir), run_name="null" if null else "env")
         runner.learn(iterations + 1)
@@ -140,13 +165,15 @@ def main() -> int:
     parser.add_argument("--env-only", action="store_true", help="only the environment vs raw physics table")
     parser.add_argument("--env-counts", nargs="+", type=int, default=[512, 2048], help="with --env-only")
     parser.add_argument("--torch-threads", type=int, default=0, help="as hiwalk-train's (0: half the cores)")
+    parser.add_argument("--eager", action="store_true",
+                        help="the env without torch.compile (hiwalk-train --eager; the tests' env)")
     args = parser.parse_args()
     set_torch_threads(args.torch_threads)
     robot = load_robot()
     if args.env_only:
         cfg = apply_overrides(preset("default"), [f"observation.layout={args.layouts[0]}", *args.overrides])
         steps = cfg.runner.num_steps_per_env * args.iterations
-        return 0 if report_env(cfg, robot, steps, args.env_counts) else 1
+        return 0 if report_env(cfg, robot, steps, args.env_counts, compiled=not args.eager) else 1
     rows = []
     for layout in args.layouts:
         cfg = apply_overrides(preset("default"), [
@@ -154,9 +181,10 @@ def main() -> int:
             f"runner.save_interval={10 * args.iterations}", *args.overrides])
         steps = cfg.runner.num_steps_per_env
         # A fresh policy acts like noise and its robots fall: the env's "random" case is the fair reference.
-        env_rate = measure_env(cfg, robot, steps * args.iterations, actions="random")
+        env_rate = measure_env(cfg, robot, steps * args.iterations, actions="random", compiled=not args.eager)
         learner_rate, learner_collect, learner_learn = measure_runner(cfg, robot, args.iterations, null=True)
-        e2e_rate, e2e_collect, e2e_learn = measure_runner(cfg, robot, args.iterations, null=False)
+        e2e_rate, e2e_collect, e2e_learn = measure_runner(cfg, robot, args.iterations, null=False,
+                                                          compiled=not args.eager)
         predicted = 1.0 / (1.0 / env_rate + 1.0 / learner_rate)
         rows.append((layout, env_rate, learner_rate, learner_collect, learner_learn, e2e_rate, e2e_collect,
                      e2e_learn, predicted))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import functools
 import os
 import signal
 import subprocess
@@ -60,6 +61,8 @@ def _train_parser() -> argparse.ArgumentParser:
                         help="torch intra-op threads (default 0: half the cores, at least one)")
     parser.add_argument("--background", action="store_true",
                         help="detach: train in a new session, output to runs/NAME/train.log")
+    parser.add_argument("--eager", action="store_true",
+                        help="skip torch.compile of the environment's tensor code: starts at once, steps slower")
     return parser
 
 
@@ -76,7 +79,10 @@ def main(argv: list[str] | None = None) -> int:
     set_torch_threads(args.torch_threads)
     signal.signal(signal.SIGTERM, _interrupt)
     try:
-        train(cfg, robot, run_dir, _make_env, resume=args.resume)
+        if not args.eager:
+            print(f"[{run_dir.name}] compiling the environment's tensor code with torch.compile (a minute or "
+                  "two the first time on this machine, seconds once cached; --eager skips it)", flush=True)
+        train(cfg, robot, run_dir, functools.partial(_make_env, compiled=not args.eager), resume=args.resume)
     except _USER_ERRORS as exc:
         parser.exit(2, f"hiwalk-train: error: {exc}\n")
     except KeyboardInterrupt:
@@ -138,10 +144,10 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
-def _make_env(cfg: TrainConfig, robot: Robot, seed: int) -> VecEnv:
+def _make_env(cfg: TrainConfig, robot: Robot, seed: int, compiled: bool = True) -> VecEnv:
     from hiwalk.train.env import HiWalkEnv  # here, so that argument errors and --help skip loading MuJoCo
 
-    return HiWalkEnv(cfg, robot, device=cfg.runner.device, seed=seed)
+    return HiWalkEnv(cfg, robot, device=cfg.runner.device, seed=seed, compiled=compiled)
 
 
 def export_main(argv: list[str] | None = None) -> int:

@@ -98,7 +98,11 @@ class _Snapshot:
 class HiWalkEnv(VecEnv):
     """rsl-rl 5.5 VecEnv; observations {"policy": actor (N, actor_dim), "critic": critic (N, critic_dim)}."""
 
-    def __init__(self, cfg: TrainConfig, robot: Robot, device: str | torch.device = "cpu", seed: int = 0) -> None:
+    def __init__(self, cfg: TrainConfig, robot: Robot, device: str | torch.device = "cpu", seed: int = 0,
+                 compiled: bool = False) -> None:
+        """`compiled`: fuse the tensor arithmetic of measuring, rewarding and observing with torch.compile
+        (a minute or two of compiling at the first step, cached on disk after; the same results up to float
+        rounding): training's choice. Eager (the default) starts at once: tests and short evaluations."""
         cfg.validate()
         spec = cfg.observation
         if len(robot.policy_joints) != dict(ACTOR_TERMS)["last_action"]:
@@ -122,7 +126,7 @@ class HiWalkEnv(VecEnv):
         self.commands = CommandSampler(cfg.commands, self.num_envs, self.device, self.policy_dt, generator)
         self.randomizer = DomainRandomizer(cfg.randomization, robot, self.backend, self.policy_dt, generator)
         self.rewards = RewardManager(cfg.rewards, self.num_envs, self.device, self.policy_dt, cfg.gait.cycle_time,
-                                     generator, policy_joint_names=robot.policy_joint_names)
+                                     generator, policy_joint_names=robot.policy_joint_names, compiled=compiled)
 
         def constant(values: object) -> torch.Tensor:
             return torch.as_tensor(values, dtype=torch.float32, device=self.device)
@@ -152,6 +156,9 @@ class HiWalkEnv(VecEnv):
         self._actor_stack = FrameStack(torch, n, spec.actor_frames, spec.actor_frame_dim, like=like)
         self._critic_stack = FrameStack(torch, n, spec.critic_frames, spec.critic_frame_dim, like=like)
 
+        # torch.compile fuses each of these from dozens of small tensor operations into a few loops
+        self._derive = torch.compile(self._derive_snapshot, dynamic=False) if compiled else self._derive_snapshot
+        self._frames = torch.compile(self._build_frames, dynamic=False) if compiled else self._build_frames
         everyone = torch.arange(n, device=self.device)
         self._reset(everyone)
         self._observations = self._observe(self._measure(), reset_ids=everyone)
@@ -215,41 +222,52 @@ class HiWalkEnv(VecEnv):
     def _measure(self) -> _Snapshot:
         """Everything rewards and observations need, from the simulations' current state; changes nothing."""
         index, read = self._index, self.backend.read
-        qpos, qvel = read("qpos"), read("qvel")
+        return self._derive(
+            qpos=read("qpos"), qvel=read("qvel"), imu=read("sensordata", index.imu),
+            sites=read("site_xpos", index.sites), cvel=read("cvel", index.site_bodies),
+            root_com=read("subtree_com", [index.root_body]), forces=read("cfrc_ext", index.contact_bodies),
+            knee_pos=read("xpos", index.knees), joint_torque=read("actuator_force", index.policy_actuators),
+            episode_time=self.episode_length_buf * self.policy_dt, command=self.commands.command,
+            standing=self.commands.standing, feet_air_time=self._feet_air_time, last_base_vel=self._last_base_vel,
+            last_joint_vel=self._last_joint_vel, actions=self.actions, last_actions=self._last_actions,
+            last_last_actions=self._last_last_actions)
+
+    def _derive_snapshot(self, *, qpos: torch.Tensor, qvel: torch.Tensor, imu: torch.Tensor, sites: torch.Tensor,
+                         cvel: torch.Tensor, root_com: torch.Tensor, forces: torch.Tensor, knee_pos: torch.Tensor,
+                         joint_torque: torch.Tensor, episode_time: torch.Tensor, command: torch.Tensor,
+                         standing: torch.Tensor, feet_air_time: torch.Tensor, last_base_vel: torch.Tensor,
+                         last_joint_vel: torch.Tensor, actions: torch.Tensor, last_actions: torch.Tensor,
+                         last_last_actions: torch.Tensor) -> _Snapshot:
+        """The snapshot from the data read out of the simulations: tensor arithmetic only (so it compiles)."""
+        index = self._index
         base_pos, base_quat = qpos[:, 0:3], qpos[:, 3:7]
         base_vel, base_ang_vel = qvel[:, 0:3], qvel[:, 3:6]
-        imu = read("sensordata", index.imu)
-        sites = read("site_xpos", index.sites)
-        cvel = read("cvel", index.site_bodies)
-        root_com = read("subtree_com", [index.root_body])
         # cvel is the body's spatial velocity about the tree's centre of mass; move it to each site
         site_vel = cvel[..., 3:] + torch.linalg.cross(cvel[..., :3], sites - root_com, dim=-1)
         hand_rel = _rotate_inverse(base_quat, site_vel[:, 2:] - base_vel[:, None]) \
             - torch.linalg.cross(base_ang_vel[:, None].expand(-1, 2, -1),
                                  _rotate_inverse(base_quat, sites[:, 2:] - base_pos[:, None]), dim=-1)
-        forces = read("cfrc_ext", index.contact_bodies)
         foot_force = forces[:, :2, 5]
         foot_contact = foot_force > self.cfg.env.contact_force
         body_contact = (torch.linalg.vector_norm(forces[:, 2:, 3:], dim=-1) > self.cfg.env.contact_force).sum(1)
-        first_contact = (self._feet_air_time > 0.0) & foot_contact
+        first_contact = (feet_air_time > 0.0) & foot_contact
         joint_pos, joint_vel = qpos[:, index.policy_qpos], qvel[:, index.policy_dofs]
-        phase = self.gait.phase(self.episode_length_buf * self.policy_dt)
-        standing = self.commands.standing
+        phase = self.gait.phase(episode_time)
         ref, stance = self.gait.reference(phase, standing)
         gravity = torch.zeros_like(base_pos)
         gravity[:, 2] = -1.0
         state = RewardState(
-            dt=self.policy_dt, command=self.commands.command,
+            dt=self.policy_dt, command=command,
             base_lin_vel=_rotate_inverse(base_quat, base_vel), base_ang_vel=base_ang_vel,
             projected_gravity=_rotate_inverse(base_quat, gravity), base_height=base_pos[:, 2],
-            base_lin_acc=(base_vel - self._last_base_vel) / self.policy_dt, base_quat=base_quat,
+            base_lin_acc=(base_vel - last_base_vel) / self.policy_dt, base_quat=base_quat,
             joint_pos=joint_pos, joint_vel=joint_vel,
-            joint_acc=(joint_vel - self._last_joint_vel) / self.policy_dt, default_joint_pos=self._default,
-            ref_joint_pos=ref, joint_torque=read("actuator_force", index.policy_actuators), **self._limits,
-            actions=self.actions, last_actions=self._last_actions, last_last_actions=self._last_last_actions,
+            joint_acc=(joint_vel - last_joint_vel) / self.policy_dt, default_joint_pos=self._default,
+            ref_joint_pos=ref, joint_torque=joint_torque, **self._limits,
+            actions=actions, last_actions=last_actions, last_last_actions=last_last_actions,
             foot_pos=sites[:, :2], foot_vel=site_vel[:, :2], foot_contact=foot_contact,
-            foot_contact_force=foot_force, feet_air_time=self._feet_air_time + self.policy_dt,
-            first_contact=first_contact, knee_pos=read("xpos", index.knees), stance_mask=stance,
+            foot_contact_force=foot_force, feet_air_time=feet_air_time + self.policy_dt,
+            first_contact=first_contact, knee_pos=knee_pos, stance_mask=stance,
             gait_phase=phase, body_contact=body_contact, hand_vel=hand_rel,
             arm_pos=joint_pos[:, self._arm_index], arm_vel=joint_vel[:, self._arm_index],
             thigh_pos=joint_pos[:, self._thigh_index], thigh_vel=joint_vel[:, self._thigh_index],
@@ -259,22 +277,12 @@ class HiWalkEnv(VecEnv):
         return _Snapshot(state, base_vel, imu[:, 0:4], imu[:, 4:7])
 
     def _observe(self, snapshot: _Snapshot, reset_ids: torch.Tensor) -> TensorDict:
-        spec, state = self.cfg.observation, snapshot.state
-        # the policy reads the motors' biased encoders; the critic the true joint positions
-        bias = self.randomizer.encoder_bias[:, self._policy_to_model]
-        common = dict(phase=state.gait_phase, command=state.command, joint_vel=state.joint_vel,
-                      last_action=self.actions, base_ang_vel=snapshot.imu_gyro, base_quat=snapshot.imu_quat)
-        clean = actor_frame(torch, spec, joint_pos_rel=state.joint_pos - self._default, **common)
-        actor = clean.clone()
-        actor[:, self._joint_pos_slot] += bias * self._joint_pos_scale
+        noise = None
         if self._noise is not None:
-            actor = actor + self._noise * (2.0 * torch.rand(actor.shape, device=self.device,
-                                                            generator=self._generator) - 1.0)
-        critic = critic_frame(
-            torch, spec, clean, ref_joint_pos_error=state.joint_pos - state.ref_joint_pos,
-            base_lin_vel=state.base_lin_vel, base_height=state.base_height[:, None],
-            foot_contact=state.foot_contact.float(), stance_mask=state.stance_mask.float(),
-            foot_height=state.foot_pos[..., 2], **self.randomizer.privileged())
+            noise = self._noise * (2.0 * torch.rand(self.num_envs, self._noise.shape[0], device=self.device,
+                                                    generator=self._generator) - 1.0)
+        actor, critic = self._frames(snapshot, self.randomizer.encoder_bias, self.actions, noise,
+                                     self.randomizer.privileged())
         self._actor_stack.push(actor)
         self._critic_stack.push(critic)
         if reset_ids.numel():
@@ -282,6 +290,27 @@ class HiWalkEnv(VecEnv):
             self._critic_stack.reset(reset_ids, critic[reset_ids])
         return TensorDict({"policy": self._actor_stack.flat, "critic": self._critic_stack.flat},
                           batch_size=[self.num_envs], device=self.device)
+
+    def _build_frames(self, snapshot: _Snapshot, encoder_bias: torch.Tensor, actions: torch.Tensor,
+                      noise: torch.Tensor | None, privileged: dict[str, torch.Tensor]
+                      ) -> tuple[torch.Tensor, torch.Tensor]:
+        """This step's actor and critic frames: tensor arithmetic only (so it compiles)."""
+        spec, state = self.cfg.observation, snapshot.state
+        # the policy reads the motors' biased encoders; the critic the true joint positions
+        bias = encoder_bias[:, self._policy_to_model]
+        common = dict(phase=state.gait_phase, command=state.command, joint_vel=state.joint_vel,
+                      last_action=actions, base_ang_vel=snapshot.imu_gyro, base_quat=snapshot.imu_quat)
+        clean = actor_frame(torch, spec, joint_pos_rel=state.joint_pos - self._default, **common)
+        actor = clean.clone()
+        actor[:, self._joint_pos_slot] += bias * self._joint_pos_scale
+        if noise is not None:
+            actor = actor + noise
+        critic = critic_frame(
+            torch, spec, clean, ref_joint_pos_error=state.joint_pos - state.ref_joint_pos,
+            base_lin_vel=state.base_lin_vel, base_height=state.base_height[:, None],
+            foot_contact=state.foot_contact.float(), stance_mask=state.stance_mask.float(),
+            foot_height=state.foot_pos[..., 2], **privileged)
+        return actor, critic
 
 
 def _slices(terms: tuple[tuple[str, int], ...]) -> list[slice]:

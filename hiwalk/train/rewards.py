@@ -475,7 +475,10 @@ class RewardManager:
     """Weighs the active terms, sums them per env and episode and samples Eq. 2's xi, for all envs at once."""
 
     def __init__(self, cfg: RewardsConfig, num_envs: int, device: torch.device | str, policy_dt: float,
-                 cycle_time: float, generator: torch.Generator, *, policy_joint_names: Sequence[str]) -> None:
+                 cycle_time: float, generator: torch.Generator, *, policy_joint_names: Sequence[str],
+                 compiled: bool = False) -> None:
+        """`compiled`: fuse the terms' many small tensor operations into a few loops with torch.compile (a
+        C++ compiler at the first `compute`); the same rewards up to float rounding, in a fraction of the time."""
         cfg.validate()
         weights = cfg.active_weights()
         if not weights:
@@ -493,6 +496,12 @@ class RewardManager:
         self._no_xi = torch.zeros(num_envs, device=self.device)
         self._splay_joints = torch.tensor(_resolve_joint_groups(cfg.splay_joints, policy_joint_names),
                                           dtype=torch.long, device=self.device)
+        self._weigh = torch.compile(self._weigh_terms, dynamic=False) if compiled else self._weigh_terms
+
+    def _weigh_terms(self, state: RewardState, signals: ManagerSignals) -> torch.Tensor:
+        """(N, terms): weight * term * dt."""
+        values = torch.stack([term(state, signals, self.cfg) for term in self._terms], dim=1)
+        return values * (self._weights * state.dt)
 
     def compute(self, state: RewardState) -> torch.Tensor:
         """The step's reward (N,): sum of weight * term * dt, clipped at 0 if only_positive_rewards."""
@@ -502,8 +511,7 @@ class RewardManager:
             noise = torch.randn(self.num_envs, generator=self._generator, device=self.device)
             xi = noise * self.cfg.perturbation_sigma
         signals = ManagerSignals(arm_then, thigh_then, hand_then, ready, rms, xi, self._splay_joints)
-        values = torch.stack([term(state, signals, self.cfg) for term in self._terms], dim=1)
-        weighted = values * (self._weights * state.dt)
+        weighted = self._weigh(state, signals)
         self._episode_sums += weighted
         total = weighted.sum(dim=1)
         return total.clamp(min=0.0) if self.cfg.only_positive_rewards else total

@@ -77,7 +77,7 @@ def test_a_video_is_rendered_offscreen(policy_path, tmp_path):  # noqa: F811
 
 
 def test_a_checkpoint_is_played_through_its_export(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(train_cli, "_make_env", null_env_for)
+    monkeypatch.setattr(train_cli, "_make_env", lambda cfg, robot, seed, compiled: null_env_for(cfg, robot, seed))
     settings = ["env.num_envs=4", "runner.num_steps_per_env=4", "runner.max_iterations=1", "runner.logger=csv",
                 "algorithm.num_mini_batches=2", "algorithm.num_learning_epochs=1"]
     assert train_cli.main(["--runs-dir", str(tmp_path), "--run-name", "walk",

@@ -152,3 +152,19 @@ def test_bad_settings_are_refused_with_the_field() -> None:
         HiWalkEnv(cfg, ROBOT)
     with pytest.raises(ConfigError, match=r"^env\.physics_timestep: "):
         HiWalkEnv(config(2, physics_timestep=0.003), ROBOT)
+
+
+def test_the_compiled_env_training_uses_steps_as_the_eager_one() -> None:
+    """hiwalk-train compiles the env's tensor code (torch.compile); rewards and observations must not change."""
+    cfg = config(4, randomize=True)
+    eager, compiled = HiWalkEnv(cfg, ROBOT, seed=5), HiWalkEnv(cfg, ROBOT, seed=5, compiled=True)
+    actions = 3.0 * torch.randn(60, 4, 14, generator=torch.Generator().manual_seed(0))  # enough to fall
+    resets = 0
+    for step_actions in actions:
+        (obs_e, rew_e, done_e, _), (obs_c, rew_c, done_c, _) = (env.step(step_actions) for env in (eager, compiled))
+        torch.testing.assert_close(obs_c["policy"], obs_e["policy"], atol=1e-4, rtol=1e-4)
+        torch.testing.assert_close(obs_c["critic"], obs_e["critic"], atol=1e-4, rtol=1e-4)
+        torch.testing.assert_close(rew_c, rew_e, atol=1e-5, rtol=1e-4)
+        assert torch.equal(done_c, done_e)
+        resets += int(done_e.sum())
+    assert resets > 0  # the reset path was compared too

@@ -29,6 +29,11 @@ def real_env(cfg, robot, seed):
     return HiWalkEnv(cfg, robot, seed=seed)
 
 
+def cli_null_env(cfg, robot, seed, compiled):
+    """hiwalk-train's env factory, on the zero-cost env."""
+    return null_env_for(cfg, robot, seed)
+
+
 def logged_iterations(run_dir) -> list[int]:
     with (run_dir / "metrics.csv").open() as f:
         return sorted({int(row["iteration"]) for row in csv.DictReader(f) if row["tag"] == "Perf/total_fps"})
@@ -95,7 +100,7 @@ def test_an_interrupt_saves_the_last_finished_iteration(tmp_path):
 
 
 def test_cli_trains_resumes_and_exports(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(cli, "_make_env", null_env_for)
+    monkeypatch.setattr(cli, "_make_env", cli_null_env)
     base = ["--runs-dir", str(tmp_path), "--run-name", "walk"]
     assert cli.main([*base, "--arch", "gru", *TINY_ARGS]) == 0
     assert cli.main([*base, "--resume", "--max-iterations", "3"]) == 0
@@ -122,7 +127,7 @@ def test_cli_refuses_bad_input_in_one_line(tmp_path, capsys, args, message):
 
 
 def test_cli_will_not_overwrite_a_run_or_change_it_on_resume(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(cli, "_make_env", null_env_for)
+    monkeypatch.setattr(cli, "_make_env", cli_null_env)
     base = ["--runs-dir", str(tmp_path), "--run-name", "walk"]
     assert cli.main([*base, "--arch", "mlp", *TINY_ARGS]) == 0
     capsys.readouterr()
@@ -137,7 +142,7 @@ def test_cli_will_not_overwrite_a_run_or_change_it_on_resume(tmp_path, capsys, m
 
 
 def test_background_training_detaches_and_logs_to_the_run(tmp_path, capsys):
-    args = ["--runs-dir", str(tmp_path), "--run-name", "bg", "--background", "--max-iterations", "1",
+    args = ["--runs-dir", str(tmp_path), "--run-name", "bg", "--background", "--max-iterations", "1", "--eager",
             *TINY_ARGS]
     assert cli.main(args) == 0
     assert "training in the background, pid" in capsys.readouterr().out
