@@ -2,11 +2,15 @@
 
     .venv/bin/python benchmarks/compare_architectures.py --iterations 300 --num-envs 512 --seeds 0,1
     .venv/bin/python benchmarks/compare_architectures.py ... --eval-episodes 20     # gait metrics too
+    .venv/bin/python benchmarks/compare_architectures.py ... --parallel 2           # two runs at a time
 
 Every (arch, seed) trains as a `hiwalk-train` subprocess into DIR/runs/<arch>_seed<seed>, on the same preset,
 observation layout (default `paper`: 15 frames, which CNN1D needs), environment count, iterations and seeds.
 `lstm_no_arm` is the LSTM without the arm and coordination rewards (Eq. 1-9, `rewards.arm_and_coordination`).
-Run it again and finished runs are skipped, interrupted ones resumed from their last checkpoint. Writes
+Run it again and finished runs are skipped, interrupted ones resumed from their last checkpoint. `--parallel N`
+trains N runs at a time, each on cores/N physics and torch threads: on 2 cores two runs together made 1.7x the env
+steps per second of one run alone (2,858 against 1,650, 2026-12-16), because one run leaves the cores idle while
+its learner and its physics take turns. FPS and timings then describe runs that shared the machine alike. Writes
     DIR/table.md            per architecture, mean ± sample std over seeds (and gait metrics with --eval-episodes)
     DIR/results.json        the same numbers, each run's summary and reward curve
     DIR/reward_curves.png   mean reward against env steps and against training seconds
@@ -15,11 +19,13 @@ Run it again and finished runs are skipped, interrupted ones resumed from their 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import csv
 import dataclasses
 import io
 import json
 import math
+import os
 import signal
 import statistics
 import subprocess
@@ -59,6 +65,8 @@ OWN_SETTINGS = {"observation.layout": "--layout", "env.num_envs": "--num-envs", 
                 "runner.max_iterations": "--iterations", "model.arch": "--archs",
                 "rewards.arm_and_coordination": "--archs ...,lstm_no_arm"}
 REFERENCE_ARCH = "mlp"  # the other architectures are timed to this one's peak reward
+# settings a run may be resumed with changed: how long and on how many threads, not what it learns
+RUNTIME_SETTINGS = ("runner.max_iterations", "env.num_threads")
 
 Metrics = dict[str, dict[int, float]]  # tag -> iteration -> value
 
@@ -277,12 +285,15 @@ class RunSpec:
 
 
 def plan_runs(archs: Sequence[str], seeds: Sequence[int], preset_name: str, layout: str, num_envs: int,
-              iterations: int, extra: Sequence[str]) -> list[RunSpec]:
-    """Every (arch, seed) with the shared budget; each config is built and checked before any run starts."""
+              iterations: int, extra: Sequence[str], physics_threads: int | None = None) -> list[RunSpec]:
+    """Every (arch, seed) with the shared budget; each config is built and checked before any run starts.
+    `physics_threads` sets env.num_threads unless `extra` does."""
     for text in extra:
         key = parse_override(text)[0]
         if key in OWN_SETTINGS:
             raise UsageError(f"--set {text}: the comparison sets {key} itself (use {OWN_SETTINGS[key]})")
+    if physics_threads is not None and not any(parse_override(t)[0] == "env.num_threads" for t in extra):
+        extra = (*extra, f"env.num_threads={physics_threads}")
     specs = []
     for arch in archs:
         for seed in seeds:
@@ -310,7 +321,7 @@ def run_state(run_dir: Path, spec: RunSpec) -> str:
     if not found or not (run_dir / CONFIG_FILE).is_file():
         return "new"
     trained, wanted = _flat(load_config(run_dir).to_dict()), _flat(spec.config.to_dict())
-    differ = [key for key in wanted if key != "runner.max_iterations" and trained.get(key) != wanted[key]]
+    differ = [key for key in wanted if key not in RUNTIME_SETTINGS and trained.get(key) != wanted[key]]
     if differ:
         key = differ[0]
         raise UsageError(f"{run_dir / CONFIG_FILE}: trained with {key}={trained.get(key)!r}, this "
@@ -324,35 +335,38 @@ def run_state(run_dir: Path, spec: RunSpec) -> str:
     return "done" if done else "partial"
 
 
-def train_command(spec: RunSpec, runs_dir: Path, state: str, preset_name: str, torch_threads: int) -> list[str]:
+def train_command(spec: RunSpec, runs_dir: Path, state: str, preset_name: str, torch_threads: int,
+                  eager: bool = False) -> list[str]:
     common = [sys.executable, "-m", "hiwalk.train.cli", "--runs-dir", str(runs_dir), "--run-name", spec.name,
-              "--torch-threads", str(torch_threads)]
+              "--torch-threads", str(torch_threads), *(["--eager"] if eager else [])]
     if state == "partial":
         return [*common, "--resume", "--max-iterations", str(spec.config.runner.max_iterations)]
     return [*common, "--preset", preset_name, *(arg for o in spec.overrides for arg in ("--set", o))]
 
 
-def train_run(command: list[str], run_dir: Path) -> int:
+def train_run(command: list[str], run_dir: Path, running: set[subprocess.Popen] | None = None) -> int:
     """Run hiwalk-train with its whole output in the run's train.log and its progress lines on stdout.
 
-    The trainer has its own session, so that Ctrl-C or a kill reaches it once, from here, as the SIGTERM on
-    which it saves its last finished iteration; the KeyboardInterrupt is raised again once it has.
+    The trainer has its own session, so that Ctrl-C or a kill reaches it once, from the caller, as the SIGTERM
+    on which it saves its last finished iteration: the process is in `running` while it runs, for the caller
+    to terminate; its remaining output is still logged.
     """
     run_dir.mkdir(parents=True, exist_ok=True)
     progress = f"[{run_dir.name}]"
     with (run_dir / LOG_FILE).open("a", buffering=1) as log, subprocess.Popen(
             command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True,
             bufsize=1, start_new_session=True) as process:
+        if running is not None:
+            running.add(process)
         try:
+            assert process.stdout is not None
             for line in process.stdout:
                 log.write(line)
                 if line.startswith(progress) or line.startswith("hiwalk-train: error"):
                     print(line, end="", flush=True)
-        except KeyboardInterrupt:
-            process.terminate()
-            log.write(process.stdout.read())
-            process.wait()
-            raise
+        finally:
+            if running is not None:
+                running.discard(process)
     return process.returncode
 
 
@@ -456,7 +470,10 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--eval-episodes", type=_at_least(0), default=0,
                         help="episodes of gait evaluation per final policy (0: skip)")
     parser.add_argument("--torch-threads", type=_at_least(0), default=0,
-                        help="hiwalk-train --torch-threads (0: half the cores)")
+                        help="hiwalk-train --torch-threads (0: half the cores; with --parallel N: cores/N)")
+    parser.add_argument("--parallel", type=_at_least(1), default=1,
+                        help="runs trained at a time, each on cores/N physics threads (default 1)")
+    parser.add_argument("--eager", action="store_true", help="hiwalk-train --eager: no torch.compile of the env")
     return parser
 
 
@@ -464,34 +481,53 @@ def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     runs_dir = args.out / "runs"
+    cores = len(os.sched_getaffinity(0))
+    share = max(1, cores // args.parallel)
     try:
         specs = plan_runs(args.archs, args.seeds, args.preset, args.layout, args.num_envs, args.iterations,
-                          args.overrides)
+                          args.overrides, physics_threads=share if args.parallel > 1 else None)
         states = {spec.name: run_state(runs_dir / spec.name, spec) for spec in specs}
         evaluator = load_evaluator() if args.eval_episodes else None
     except (UsageError, ConfigError) as exc:
         parser.exit(2, f"compare_architectures: error: {exc}\n")
+    torch_threads = args.torch_threads or (share if args.parallel > 1 else 0)
 
-    failed = []
-    for number, spec in enumerate(specs, 1):
+    failed: list[str] = []
+    running: set[subprocess.Popen] = set()
+
+    def train_one(number: int, spec: RunSpec) -> None:
         state = states[spec.name]
-        if state == "done":
-            print(f"[{number}/{len(specs)}] {spec.name}: finished before, skipped", flush=True)
-            continue
         print(f"[{number}/{len(specs)}] {spec.name}: {'resuming' if state == 'partial' else 'training'}",
               flush=True)
         start = time.monotonic()
-        try:
-            code = train_run(train_command(spec, runs_dir, state, args.preset, args.torch_threads),
-                             runs_dir / spec.name)
-        except KeyboardInterrupt:
-            print(f"interrupted: {spec.name} saved its last finished iteration; the same command goes on from there",
-                  flush=True)
-            return 130
+        command = train_command(spec, runs_dir, state, args.preset, torch_threads, args.eager)
+        code = train_run(command, runs_dir / spec.name, running)
         if code != 0:
             failed.append(f"{spec.name} (hiwalk-train exit code {code}, see {runs_dir / spec.name / LOG_FILE})")
         print(f"[{number}/{len(specs)}] {spec.name}: {'failed' if code else 'done'} in "
               f"{time.monotonic() - start:.1f} s", flush=True)
+
+    for number, spec in enumerate(specs, 1):
+        if states[spec.name] == "done":
+            print(f"[{number}/{len(specs)}] {spec.name}: finished before, skipped", flush=True)
+    todo = [(number, spec) for number, spec in enumerate(specs, 1) if states[spec.name] != "done"]
+    with concurrent.futures.ThreadPoolExecutor(max_workers=args.parallel) as pool:
+        futures = [pool.submit(train_one, number, spec) for number, spec in todo]
+        try:
+            for future in concurrent.futures.as_completed(futures):
+                future.result()
+        except KeyboardInterrupt:
+            for future in futures:
+                future.cancel()
+            signalled: set[subprocess.Popen] = set()
+            while not all(future.done() for future in futures):  # a run may be starting just now
+                for process in running - signalled:  # once: a second SIGTERM would cut its checkpoint short
+                    process.terminate()
+                    signalled.add(process)
+                concurrent.futures.wait(futures, timeout=0.5)
+            print("interrupted: the runs in progress saved their last finished iteration; the same command goes "
+                  "on from there", flush=True)
+            return 130
 
     finished = [s for s in specs if run_state(runs_dir / s.name, s) == "done"]
     summaries = [read_run(runs_dir / s.name, s) for s in finished]

@@ -203,7 +203,7 @@ def test_bad_options_end_with_one_line_and_exit_code_2(tmp_path, capsys, args, m
 def test_a_tiny_comparison_writes_the_table_and_curves_and_skips_finished_runs_when_run_again(tmp_path, capsys):
     out = tmp_path / "compare"
     argv = ["--archs", "mlp,cnn1d", "--seeds", "0", "--iterations", "2", "--num-envs", "8", "--out", str(out),
-            "--torch-threads", "1", *(arg for setting in TINY for arg in ("--set", setting))]
+            "--torch-threads", "1", "--eager", *(arg for setting in TINY for arg in ("--set", setting))]
     assert compare.main(argv) == 0
     printed = capsys.readouterr().out
     assert "[mlp_seed0] it 2/2" in printed and "[cnn1d_seed0] it 2/2" in printed
@@ -225,3 +225,32 @@ def test_a_tiny_comparison_writes_the_table_and_curves_and_skips_finished_runs_w
     results = json.loads((out / "results.json").read_text())
     assert [run["arch"] for run in results["runs"]] == ["mlp", "cnn1d"]
     assert np.isclose(results["runs"][0]["curve"]["env_steps"][-1], 2 * 8 * 24)
+
+
+def test_parallel_runs_get_a_share_of_the_cores_and_may_resume_on_other_thread_counts(tmp_path):
+    from hiwalk.train.runner import save_config
+
+    shared = compare.plan_runs(["mlp"], [0], "default", "paper", 8, 2, TINY[:-1], physics_threads=1)[0]
+    assert shared.config.env.num_threads == 1
+    chosen = compare.plan_runs(["mlp"], [0], "default", "paper", 8, 2, [*TINY[:-1], "env.num_threads=2"],
+                               physics_threads=1)[0]
+    assert chosen.config.env.num_threads == 2  # the user's --set wins
+    run_dir = tmp_path / shared.name
+    save_config(shared.config, run_dir)
+    (run_dir / "model_0.pt").touch()
+    assert compare.run_state(run_dir, chosen) == "partial"  # threads change the speed, not what is learned
+
+
+def test_parallel_runs_train_at_the_same_time(tmp_path, capsys):
+    out = tmp_path / "compare"
+    argv = ["--archs", "mlp,gru", "--seeds", "0", "--iterations", "1", "--num-envs", "8", "--out", str(out),
+            "--parallel", "2", "--eager", *(arg for setting in TINY for arg in ("--set", setting))]
+    assert compare.main(argv) == 0
+    printed = capsys.readouterr().out
+    lines = printed.splitlines()
+    started = [i for i, line in enumerate(lines) if re.match(r"\[\d/2\] \w+: training", line)]
+    finished = [i for i, line in enumerate(lines) if re.match(r"\[\d/2\] \w+: done in", line)]
+    assert len(started) == 2 and len(finished) == 2
+    assert max(started) < min(finished)  # the second run started before the first one ended
+    table = (out / "table.md").read_text()
+    assert "| Original (MLP) |" in table and "| GRU |" in table
