@@ -23,6 +23,12 @@ _spec.loader.exec_module(compare)
 TINY = ["algorithm.num_mini_batches=2", "algorithm.num_learning_epochs=1", "runner.logger=csv", "env.num_threads=1"]
 
 
+def tiny_comparison(out: Path, archs: str, iterations: int, *options: str) -> list[str]:
+    """The command line of a comparison small enough for a test: one seed, 8 envs, no compiling."""
+    return ["--archs", archs, "--seeds", "0", "--iterations", str(iterations), "--num-envs", "8", "--out", str(out),
+            "--eager", *options, *(arg for setting in TINY for arg in ("--set", setting))]
+
+
 def metrics_csv(rewards: dict[int, float], iterations: int, collect: float = 0.5, learn: float = 0.25,
                 **last: float) -> str:
     """A run's metrics.csv: perf rows every iteration, rewards where episodes had finished."""
@@ -202,8 +208,7 @@ def test_bad_options_end_with_one_line_and_exit_code_2(tmp_path, capsys, args, m
 
 def test_a_tiny_comparison_writes_the_table_and_curves_and_skips_finished_runs_when_run_again(tmp_path, capsys):
     out = tmp_path / "compare"
-    argv = ["--archs", "mlp,cnn1d", "--seeds", "0", "--iterations", "2", "--num-envs", "8", "--out", str(out),
-            "--torch-threads", "1", "--eager", *(arg for setting in TINY for arg in ("--set", setting))]
+    argv = tiny_comparison(out, "mlp,cnn1d", 2, "--torch-threads", "1")
     assert compare.main(argv) == 0
     printed = capsys.readouterr().out
     assert "[mlp_seed0] it 2/2" in printed and "[cnn1d_seed0] it 2/2" in printed
@@ -243,8 +248,7 @@ def test_parallel_runs_get_a_share_of_the_cores_and_may_resume_on_other_thread_c
 
 def test_parallel_runs_train_at_the_same_time(tmp_path, capsys):
     out = tmp_path / "compare"
-    argv = ["--archs", "mlp,gru", "--seeds", "0", "--iterations", "1", "--num-envs", "8", "--out", str(out),
-            "--parallel", "2", "--eager", *(arg for setting in TINY for arg in ("--set", setting))]
+    argv = tiny_comparison(out, "mlp,gru", 1, "--parallel", "2")
     assert compare.main(argv) == 0
     printed = capsys.readouterr().out
     lines = printed.splitlines()
