@@ -109,9 +109,9 @@ def compare_env_to_physics(cfg: TrainConfig, robot: Robot, steps: int, actions: 
         start = time.perf_counter()
         for _ in range(chunk):
             env.step(_actions(env, actions, generator))
-        elapsed = time.perf_counter() - start
-        if chunk * cfg.env.num_envs / elapsed > best_env:
-            best_env, best_own = chunk * cfg.env.num_envs / elapsed, physics_per_chunk / physics_s[0]
+        rate = chunk * cfg.env.num_envs / (time.perf_counter() - start)
+        if rate > best_env:
+            best_env, best_own = rate, physics_per_chunk / physics_s[0]
     return best_raw, best_env, best_own
 
 

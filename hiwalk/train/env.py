@@ -25,6 +25,7 @@ from hiwalk.robot import Robot
 from hiwalk.train.backend import MujocoBatchBackend, PhysicsBackend
 from hiwalk.train.commands import CommandSampler
 from hiwalk.train.config import ConfigError, TrainConfig, control_timing
+from hiwalk.train.fused import fused
 from hiwalk.train.gait import GaitReference
 from hiwalk.train.randomization import ActionDelay, DomainRandomizer
 from hiwalk.train.rewards import RewardManager, RewardState
@@ -156,9 +157,8 @@ class HiWalkEnv(VecEnv):
         self._actor_stack = FrameStack(torch, n, spec.actor_frames, spec.actor_frame_dim, like=like)
         self._critic_stack = FrameStack(torch, n, spec.critic_frames, spec.critic_frame_dim, like=like)
 
-        # torch.compile fuses each of these from dozens of small tensor operations into a few loops
-        self._derive = torch.compile(self._derive_snapshot, dynamic=False) if compiled else self._derive_snapshot
-        self._frames = torch.compile(self._build_frames, dynamic=False) if compiled else self._build_frames
+        self._derive = fused(self._derive_snapshot, compiled)
+        self._frames = fused(self._build_frames, compiled)
         everyone = torch.arange(n, device=self.device)
         self._reset(everyone)
         self._observations = self._observe(self._measure(), reset_ids=everyone)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import torch
 
+from hiwalk.train.fused import fused
 from hiwalk.train.rewards_config import ARM_AND_COORDINATION_WEIGHTS, RewardsConfig, RewardsConfigError
 
 # A yz-plane mirror maps a right-hand velocity in the base frame onto the left side.
@@ -496,7 +497,7 @@ class RewardManager:
         self._no_xi = torch.zeros(num_envs, device=self.device)
         self._splay_joints = torch.tensor(_resolve_joint_groups(cfg.splay_joints, policy_joint_names),
                                           dtype=torch.long, device=self.device)
-        self._weigh = torch.compile(self._weigh_terms, dynamic=False) if compiled else self._weigh_terms
+        self._weigh = fused(self._weigh_terms, compiled)
 
     def _weigh_terms(self, state: RewardState, signals: ManagerSignals) -> torch.Tensor:
         """(N, terms): weight * term * dt."""

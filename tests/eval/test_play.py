@@ -14,7 +14,6 @@ import pytest
 
 from hiwalk.eval import play
 from hiwalk.train import cli as train_cli
-from hiwalk.train.null_env import null_env_for
 
 from ..deploy.conftest import ROBOT, policy_path  # noqa: F401 (a fixture)
 
@@ -76,8 +75,7 @@ def test_a_video_is_rendered_offscreen(policy_path, tmp_path):  # noqa: F811
         assert gif.n_frames == play.VIDEO_FPS  # one second
 
 
-def test_a_checkpoint_is_played_through_its_export(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(train_cli, "_make_env", lambda cfg, robot, seed, compiled: null_env_for(cfg, robot, seed))
+def test_a_checkpoint_is_played_through_its_export(tmp_path, capsys, null_training_env):
     settings = ["env.num_envs=4", "runner.num_steps_per_env=4", "runner.max_iterations=1", "runner.logger=csv",
                 "algorithm.num_mini_batches=2", "algorithm.num_learning_epochs=1"]
     assert train_cli.main(["--runs-dir", str(tmp_path), "--run-name", "walk",

@@ -29,11 +29,6 @@ def real_env(cfg, robot, seed):
     return HiWalkEnv(cfg, robot, seed=seed)
 
 
-def cli_null_env(cfg, robot, seed, compiled):
-    """hiwalk-train's env factory, on the zero-cost env."""
-    return null_env_for(cfg, robot, seed)
-
-
 def logged_iterations(run_dir) -> list[int]:
     with (run_dir / "metrics.csv").open() as f:
         return sorted({int(row["iteration"]) for row in csv.DictReader(f) if row["tag"] == "Perf/total_fps"})
@@ -99,8 +94,7 @@ def test_an_interrupt_saves_the_last_finished_iteration(tmp_path):
     assert checkpoints(run_dir)[-1][0] == 4
 
 
-def test_cli_trains_resumes_and_exports(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(cli, "_make_env", cli_null_env)
+def test_cli_trains_resumes_and_exports(tmp_path, capsys, null_training_env):
     base = ["--runs-dir", str(tmp_path), "--run-name", "walk"]
     assert cli.main([*base, "--arch", "gru", *TINY_ARGS]) == 0
     assert cli.main([*base, "--resume", "--max-iterations", "3"]) == 0
@@ -126,8 +120,7 @@ def test_cli_refuses_bad_input_in_one_line(tmp_path, capsys, args, message):
     assert caught.value.code == 2 and message in err and err.count("\n") == 1 and "Traceback" not in err
 
 
-def test_cli_will_not_overwrite_a_run_or_change_it_on_resume(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(cli, "_make_env", cli_null_env)
+def test_cli_will_not_overwrite_a_run_or_change_it_on_resume(tmp_path, capsys, null_training_env):
     base = ["--runs-dir", str(tmp_path), "--run-name", "walk"]
     assert cli.main([*base, "--arch", "mlp", *TINY_ARGS]) == 0
     capsys.readouterr()
