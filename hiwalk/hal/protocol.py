@@ -39,10 +39,11 @@ Assumptions not settled by HighTorque's documents (unverified on hardware):
 from __future__ import annotations
 
 import enum
+import functools
 import math
 import numbers
 import struct
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -356,6 +357,67 @@ def _unpack(layout: _Layout, wire: _Wire, data: bytes, offset: int, table: Firmw
     return values
 
 
+@dataclass(frozen=True)
+class _Words:
+    """A layout's words on one wire type, compiled from the tables once: one struct for all of them and each
+    word's (scale, wire units per SI unit). `pack` and `unpack` give what _pack and _unpack give word by word;
+    a value they would refuse, and a layout with a count, goes word by word, which names the word."""
+
+    layout: _Layout
+    wire: _Wire
+    table: FirmwareTable
+    format: struct.Struct
+    scales: tuple[tuple[float, float], ...]
+    names: tuple[tuple[int, str], ...]  # (word index, field name) of the fields that are not ignored
+    has_count: bool
+    largest: int  # the largest integer a word may hold (integer wires)
+
+    def pack(self, names: Sequence[str], values: Sequence[object]) -> bytes:
+        if not self.has_count and all(type(value) is float for value in values):
+            on_wire = [value * units * scale for value, (scale, units) in zip(values, self.scales, strict=True)]
+            if self.wire.is_float:
+                if all(abs(number) <= _FLOAT32_MAX for number in on_wire):  # nan and inf are not
+                    return self.format.pack(*on_wire)
+            else:
+                try:
+                    raw = [round(number) for number in on_wire]
+                except (ValueError, OverflowError):  # nan, inf
+                    raw = None
+                if raw is not None and all(-self.largest <= number <= self.largest for number in raw):
+                    return self.format.pack(*raw)
+        return b"".join(_pack(name, value, quantity, self.wire, self.table)
+                        for name, value, (_, quantity) in zip(names, values, self.layout, strict=True))
+
+    def unpack(self, data: bytes, offset: int) -> dict[str, float]:
+        if not self.has_count:
+            raw = self.format.unpack_from(data, offset)
+            marked = (not math.isfinite(raw[i]) if self.wire.is_float else raw[i] == self.wire.unset
+                      for i, _ in self.names)
+            if not any(marked):
+                return {name: raw[i] / self.scales[i][0] / self.scales[i][1] for i, name in self.names}
+        return _unpack(self.layout, self.wire, data, offset, self.table)
+
+
+_COMPILED: dict[tuple[int, int, int], _Words] = {}
+
+
+def _words(layout: _Layout, wire: _Wire, table: FirmwareTable) -> _Words:
+    """The compiled words, memoised by identity (hashing the layout's enums costs more than packing it): an
+    entry holds its layout, wire and table, so no id it is filed under can be reused while it exists."""
+    key = (id(layout), id(wire), id(table))
+    words = _COMPILED.get(key)
+    if words is None:
+        has_count = any(quantity is _Quantity.COUNT for _, quantity in layout)
+        codes = "".join(wire.unsigned if quantity is _Quantity.COUNT else wire.signed for _, quantity in layout)
+        scales = tuple((1.0, 1.0) if quantity is _Quantity.COUNT
+                       else (_SCALE[quantity][wire], _wire_units_per_si(quantity, table))
+                       for _, quantity in layout)
+        names = tuple((i, name) for i, (name, _) in enumerate(layout) if name is not None)
+        words = _COMPILED[key] = _Words(layout, wire, table, struct.Struct("<" + codes), scales, names,
+                                        has_count, wire.largest)
+    return words
+
+
 # ---------------------------------------------------------------------------------------------------------
 # CAN-FD lengths
 
@@ -428,6 +490,7 @@ class FrameId:
     target: int  # bits 6:0: the motor on a command, the host on a reply
 
 
+@functools.lru_cache(maxsize=1024)  # a robot's frames use a few dozen ids; FrameId is immutable
 def parse_id(arbitration_id: int) -> FrameId:
     if not 0 <= arbitration_id <= _LAYOUT_MAX:
         raise ProtocolError(f"id 0x{arbitration_id:X} is outside the motor id layout (bits 28:19 must be 0)")
@@ -531,12 +594,11 @@ def encode_command(
     if command.mode in REPORTED_ONLY_MODES:
         raise ProtocolError(f"mode {command.mode.name} is reported by motors, it cannot be commanded")
     arbitration_id = send_id(motor_id, dtype)
-    wire = _WIRE[dtype]
-    body = bytearray([table.mode_code(command.mode), table.query_code(query)])
-    for name, quantity in _COMMAND_LAYOUT[command.mode]:
-        value = 0.0 if name is None else getattr(command, name)
-        body += _pack(name or "d axis", value, quantity, wire, table)
-    return arbitration_id, _pad(bytes(body))
+    layout = _COMMAND_LAYOUT[command.mode]
+    names = [name or "d axis" for name, _ in layout]
+    values = [0.0 if name is None else getattr(command, name) for name, _ in layout]
+    words = _words(layout, _WIRE[dtype], table).pack(names, values)
+    return arbitration_id, _pad(bytes([table.mode_code(command.mode), table.query_code(query)]) + words)
 
 
 def decode_command(
@@ -556,7 +618,7 @@ def decode_command(
     layout = _COMMAND_LAYOUT[mode]
     wire = _WIRE[frame.dtype]
     _check_length(f"{mode.name} command ({wire.name})", data, 2 + wire.size * len(layout))
-    return frame.target, MotorCommand(mode, **_unpack(layout, wire, data, 2, table)), query
+    return frame.target, MotorCommand(mode, **_words(layout, wire, table).unpack(data, 2)), query
 
 
 def _fault_byte(fault: object) -> int:
@@ -577,13 +639,12 @@ def encode_reply(
             raise ProtocolError(f"a {query.name} reply carries the mode, state.mode is None")
         body.append(table.mode_code(state.mode))
     body.append(_fault_byte(state.fault))
-    wire = _WIRE[dtype]
-    for name, quantity in layout:
-        value = getattr(state, name)
-        if value is None:
-            raise ProtocolError(f"a {query.name} reply carries {name}, state.{name} is None")
-        body += _pack(name, value, quantity, wire, table)
-    return arbitration_id, _pad(bytes(body))
+    names = [name for name, _ in layout]
+    values = [getattr(state, name) for name in names]
+    if None in values:
+        name = names[values.index(None)]
+        raise ProtocolError(f"a {query.name} reply carries {name}, state.{name} is None")
+    return arbitration_id, _pad(bytes(body) + _words(layout, _WIRE[dtype], table).pack(names, values))
 
 
 def decode_reply(arbitration_id: int, data: bytes, *, table: FirmwareTable) -> MotorState:
@@ -598,7 +659,7 @@ def decode_reply(arbitration_id: int, data: bytes, *, table: FirmwareTable) -> M
     wire = _WIRE[frame.dtype]
     _check_length(f"{query.name} reply ({wire.name})", data, header + wire.size * len(layout))
     mode = table.mode_for(data[1]) if carries_mode else None
-    values = _unpack(layout, wire, data, header, table)
+    values = _words(layout, wire, table).unpack(data, header)
     return MotorState(frame.sender, mode, data[header - 1], query=query, **values)  # type: ignore[arg-type]
 
 
@@ -654,10 +715,9 @@ def encode_mit_many(
         if command.mode is not Mode.MIT:
             raise ProtocolError(f"motor {motor_id}: MIT blocks carry MIT commands, not {command.mode.name}")
         slots = blocks.setdefault(index, [_UNSET_MIT_SLOT] * _MIT_MANY_SLOTS)
-        slots[slot] = b"".join(
-            _pack(f"motor {motor_id} {name}", getattr(command, name), quantity, _INT16, table)
-            for name, quantity in _MIT_FIELDS
-        )
+        slots[slot] = _words(_MIT_FIELDS, _INT16, table).pack(
+            [f"motor {motor_id} {name}" for name, _ in _MIT_FIELDS],
+            [getattr(command, name) for name, _ in _MIT_FIELDS])
     query_code = table.query_code(query)
     return [_many_frame(_MIT_MANY_FIRST_BLOCK + index, b"".join(slots), query_code)
             for index, slots in sorted(blocks.items())]
@@ -678,7 +738,7 @@ def decode_mit_many(
         chunk = data[slot * _MIT_SLOT_SIZE:(slot + 1) * _MIT_SLOT_SIZE]
         if chunk != _UNSET_MIT_SLOT:
             motor_id = index * _MIT_MANY_SLOTS + slot + 1
-            commands[motor_id] = MotorCommand(Mode.MIT, **_unpack(_MIT_FIELDS, _INT16, chunk, 0, table))
+            commands[motor_id] = MotorCommand(Mode.MIT, **_words(_MIT_FIELDS, _INT16, table).unpack(chunk, 0))
     return commands, query
 
 

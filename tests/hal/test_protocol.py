@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from hiwalk.hal import protocol
 from hiwalk.hal.protocol import (
     FD_LENGTHS,
     PAD_BYTE,
@@ -846,3 +847,46 @@ def test_decoders_raise_nothing_but_protocol_error(frame, table):
     for decoder in DECODERS:
         with contextlib.suppress(ProtocolError):
             decoder(arbitration_id, data, table)
+
+
+# The compiled words (one struct call per frame) against the word-by-word reference they must equal.
+
+_LAYOUTS = [*protocol._COMMAND_LAYOUT.values(), *(layout for _, layout in protocol._REPLY_LAYOUT.values())]
+_WIRES = sorted(set(protocol._WIRE.values()), key=lambda wire: wire.name)
+_WORD_VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-40.0, 40.0),
+                         st.integers(-5, 70_000), st.just("1.0"))
+
+
+def _outcome(action):
+    try:
+        return action()
+    except ProtocolError as error:
+        return f"ProtocolError: {error}"
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(_LAYOUTS), st.sampled_from(_WIRES), st.sampled_from(sorted(protocol.FIRMWARE_TABLES)),
+       st.data())
+def test_compiled_words_pack_and_refuse_as_the_word_by_word_reference(layout, wire, table_name, data):
+    table = protocol.FIRMWARE_TABLES[table_name]
+    compiled = protocol._words(layout, wire, table)
+    # Also the SI values on either side of the wire's range: its ends and the 'unset' marker just beyond.
+    edges = [[n / scale / units for n in (wire.largest, -wire.largest, wire.unset, wire.largest + 1)]
+             for scale, units in compiled.scales]
+    values = [data.draw(st.one_of(_WORD_VALUES, st.sampled_from(edge))) for edge in edges]
+    names = [name or "d axis" for name, _ in layout]
+    reference = _outcome(lambda: b"".join(protocol._pack(name, value, quantity, wire, table)
+                                          for name, value, (_, quantity) in zip(names, values, layout, strict=True)))
+    assert _outcome(lambda: compiled.pack(names, values)) == reference
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(_LAYOUTS), st.sampled_from(_WIRES), st.sampled_from(sorted(protocol.FIRMWARE_TABLES)),
+       st.binary(min_size=64, max_size=64), st.booleans())
+def test_compiled_words_unpack_and_refuse_as_the_word_by_word_reference(layout, wire, table_name, data, marked):
+    table = protocol.FIRMWARE_TABLES[table_name]
+    if marked and layout:  # the 'unset' marker in the first word, which random bytes rarely hold
+        data = struct.pack("<f", math.nan) + data[4:] if wire.is_float else (
+            struct.pack("<" + wire.signed, wire.unset) + data[wire.size:])
+    reference = _outcome(lambda: protocol._unpack(layout, wire, data, 0, table))
+    assert _outcome(lambda: protocol._words(layout, wire, table).unpack(data, 0)) == reference
