@@ -8,9 +8,15 @@ its faults. Vectorised over the motors (index i = motor i = joint i); all quanti
   COMMUNICATION_TIMEOUT. The state latches, as moteus' watchdog does: MIT commands are refused until a STOP
   or BRAKE command acknowledges it. State requests and version queries do not feed the watchdog.
 - An injected fault code disables the output (no torque) and the motor reports Mode.FAULT with the code.
+
+Every mode is one PD law, tau = kp (p* - p) + kd (v* - v) + tau_ff, with the mode in its coefficients (BRAKE:
+kd = BRAKE_DAMPING, the rest 0; STOP and a fault: all 0). The coefficients change only when a command, a
+timeout or a fault does, so the physics step evaluates the law and nothing else.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -43,11 +49,15 @@ class MotorFirmware:
         self.count = np.zeros(n, dtype=int)
         self.torque = np.zeros(n)  # what the last step applied
         self.temperature = np.full(n, AMBIENT_TEMPERATURE)
+        self._law = np.zeros((5, n))  # the coefficients the modes give, laid out like _target
+        self._watchdog_s = math.inf  # no motor can time out before this
+        self._stale = True  # _law and _watchdog_s need recomputing
 
     def command(self, i: int, command: MotorCommand, now: float) -> bool:
         """Apply one motor command; False when the firmware refuses it (unsupported mode, latched timeout)."""
         self.count[i] = (self.count[i] + 1) % _COUNTER
         self.last_command_s[i] = now
+        self._stale = True
         if command.mode not in SUPPORTED_MODES:
             return False
         if command.mode is Mode.MIT and self.timed_out[i]:
@@ -63,26 +73,46 @@ class MotorFirmware:
         self.mode[i] = Mode.STOP
         self._mit[i] = self._brake[i] = self.timed_out[i] = False
         self.last_command_s[i] = np.nan
+        self._stale = True
 
     def set_timeout(self, i: int, seconds: float) -> None:
         self.timeout_s[i] = seconds
+        self._stale = True
+
+    def inject_faults(self, codes: np.ndarray) -> None:
+        """The fault byte each motor latches (0: none) from now on."""
+        if not np.array_equal(codes, self.injected_fault):
+            self.injected_fault[:] = codes
+            self._stale = True
 
     def set_zero(self, i: int, encoder_position: float) -> None:
         self.zero[i] = encoder_position
 
     def step(self, encoder_position: np.ndarray, velocity: np.ndarray, now: float) -> np.ndarray:
         """The torque every motor applies for the next physics step."""
-        silent_for = now - self.last_command_s
-        self.timed_out |= silent_for > self.timeout_s  # nan (never commanded) compares False
-        position = encoder_position - self.zero
-        p, v, tff, kp, kd = self._target
-        mit = kp * (p - position) + kd * (v - velocity) + tff
-        brake = -BRAKE_DAMPING * velocity
-        torque = np.where(self._mit, mit, np.where(self._brake, brake, 0.0))
-        torque = np.where(self.timed_out, brake, torque)
-        torque = np.where(self.injected_fault != 0, 0.0, torque)
-        self.torque = np.clip(torque, -self.torque_limits, self.torque_limits)
+        if self._stale:
+            self._refresh()
+        if now >= self._watchdog_s:
+            timed_out = self.timed_out | (now - self.last_command_s > self.timeout_s)  # nan compares False
+            if (timed_out != self.timed_out).any():
+                self.timed_out = timed_out
+                self._refresh()
+        p, v, tff, kp, kd = self._law
+        torque = kp * (p - (encoder_position - self.zero)) + kd * (v - velocity) + tff
+        self.torque = np.minimum(np.maximum(torque, -self.torque_limits), self.torque_limits)
         return self.torque
+
+    def _refresh(self) -> None:
+        """The law's coefficients for every motor's mode, and the earliest time a motor may time out."""
+        braking = (self._brake | self.timed_out) & (self.injected_fault == 0)
+        driving = self._mit & ~self.timed_out & (self.injected_fault == 0)
+        self._law = np.where(driving, self._target, 0.0)
+        self._law[4, braking] = BRAKE_DAMPING
+        deadlines = (self.last_command_s + self.timeout_s)[~self.timed_out]
+        deadlines = deadlines[~np.isnan(deadlines)]
+        # A little early: step() decides with the exact test, as now - last > timeout.
+        self._watchdog_s = float(deadlines.min()) - 1e-9 if deadlines.size else math.inf
+        self._stale = False
 
     def reported_mode(self, i: int) -> Mode:
         if self.injected_fault[i]:

@@ -2,10 +2,14 @@
 
 The PD actuators of hi.xml become pure torque motors; the torque comes from each motor's firmware law
 (hiwalk.mock.firmware) computed in motor space and mapped to the joints through the transmission's
-transpose, so a host that gets the ankle linkage wrong cannot hold the pose. Every physics step first reads
+transpose, so a host that gets the ankle linkage wrong cannot hold the pose. A physics step first reads
 every frame waiting on each port and answers it (replies carry the state at the start of the step), then
 runs the firmware, applies the torques and steps MuJoCo; the IMU frame goes out at its own rate.
-`advance` runs the steps as fast as it can (lockstep for tests); `run_realtime` paces them by the wall clock.
+
+`run_realtime` paces the steps by the wall clock and reads the bus at every step: the host is another
+process. `advance` runs them as fast as it can for a host in this thread (lockstep, the in-process real-time
+mock), which cannot send while the mock steps: it reads the bus at its first step only, which saves the
+empty polls of the other steps. Frames another thread sends during an `advance` are read by the next one.
 """
 
 from __future__ import annotations
@@ -144,6 +148,7 @@ class MockRobot:
         self._period_s = np.zeros(len(robot.joints))
         self._period_query: list[Query] = [Query.STATE] * len(robot.joints)
         self._next_periodic_s = np.zeros(len(robot.joints))
+        self._periodic = False  # any motor sending periodic replies: _send_due's test skipped without
         self._imu_every = max(1, round(1.0 / (imu_rate_hz * physics_dt)))
         self._imu_sensors = {name: self.model.sensor(name) for name in ("imu_quat", "imu_gyro", "imu_acc")}
         self._imu_sequence = 0
@@ -222,9 +227,10 @@ class MockRobot:
         self.close()
 
     def advance(self, seconds: float) -> None:
-        """Run round(seconds / physics_dt) physics steps, as fast as the machine allows."""
-        for _ in range(round(seconds / self.physics_dt)):
-            self._step()
+        """Run round(seconds / physics_dt) physics steps, as fast as the machine allows; the frames on the bus
+        are read at the first."""
+        for step in range(round(seconds / self.physics_dt)):
+            self._step(read_bus=step == 0)
 
     def run_realtime(self, stop_event: threading.Event) -> None:
         """Step in pace with the wall clock until stop_event is set."""
@@ -239,13 +245,13 @@ class MockRobot:
                 stop_event.wait(-behind)
 
     # ----------------------------------------------------------------------------------------------------
-    def _step(self) -> None:
+    def _step(self, read_bus: bool = True) -> None:
         now = self.sim_time
         q, qdot = self.data.qpos[self._joint_qpos], self.data.qvel[self._joint_dof]
         self._encoder = self.transmission.joint_to_motor_position(q)
         self._motor_velocity = self.transmission.joint_to_motor_velocity(qdot)
         self._apply_fault_knobs()
-        for port, bus in self._buses.items():
+        for port, bus in self._buses.items() if read_bus else ():
             for _ in range(_MAX_DELAYED_REPLIES):
                 message = bus.recv(0)
                 if message is None:
@@ -264,9 +270,10 @@ class MockRobot:
         self._silent[:] = False
         for name in self.faults.silent_motors:
             self._silent[self._joint(name, "silent_motors")] = True
-        self.firmware.injected_fault[:] = 0
+        codes = np.zeros(len(self.robot.joints), dtype=int)
         for name, code in self.faults.fault_codes.items():
-            self.firmware.injected_fault[self._joint(name, "fault_codes")] = code
+            codes[self._joint(name, "fault_codes")] = code
+        self.firmware.inject_faults(codes)
 
     def _joint(self, name: str, knob: str) -> int:
         try:
@@ -345,6 +352,7 @@ class MockRobot:
             self.firmware.set_timeout(i, command.timeout_ms / 1000.0)
         elif isinstance(command, PeriodicReply):
             self._period_s[i] = command.period_us * 1e-6
+            self._periodic = bool(self._period_s.any())
             self._period_query[i] = command.query
             self._next_periodic_s[i] = now
         elif isinstance(command, SetZero):
@@ -380,6 +388,8 @@ class MockRobot:
         while self._delayed and self._delayed[0][0] <= now + _TIME_EPS:
             _, port, arbitration_id, data = self._delayed.popleft()
             self._send(port, arbitration_id, data)
+        if not self._periodic:
+            return
         due = (self._period_s > 0) & (now + _TIME_EPS >= self._next_periodic_s) & ~self._silent
         for i in np.flatnonzero(due):
             self._reply(int(i), self._period_query[i], DataType.INT16, now)
