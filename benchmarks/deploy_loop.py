@@ -16,6 +16,11 @@ Figures over the walking cycles:
                 late because the previous one ran over (a mock slower than real time pushes the schedule
                 back instead: the figure says by how much)
 
+Then the same policy alone, to tell the code's cost from the machine's: its call back to back (caches hot),
+and once per period after the clock's wait (sleep, then spin to the period's start), as the loop calls it. On
+a virtual machine whose caches other tenants share the second is several times the first: what the loop's
+figures cost on a dedicated core lies nearer the hot one.
+
 Without --policy (and no policies/hi_lstm.onnx) an untrained LSTM policy is exported first: its timing is that
 of the trained one (same network); it may fall, which ends the run early (the tilt trips), so give it a
 generous --max-tilt if it does.
@@ -33,10 +38,12 @@ from pathlib import Path
 import numpy as np
 
 from hiwalk.deploy.cli import DEFAULT_POLICY, Session, SessionOptions
+from hiwalk.deploy.clock import SPIN_S
 from hiwalk.deploy.loop import STATES, LoopConfig
 from hiwalk.deploy.safety import SafetyConfig
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_cycles
+from hiwalk.policy import OnnxPolicy
 from hiwalk.robot import load_robot
 
 
@@ -44,6 +51,27 @@ def untrained_policy(folder: Path) -> Path:
     from hiwalk.export import export_untrained_lstm
 
     return export_untrained_lstm(load_robot(), folder / "untrained_lstm.onnx")
+
+
+def inference_alone(policy_path: Path, period_s: float, calls: int = 300) -> dict[str, np.ndarray]:
+    """The policy's call (ms) back to back, and once per period after a wait like RealTimeClock's."""
+    policy = OnnxPolicy(policy_path)
+    observation = np.zeros(policy.metadata.obs_dim, np.float32)
+
+    def timed(wait_s: float) -> np.ndarray:
+        times = []
+        for _ in range(calls):
+            if wait_s:
+                time.sleep(wait_s - SPIN_S)
+                spin_until = time.perf_counter() + SPIN_S
+                while time.perf_counter() < spin_until:
+                    pass
+            started = time.perf_counter()
+            policy(observation)
+            times.append(time.perf_counter() - started)
+        return np.asarray(times[10:]) * 1e3  # the first calls allocate
+
+    return {"back to back": timed(0.0), "after a period": timed(period_s)}
 
 
 def row(name: str, values_ms: np.ndarray) -> str:
@@ -97,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
             session.close("finished", None)
         loop = session.loop
         cycles = read_cycles(session.folder)
+        alone = inference_alone(policy, 1.0 / load_robot().policy_rate_hz)
 
     walking = cycles["state"] == STATES.index(State.WALK)
     times = loop.times
@@ -123,6 +152,9 @@ def main(argv: list[str] | None = None) -> int:
     print(row("jitter", ms["lateness"]))
     print(f"deadline misses while walking: {misses}; the mock fell {behind_s:.2f} s behind the wall clock "
           f"(simulating slower than real time)")
+    print("the policy alone (the machine, not the loop):")
+    for name, values in alone.items():
+        print(row(f"  {name}", values))
     return 0
 
 
