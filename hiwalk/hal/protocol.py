@@ -331,9 +331,9 @@ def _pack(name: str, value: object, quantity: _Quantity, wire: _Wire, table: Fir
         if abs(on_wire) > _FLOAT32_MAX:
             raise ProtocolError(f"{name}={si!r} {quantity.value} overflows float32")
         return struct.pack("<f", on_wire)
-    raw = round(on_wire)
+    raw = round(on_wire) if math.isfinite(on_wire) else None  # a finite value can overflow once scaled
     # The most negative integer is the firmware's "unset" marker, so the range is symmetric.
-    if not -wire.largest <= raw <= wire.largest:
+    if raw is None or not -wire.largest <= raw <= wire.largest:
         limit = wire.largest / scale / _wire_units_per_si(quantity, table)
         raise ProtocolError(f"{name}={si!r} does not fit {wire.name}: range ±{limit:.7g} {quantity.value}")
     return struct.pack("<" + wire.signed, raw)

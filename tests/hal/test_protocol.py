@@ -294,6 +294,11 @@ def test_range_error_names_field_type_and_si_range():
         encode_command(1, MotorCommand(Mode.POS, position=21.0), table=V033)
 
 
+def test_a_value_that_overflows_once_scaled_is_a_range_error_not_a_crash():
+    with pytest.raises(ProtocolError, match=r"torque=1\.79\d*e\+306 does not fit int16"):
+        encode_command(1, MotorCommand(Mode.TQE, torque=1.797693134862316e306), table=V033)
+
+
 def test_float32_overflow_is_refused_not_turned_into_infinity():
     encode_command(1, MotorCommand(Mode.TQE, torque=3e38), table=V033, dtype=FLOAT32)
     with pytest.raises(ProtocolError, match="overflows float32"):
