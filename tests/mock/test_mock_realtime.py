@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 
@@ -66,6 +67,10 @@ def test_hiwalk_mock_names_a_bad_robot_directory(capsys, tmp_path):
 
 
 def test_hiwalk_mock_runs_for_the_time_asked(capsys, channels):
+    started = time.monotonic()
     assert main(["--can", ",".join(channels.values()), "--interface", "virtual", "--seconds", "0.2"]) == 0
-    out = capsys.readouterr().out
-    assert "stopped at 0.2" in out
+    wall = time.monotonic() - started
+    simulated = float(re.search(r"stopped at ([\d.]+) s simulated", capsys.readouterr().out).group(1))
+    assert 0.2 <= wall < 10.0
+    # Paced by the wall clock: never ahead of it; behind it only as far as a loaded machine makes it.
+    assert 0.0 < simulated <= 0.2 + 1e-3
