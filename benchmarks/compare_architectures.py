@@ -482,15 +482,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     runs_dir = args.out / "runs"
     cores = len(os.sched_getaffinity(0))
-    share = max(1, cores // args.parallel)
+    share = max(1, cores // args.parallel) if args.parallel > 1 else None  # threads per run, when runs share
     try:
         specs = plan_runs(args.archs, args.seeds, args.preset, args.layout, args.num_envs, args.iterations,
-                          args.overrides, physics_threads=share if args.parallel > 1 else None)
+                          args.overrides, physics_threads=share)
         states = {spec.name: run_state(runs_dir / spec.name, spec) for spec in specs}
         evaluator = load_evaluator() if args.eval_episodes else None
     except (UsageError, ConfigError) as exc:
         parser.exit(2, f"compare_architectures: error: {exc}\n")
-    torch_threads = args.torch_threads or (share if args.parallel > 1 else 0)
+    torch_threads = args.torch_threads or share or 0
 
     failed: list[str] = []
     running: set[subprocess.Popen] = set()

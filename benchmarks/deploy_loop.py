@@ -32,13 +32,14 @@ import argparse
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from hiwalk.deploy.cli import DEFAULT_POLICY, Session, SessionOptions
-from hiwalk.deploy.clock import SPIN_S
+from hiwalk.deploy.clock import RealTimeClock
 from hiwalk.deploy.loop import STATES, LoopConfig
 from hiwalk.deploy.safety import SafetyConfig
 from hiwalk.deploy.state_machine import State
@@ -54,24 +55,22 @@ def untrained_policy(folder: Path) -> Path:
 
 
 def inference_alone(policy_path: Path, period_s: float, calls: int = 300) -> dict[str, np.ndarray]:
-    """The policy's call (ms) back to back, and once per period after a wait like RealTimeClock's."""
+    """The policy's call (ms) back to back, and once per period after RealTimeClock's wait, as the loop calls it."""
     policy = OnnxPolicy(policy_path)
     observation = np.zeros(policy.metadata.obs_dim, np.float32)
 
-    def timed(wait_s: float) -> np.ndarray:
+    def timed(wait: Callable[[], object]) -> np.ndarray:
         times = []
         for _ in range(calls):
-            if wait_s:
-                time.sleep(wait_s - SPIN_S)
-                spin_until = time.perf_counter() + SPIN_S
-                while time.perf_counter() < spin_until:
-                    pass
+            wait()
             started = time.perf_counter()
             policy(observation)
             times.append(time.perf_counter() - started)
         return np.asarray(times[10:]) * 1e3  # the first calls allocate
 
-    return {"back to back": timed(0.0), "after a period": timed(period_s)}
+    clock = RealTimeClock(period_s)
+    clock.start()
+    return {"back to back": timed(lambda: None), "after a period": timed(clock.wait_next_tick)}
 
 
 def row(name: str, values_ms: np.ndarray) -> str:

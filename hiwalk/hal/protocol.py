@@ -267,15 +267,16 @@ class _Wire:
     unsigned: str  # struct code of a count
     size: int
 
-    @property
+    # Cached: the codec reads them for every word of every frame.
+    @functools.cached_property
     def is_float(self) -> bool:
         return self.signed == "f"
 
-    @property
+    @functools.cached_property
     def largest(self) -> int:
         return (1 << (8 * self.size - 1)) - 1
 
-    @property
+    @functools.cached_property
     def unset(self) -> int:
         return -(1 << (8 * self.size - 1))
 
@@ -370,7 +371,6 @@ class _Words:
     scales: tuple[tuple[float, float], ...]
     names: tuple[tuple[int, str], ...]  # (word index, field name) of the fields that are not ignored
     has_count: bool
-    largest: int  # the largest integer a word may hold (integer wires)
 
     def pack(self, names: Sequence[str], values: Sequence[object]) -> bytes:
         if not self.has_count and all(type(value) is float for value in values):
@@ -383,7 +383,7 @@ class _Words:
                     raw = [round(number) for number in on_wire]
                 except (ValueError, OverflowError):  # nan, inf
                     raw = None
-                if raw is not None and all(-self.largest <= number <= self.largest for number in raw):
+                if raw is not None and all(-self.wire.largest <= number <= self.wire.largest for number in raw):
                     return self.format.pack(*raw)
         return b"".join(_pack(name, value, quantity, self.wire, self.table)
                         for name, value, (_, quantity) in zip(names, values, self.layout, strict=True))
@@ -413,8 +413,7 @@ def _words(layout: _Layout, wire: _Wire, table: FirmwareTable) -> _Words:
                        else (_SCALE[quantity][wire], _wire_units_per_si(quantity, table))
                        for _, quantity in layout)
         names = tuple((i, name) for i, (name, _) in enumerate(layout) if name is not None)
-        words = _COMPILED[key] = _Words(layout, wire, table, struct.Struct("<" + codes), scales, names,
-                                        has_count, wire.largest)
+        words = _COMPILED[key] = _Words(layout, wire, table, struct.Struct("<" + codes), scales, names, has_count)
     return words
 
 

@@ -148,7 +148,6 @@ class MockRobot:
         self._period_s = np.zeros(len(robot.joints))
         self._period_query: list[Query] = [Query.STATE] * len(robot.joints)
         self._next_periodic_s = np.zeros(len(robot.joints))
-        self._periodic = False  # any motor sending periodic replies: _send_due's test skipped without
         self._imu_every = max(1, round(1.0 / (imu_rate_hz * physics_dt)))
         self._imu_sensors = {name: self.model.sensor(name) for name in ("imu_quat", "imu_gyro", "imu_acc")}
         self._imu_sequence = 0
@@ -352,7 +351,6 @@ class MockRobot:
             self.firmware.set_timeout(i, command.timeout_ms / 1000.0)
         elif isinstance(command, PeriodicReply):
             self._period_s[i] = command.period_us * 1e-6
-            self._periodic = bool(self._period_s.any())
             self._period_query[i] = command.query
             self._next_periodic_s[i] = now
         elif isinstance(command, SetZero):
@@ -388,7 +386,7 @@ class MockRobot:
         while self._delayed and self._delayed[0][0] <= now + _TIME_EPS:
             _, port, arbitration_id, data = self._delayed.popleft()
             self._send(port, arbitration_id, data)
-        if not self._periodic:
+        if not self._period_s.any():  # no motor sends periodic replies: skip the vector test
             return
         due = (self._period_s > 0) & (now + _TIME_EPS >= self._next_periodic_s) & ~self._silent
         for i in np.flatnonzero(due):
