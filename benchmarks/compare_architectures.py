@@ -20,9 +20,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
-import csv
 import dataclasses
-import io
 import json
 import math
 import os
@@ -41,13 +39,22 @@ import numpy as np
 from hiwalk.train.cli import LOG_FILE
 from hiwalk.train.config import PRESETS, ConfigError, TrainConfig, apply_overrides, parse_override, preset
 from hiwalk.train.models import ModelSetupError
-from hiwalk.train.runner import CONFIG_FILE, METRICS_FILE, POLICY_FILE, build_train_cfg, checkpoints, load_config
+from hiwalk.train.runner import (
+    COLLECTION_TIME,
+    CONFIG_FILE,
+    LEARNING_TIME,
+    POLICY_FILE,
+    Metrics,
+    build_train_cfg,
+    checkpoints,
+    load_config,
+    read_metrics,
+    training_seconds,
+)
 
 REWARD = "Train/mean_reward"
 EPISODE_LENGTH = "Train/mean_episode_length"
 FPS = "Perf/total_fps"
-COLLECTION = "Perf/collection_time"
-LEARNING = "Perf/learning_time"
 VALUE_LOSS = "Loss/value"
 SURROGATE_LOSS = "Loss/surrogate"
 
@@ -68,26 +75,12 @@ REFERENCE_ARCH = "mlp"  # the other architectures are timed to this one's peak r
 # settings a run may be resumed with changed: how long and on how many threads, not what it learns
 RUNTIME_SETTINGS = ("runner.max_iterations", "env.num_threads")
 
-Metrics = dict[str, dict[int, float]]  # tag -> iteration -> value
-
 
 class UsageError(ValueError):
     """A bad option or a run directory that does not fit the comparison; the message is one line."""
 
 
 # ------------------------------------------------------------------ metrics of one run
-
-def parse_metrics(text: str) -> Metrics:
-    """metrics.csv (iteration, tag, value) by tag and iteration.
-
-    A run killed between logging an iteration and checkpointing it logs that iteration again when resumed;
-    the later row wins, as it belongs to the run that went on.
-    """
-    metrics: Metrics = {}
-    for row in csv.DictReader(io.StringIO(text)):
-        metrics.setdefault(row["tag"], {})[int(row["iteration"])] = float(row["value"])
-    return metrics
-
 
 @dataclasses.dataclass(frozen=True)
 class Curve:
@@ -100,11 +93,8 @@ class Curve:
 
 
 def reward_curve(metrics: Metrics, steps_per_iteration: int) -> Curve:
-    """Training seconds are collection plus learning time summed over iterations: startup, checkpoints and
-    pauses between resumed sessions do not count, so runs compare by the work they did."""
-    timed = sorted(metrics.get(COLLECTION, {}))
-    spent = dict(zip(timed, np.cumsum([metrics[COLLECTION][it] + metrics[LEARNING][it] for it in timed]),
-                     strict=True))
+    """Training seconds as `training_seconds` counts them, so runs compare by the work they did."""
+    spent = training_seconds(metrics)
     rewarded = [it for it in sorted(metrics.get(REWARD, {})) if it in spent]
     iterations = np.array(rewarded, dtype=int)
     return Curve(iterations=iterations, env_steps=(iterations + 1) * steps_per_iteration,
@@ -147,7 +137,7 @@ def summarize_run(arch: str, seed: int, metrics: Metrics, steps_per_iteration: i
     return RunSummary(
         arch=arch, seed=seed, peak_reward=float(curve.reward.max()) if curve.reward.size else None,
         final_episode_length=_last(metrics, EPISODE_LENGTH), fps=_mean(metrics, FPS),
-        collection_s=_mean(metrics, COLLECTION), learning_s=_mean(metrics, LEARNING),
+        collection_s=_mean(metrics, COLLECTION_TIME), learning_s=_mean(metrics, LEARNING_TIME),
         value_loss=_last(metrics, VALUE_LOSS), surrogate_loss=_last(metrics, SURROGATE_LOSS), curve=curve)
 
 
@@ -372,7 +362,7 @@ def train_run(command: list[str], run_dir: Path, running: set[subprocess.Popen] 
 
 def read_run(run_dir: Path, spec: RunSpec) -> RunSummary:
     cfg = spec.config
-    metrics = parse_metrics((run_dir / METRICS_FILE).read_text())
+    metrics = read_metrics(run_dir)
     return summarize_run(spec.arch, spec.seed, metrics, cfg.env.num_envs * cfg.runner.num_steps_per_env)
 
 

@@ -9,9 +9,7 @@ pauses between resumed sessions do not count. Prints when the run first reached 
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
-from collections import defaultdict
 from pathlib import Path
 
 import matplotlib
@@ -20,21 +18,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-TAGS = ("Train/mean_reward", "Train/mean_episode_length", "Perf/collection_time", "Perf/learning_time")
+from hiwalk.train.config import ConfigError
+from hiwalk.train.runner import read_metrics, training_seconds
+
+REWARD, EPISODE_LENGTH = "Train/mean_reward", "Train/mean_episode_length"
 EPISODE_MARKS_S = (5.0, 10.0, 15.0, 18.0)
-
-
-def read_series(metrics_csv: Path) -> dict[str, np.ndarray]:
-    """Per-iteration arrays of TAGS (NaN where an iteration lacks a tag), plus 'iteration'."""
-    values: dict[str, dict[int, float]] = defaultdict(dict)
-    with metrics_csv.open(newline="") as file:
-        for row in csv.DictReader(file):
-            if row["tag"] in TAGS:
-                values[row["tag"]][int(row["iteration"])] = float(row["value"])
-    iterations = np.array(sorted(values["Perf/collection_time"]))
-    series = {tag: np.array([values[tag].get(int(i), np.nan) for i in iterations]) for tag in TAGS}
-    series["iteration"] = iterations
-    return series
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -43,21 +31,29 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--output", type=Path, help="PNG (default RUN/curve.png)")
     parser.add_argument("--policy-rate", type=float, default=50.0, help="policy steps per second")
     args = parser.parse_args(argv)
-    metrics = args.run / "metrics.csv"
-    if not metrics.is_file():
-        parser.exit(2, f"training_curve: {metrics}: no such file (expected a hiwalk-train run folder)\n")
-    series = read_series(metrics)
-    hours = np.cumsum(series["Perf/collection_time"] + series["Perf/learning_time"]) / 3600.0
-    episode_s = series["Train/mean_episode_length"] / args.policy_rate
+    try:
+        metrics = read_metrics(args.run)
+    except ConfigError as exc:
+        parser.exit(2, f"training_curve: {exc}\n")
+    spent = training_seconds(metrics)
+    if not spent:
+        parser.exit(2, f"training_curve: {args.run}: no iteration logged yet\n")
+    iterations = np.array(list(spent))
+    hours = np.array(list(spent.values())) / 3600.0
+
+    def series(tag: str) -> np.ndarray:
+        return np.array([metrics.get(tag, {}).get(int(it), np.nan) for it in iterations])
+
+    reward, episode_s = series(REWARD), series(EPISODE_LENGTH) / args.policy_rate
     for mark in EPISODE_MARKS_S:
         reached = np.flatnonzero(episode_s >= mark)
-        when = (f"iteration {series['iteration'][reached[0]]}, {hours[reached[0]] * 60:.0f} min"
+        when = (f"iteration {iterations[reached[0]]}, {hours[reached[0]] * 60:.0f} min"
                 if reached.size else "not reached")
         print(f"mean episode >= {mark:4.1f} s: {when}")
-    print(f"last: iteration {series['iteration'][-1]}, {hours[-1] * 60:.0f} min, reward "
-          f"{series['Train/mean_reward'][-1]:.1f}, episode {episode_s[-1]:.1f} s")
+    print(f"last: iteration {iterations[-1]}, {hours[-1] * 60:.0f} min, reward "
+          f"{reward[-1]:.1f}, episode {episode_s[-1]:.1f} s")
     figure, (reward_axis, episode_axis) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    reward_axis.plot(hours, series["Train/mean_reward"])
+    reward_axis.plot(hours, reward)
     reward_axis.set_ylabel("mean episode reward")
     episode_axis.plot(hours, episode_s)
     episode_axis.set_ylabel("mean episode length (s)")

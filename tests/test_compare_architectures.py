@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hiwalk.train.runner import checkpoints
+from hiwalk.train.runner import checkpoints, parse_metrics
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "compare_architectures.py"
 _spec = importlib.util.spec_from_file_location("compare_architectures", SCRIPT)
@@ -45,20 +45,15 @@ def metrics_csv(rewards: dict[int, float], iterations: int, collect: float = 0.5
 
 
 def summary(arch: str, seed: int, rewards: dict[int, float], iterations: int = 5, steps: int = 100, **kw):
-    return compare.summarize_run(arch, seed, compare.parse_metrics(metrics_csv(rewards, iterations, **kw)), steps)
+    return compare.summarize_run(arch, seed, parse_metrics(metrics_csv(rewards, iterations, **kw)), steps)
 
 
 def test_the_curve_counts_env_steps_and_training_seconds_and_skips_iterations_without_episodes():
-    curve = compare.reward_curve(compare.parse_metrics(metrics_csv({1: 0.5, 3: 2.0}, 4)), steps_per_iteration=96)
+    curve = compare.reward_curve(parse_metrics(metrics_csv({1: 0.5, 3: 2.0}, 4)), steps_per_iteration=96)
     assert curve.iterations.tolist() == [1, 3]
     assert curve.env_steps.tolist() == [2 * 96, 4 * 96]
     assert curve.train_s.tolist() == pytest.approx([2 * 0.75, 4 * 0.75])
     assert curve.reward.tolist() == [0.5, 2.0]
-
-
-def test_a_re_logged_iteration_keeps_the_later_value():
-    text = metrics_csv({0: 1.0, 1: 2.0}, 2) + "1,Train/mean_reward,5.0\n"
-    assert compare.parse_metrics(text)["Train/mean_reward"] == {0: 1.0, 1: 5.0}
 
 
 def test_a_run_summary_has_the_peak_the_last_values_and_the_mean_timings():

@@ -11,8 +11,10 @@ A bad argument or setting ends with one line naming it (exit code 2), never a tr
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import functools
+import io
 import os
 import signal
 import subprocess
@@ -24,7 +26,7 @@ import torch
 from rsl_rl.env import VecEnv
 
 from hiwalk.export import ExportParityError, export_policy
-from hiwalk.policy import PolicyFileError
+from hiwalk.policy import PolicyFileError, PolicyMetadata
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
 from hiwalk.train.config import PRESETS, ConfigError, TrainConfig, apply_overrides, preset
 from hiwalk.train.models import ARCHS, ModelSetupError
@@ -159,18 +161,9 @@ def export_main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         robot = load_robot(args.robot)
-        cfg = load_config(args.run)
-        checkpoint = _pick_checkpoint(args.run, args.checkpoint)
+        checkpoint = pick_checkpoint(args.run, args.checkpoint)
         output = args.output or checkpoint.with_suffix(".onnx")
-        # The networks need observation shapes only: build them on the zero-cost environment.
-        runner = HiWalkRunner(null_env_for(cfg, robot, num_envs=1), cfg, robot, run_dir=None)
-        infos = runner.load(str(checkpoint), map_location=cfg.runner.device) or {}
-        trained_on = infos.get("description_hash")
-        if trained_on is not None and trained_on != robot.description_hash:
-            raise PolicyFileError(f"{checkpoint}: trained on robot description {trained_on}, {args.robot} is "
-                                  f"{robot.description_hash}")
-        metadata = export_policy(runner, cfg, robot, output, iteration=runner.current_learning_iteration,
-                                 env_steps=int(infos.get("env_steps", 0)))
+        metadata = export_checkpoint(args.run, checkpoint, output, robot)
     except (*_USER_ERRORS, ExportParityError) as exc:
         parser.exit(2, f"hiwalk-export: error: {exc}\n")
     print(f"{output}: {metadata.arch} policy, iteration {metadata.iteration}, {metadata.obs_dim} -> "
@@ -178,7 +171,23 @@ def export_main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _pick_checkpoint(run_dir: Path, name: str | None) -> Path:
+def export_checkpoint(run_dir: Path, checkpoint: Path, output: Path, robot: Robot) -> PolicyMetadata:
+    """One checkpoint of a run to a parity-checked ONNX file; refused if trained on another description."""
+    cfg = load_config(run_dir)
+    # The networks need observation shapes only: build them on the zero-cost environment. rsl-rl prints the
+    # networks as it builds them, which tells an export nothing.
+    with contextlib.redirect_stdout(io.StringIO()):
+        runner = HiWalkRunner(null_env_for(cfg, robot, num_envs=1), cfg, robot, run_dir=None)
+    infos = runner.load(str(checkpoint), map_location=cfg.runner.device) or {}
+    trained_on = infos.get("description_hash")
+    if trained_on is not None and trained_on != robot.description_hash:
+        raise PolicyFileError(f"{checkpoint}: trained on robot description {trained_on}, {robot.directory} is "
+                              f"{robot.description_hash}")
+    return export_policy(runner, cfg, robot, output, iteration=runner.current_learning_iteration,
+                         env_steps=int(infos.get("env_steps", 0)))
+
+
+def pick_checkpoint(run_dir: Path, name: str | None) -> Path:
     found = checkpoints(run_dir)
     if name is None:
         if not found:

@@ -16,6 +16,7 @@ import contextlib
 import csv
 import dataclasses
 import datetime
+import io
 import os
 import re
 import statistics
@@ -24,6 +25,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO
 
+import numpy as np
 import torch
 import yaml
 from rsl_rl.env import VecEnv
@@ -41,6 +43,9 @@ POLICY_FILE = "latest.onnx"
 METRICS_FILE = "metrics.csv"
 DETAILS_FILE = "rsl_rl.log"
 _CHECKPOINT = re.compile(r"model_(\d+)\.pt")
+COLLECTION_TIME, LEARNING_TIME = "Perf/collection_time", "Perf/learning_time"
+
+Metrics = dict[str, dict[int, float]]  # tag -> iteration -> value
 
 
 def build_train_cfg(cfg: TrainConfig, run_name: str | None = None) -> dict[str, Any]:
@@ -99,6 +104,33 @@ class RunLogWriter(LogWriter):
         self._file.close()
         if self._tensorboard is not None:
             self._tensorboard.close()
+
+
+def parse_metrics(text: str) -> Metrics:
+    """metrics.csv (iteration, tag, value) by tag and iteration.
+
+    A run killed between logging an iteration and checkpointing it logs that iteration again when resumed;
+    the later row wins, as it belongs to the run that went on.
+    """
+    metrics: Metrics = {}
+    for row in csv.DictReader(io.StringIO(text)):
+        metrics.setdefault(row["tag"], {})[int(row["iteration"])] = float(row["value"])
+    return metrics
+
+
+def read_metrics(run_dir: Path) -> Metrics:
+    path = run_dir / METRICS_FILE
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such file (expected a hiwalk-train run folder)")
+    return parse_metrics(path.read_text())
+
+
+def training_seconds(metrics: Metrics) -> dict[int, float]:
+    """Seconds of training by the end of each timed iteration: collection plus learning time summed, so that
+    start-up, checkpoints and pauses between resumed sessions do not count."""
+    timed = sorted(metrics.get(COLLECTION_TIME, {}))
+    spent = np.cumsum([metrics[COLLECTION_TIME][it] + metrics[LEARNING_TIME][it] for it in timed])
+    return dict(zip(timed, spent.tolist(), strict=True))
 
 
 class ProgressLogger(Logger):
