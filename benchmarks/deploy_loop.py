@@ -11,7 +11,6 @@ Figures over the walking cycles:
     inference   the policy's onnxruntime call alone
     bus send    MotorBus.send (encoding every motor's frame); bus receive: MotorBus.receive (decoding)
     flush       telemetry written after the command is ready (CAN log lines, a cycle chunk every second)
-    collect     Python's garbage collection, which the loop runs itself in the slack after the flush
     mock        the simulator's share of each period (physics, firmware, answering frames)
     jitter      how late each period started against its schedule; deadline misses: periods that started
                 late because the previous one ran over (a mock slower than real time pushes the schedule
@@ -130,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     walking = cycles["state"] == STATES.index(State.WALK)
     times = loop.times
     ms = {name: np.asarray(getattr(times, name))[walking] * 1e3
-          for name in ("work", "send", "receive", "flush", "collect", "lateness")}
+          for name in ("work", "send", "receive", "flush", "lateness")}
     # Per cycle: the rest of the previous period (none before the first), then one step before the replies.
     pairs = np.asarray([0.0, *mock_time])
     per_cycle = pairs[: 2 * (len(pairs) // 2)].reshape(-1, 2).sum(axis=1)[: len(walking)] * 1e3
@@ -148,7 +147,6 @@ def main(argv: list[str] | None = None) -> int:
     print(row("bus send", ms["send"]))
     print(row("bus receive", ms["receive"]))
     print(row("flush", ms["flush"]))
-    print(row("collect", ms["collect"]))
     print(row("mock", mock_ms))
     print(row("jitter", ms["lateness"]))
     print(f"deadline misses while walking: {misses}; the mock fell {behind_s:.2f} s behind the wall clock "

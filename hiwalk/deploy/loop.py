@@ -6,25 +6,18 @@ One cycle (see clock.py for what waiting means in real time and in lockstep):
          -> safety.assess (trips -> DAMP) -> operator requests, schedule -> compute the next command
          -> safety filter -> record
 
-A trip or any other entry into DAMP sends the brake at once, without waiting for the next tick. Python's
-garbage collector runs only in each cycle's slack, after the command is ready: left to itself it would stop the
-loop at whatever allocation crosses its threshold, for about a millisecond in a young generation and over ten
-milliseconds when it scans the whole heap.
-
-Timed every cycle: the loop's own work (from the replies being in to the next command being ready and recorded:
-the controller, everything but the bus), the bus send (encoding the frames) and receive (waiting for and
-decoding the replies), the tick's lateness (jitter), the policy's inference and the collection in the slack;
-`CycleTimes.summary()` gives the figures the benchmark prints.
+A trip or any other entry into DAMP sends the brake at once, without waiting for the next tick. Timed every
+cycle: the loop's own work (from the replies being in to the next command being ready and recorded: the
+controller, everything but the bus), the bus send (encoding the frames) and receive (waiting for and decoding
+the replies), the tick's lateness (jitter) and the policy's inference; `CycleTimes.summary()` gives the
+figures the benchmark prints.
 """
 
 from __future__ import annotations
 
-import contextlib
-import gc
 import math
 import time
 import traceback
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -82,7 +75,6 @@ class CycleTimes:
     send: list[float] = field(default_factory=list)
     receive: list[float] = field(default_factory=list)
     flush: list[float] = field(default_factory=list)  # telemetry written after the command is ready
-    collect: list[float] = field(default_factory=list)  # garbage collection, in the slack after the flush
     lateness: list[float] = field(default_factory=list)
     inference: list[float] = field(default_factory=list)  # walking cycles only
     missed: int = 0
@@ -97,8 +89,7 @@ class CycleTimes:
 
         return {"cycles": len(self.work), "deadline_misses": self.missed, **stats("work", self.work),
                 **stats("send", self.send), **stats("receive", self.receive), **stats("flush", self.flush),
-                **stats("collect", self.collect), **stats("jitter", self.lateness),
-                **stats("inference", self.inference)}
+                **stats("jitter", self.lateness), **stats("inference", self.inference)}
 
 
 @dataclass(frozen=True)
@@ -110,22 +101,6 @@ class Decision:
     action: np.ndarray | None = None
     velocity: np.ndarray | None = None  # the velocity command the policy saw
     inference: float | None = None  # s
-
-
-@contextlib.contextmanager
-def collection_in_slack() -> Iterator[None]:
-    """Automatic garbage collection off and the heap built before the session frozen, both undone after it:
-    `DeployLoop.step` collects what the cycles leave behind in each cycle's slack, and never scans the rest."""
-    gc.collect()
-    gc.freeze()
-    automatic = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if automatic:
-            gc.enable()
-        gc.unfreeze()
 
 
 def _or_nan(value: Any) -> Any:
@@ -237,12 +212,11 @@ class DeployLoop:
     # ----------------------------------------------------------------------------------------------------
     def run(self) -> EndReason:
         """Cycles until DAMP has held `damp_hold_s`; any exception ends in DAMP with the motors braking."""
-        with collection_in_slack():
-            try:
-                while self.step():
-                    pass
-            except (Exception, KeyboardInterrupt) as exc:
-                self._fail(exc)
+        try:
+            while self.step():
+                pass
+        except (Exception, KeyboardInterrupt) as exc:
+            self._fail(exc)
         assert self.machine.end_reason is not None
         return self.machine.end_reason
 
@@ -273,11 +247,7 @@ class DeployLoop:
         self.log.flush()  # slack time: the command is ready and goes out at the next tick
         # The summary's work includes recording the row; the row itself holds the part before.
         self.times.work.append(t4 - t3)
-        t5 = time.perf_counter()
-        self.times.flush.append(t5 - t4)
-        if not gc.isenabled():  # run() turned automatic collection off (or the caller did): collect here
-            gc.collect()
-        self.times.collect.append(time.perf_counter() - t5)
+        self.times.flush.append(time.perf_counter() - t4)
         self.cycle_index += 1
         return not (self.machine.state is State.DAMP
                     and self.machine.time_in_state(now) >= self.config.damp_hold_s)

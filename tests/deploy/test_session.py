@@ -3,14 +3,12 @@ two cycles with its record in the logs, refusals before anything moves, and the 
 
 from __future__ import annotations
 
-import gc
 import json
 import math
 import os
 import re
 import signal
 import threading
-import weakref
 
 import mujoco
 import numpy as np
@@ -190,31 +188,6 @@ def test_an_exception_in_the_loop_ends_in_damp_with_the_motors_braking(open_sess
         assert all_braking(session)
         [event] = [e for e in read_events(session.folder) if e["kind"] == "exception"]
         assert "the policy crashed" in event["detail"] and event["state"] == "walk"
-    assert gc.isenabled() and gc.get_freeze_count() == 0
-
-
-def test_garbage_is_collected_in_each_cycles_slack_only_and_the_collector_restored_after(open_session):
-    class Cyclic:
-        pass
-
-    cycles = []  # per cycle: automatic collection on, objects frozen, the previous cycle's garbage still alive
-    with open_session(loop=LoopConfig(duration_s=0.5)) as session:
-        loop = session.loop
-        flush = loop.log.flush
-
-        def flush_then_leave_garbage() -> None:
-            flush()
-            left_before = cycles[-1][3] if cycles else lambda: None
-            garbage = Cyclic()
-            garbage.itself = garbage  # a reference cycle: only the collector frees it
-            cycles.append((gc.isenabled(), gc.get_freeze_count(), left_before() is not None, weakref.ref(garbage)))
-
-        loop.log.flush = flush_then_leave_garbage
-        assert loop.run() is EndReason.FINISHED
-    assert len(cycles) > 20
-    assert not any(enabled or alive for enabled, _, alive, _ in cycles)
-    assert all(frozen > 0 for _, frozen, _, _ in cycles)
-    assert gc.isenabled() and gc.get_freeze_count() == 0
 
 
 @pytest.mark.parametrize(("change", "message"), [
