@@ -6,8 +6,9 @@
 Each chosen checkpoint is exported to RUN/floors/model_<it>.onnx and evaluated like `hiwalk-eval` (its held-out
 seed, randomisation at the training ranges, 100 robots per trial). One row per checkpoint: iteration, training
 time (collection plus learning, as training_curve.py counts it), the floor metrics and the floors it fails; then
-the first checkpoint that passes them all. Scores are kept in RUN/floors/scores.json, so a re-run evaluates only
-what it has not scored with the same settings and can follow a run that is still training.
+the first checkpoint that passes them all. Scores are kept in RUN/floors/scores.json under the settings they were
+made with, so a re-run evaluates only what it has not scored with the same settings and can follow a run that is
+still training.
 """
 
 from __future__ import annotations
@@ -65,12 +66,14 @@ def failed_floors(metrics: dict[str, float]) -> list[str]:
 
 
 class Scores:
-    """RUN/floors/scores.json: metrics per iteration, valid while the settings and the checkpoint are the same."""
+    """RUN/floors/scores.json: metrics per iteration under each settings used (episodes, seed, robot); an
+    entry holds while its checkpoint file is the one scored."""
 
     def __init__(self, folder: Path, settings: dict[str, object]) -> None:
-        self.path, self.settings = folder / SCORES_FILE, settings
-        saved = json.loads(self.path.read_text()) if self.path.is_file() else {}
-        self.entries: dict[str, dict] = saved.get("checkpoints", {}) if saved.get("settings") == settings else {}
+        self.path = folder / SCORES_FILE
+        self.key = " ".join(f"{name}={value}" for name, value in sorted(settings.items()))
+        self.saved: dict[str, dict[str, dict]] = json.loads(self.path.read_text()) if self.path.is_file() else {}
+        self.entries = self.saved.setdefault(self.key, {})
 
     def get(self, iteration: int, checkpoint: Path) -> dict[str, float] | None:
         entry = self.entries.get(str(iteration))
@@ -83,7 +86,7 @@ class Scores:
             "checkpoint_mtime_ns": checkpoint.stat().st_mtime_ns,
             "metrics": {name: value if math.isfinite(value) else None for name, value in metrics.items()}}
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.path.write_text(json.dumps({"settings": self.settings, "checkpoints": self.entries}, indent=1) + "\n")
+        self.path.write_text(json.dumps(self.saved, indent=1) + "\n")
 
 
 def table(rows: Sequence[tuple[int, float, dict[str, float]]]) -> str:

@@ -78,7 +78,7 @@ def test_the_first_passing_checkpoint_and_its_training_time_are_reported(tmp_pat
     assert lines[1] == "first to pass every floor: iteration 300, 30.1 min of training"
 
 
-def test_scores_are_kept_and_only_new_or_rewritten_checkpoints_are_scored_again(tmp_path):
+def test_scores_are_kept_per_settings_and_only_new_or_rewritten_checkpoints_are_scored_again(tmp_path):
     run_dir = fake_run(tmp_path / "run", [100, 200, 300])
     settings = {"episodes": 100}
     first = Scorer(turns_at=300)
@@ -92,6 +92,10 @@ def test_scores_are_kept_and_only_new_or_rewritten_checkpoints_are_scored_again(
     floors.run(run_dir, [100], floors.Scores(run_dir / "floors", {"episodes": 10}), other_settings, False,
                lambda _: None)
     assert other_settings.scored == [100]
+    first_settings_again = Scorer(turns_at=300)  # the scores made with the first settings are still there
+    floors.run(run_dir, [100, 200, 300], floors.Scores(run_dir / "floors", settings), first_settings_again, False,
+               lambda _: None)
+    assert first_settings_again.scored == []
 
 
 def test_stop_at_pass_scores_nothing_after_the_first_pass(tmp_path):
