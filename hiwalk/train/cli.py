@@ -161,7 +161,7 @@ def export_main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         robot = load_robot(args.robot)
-        checkpoint = pick_checkpoint(args.run, args.checkpoint)
+        checkpoint = _pick_checkpoint(args.run, args.checkpoint)
         output = args.output or checkpoint.with_suffix(".onnx")
         metadata = export_checkpoint(args.run, checkpoint, output, robot)
     except (*_USER_ERRORS, ExportParityError) as exc:
@@ -187,7 +187,7 @@ def export_checkpoint(run_dir: Path, checkpoint: Path, output: Path, robot: Robo
                          env_steps=int(infos.get("env_steps", 0)))
 
 
-def pick_checkpoint(run_dir: Path, name: str | None) -> Path:
+def _pick_checkpoint(run_dir: Path, name: str | None) -> Path:
     found = checkpoints(run_dir)
     if name is None:
         if not found:
