@@ -20,6 +20,7 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from hiwalk.eval.cli import non_negative_int, positive_int
 from hiwalk.eval.suite import EvalConfig, EvalError, EvalReport, evaluate
 from hiwalk.export import ExportParityError
 from hiwalk.policy import PolicyFileError, PolicyMismatchError
@@ -71,9 +72,9 @@ class Scores:
 
     def __init__(self, folder: Path, settings: dict[str, object]) -> None:
         self.path = folder / SCORES_FILE
-        self.key = " ".join(f"{name}={value}" for name, value in sorted(settings.items()))
+        key = " ".join(f"{name}={value}" for name, value in sorted(settings.items()))
         self.saved: dict[str, dict[str, dict]] = json.loads(self.path.read_text()) if self.path.is_file() else {}
-        self.entries = self.saved.setdefault(self.key, {})
+        self.entries = self.saved.setdefault(key, {})
 
     def get(self, iteration: int, checkpoint: Path) -> dict[str, float] | None:
         entry = self.entries.get(str(iteration))
@@ -139,16 +140,17 @@ def _iterations(text: str) -> list[int]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("run", type=Path, help="a hiwalk-train run folder")
-    parser.add_argument("--every", type=int, default=100, help="score every N-th checkpoint (default 100)")
-    parser.add_argument("--from", dest="start", type=int, default=1, help="from this iteration on (default 1)")
+    parser.add_argument("--every", type=positive_int, default=100, help="score every N-th checkpoint (default 100)")
+    parser.add_argument("--from", dest="start", type=non_negative_int, default=1,
+                        help="from this iteration on (default 1)")
     parser.add_argument("--checkpoints", type=_iterations, help="score these iterations instead, e.g. 800,900")
-    parser.add_argument("--episodes", type=int, default=EvalConfig.episodes, help="robots per trial (default 100)")
-    parser.add_argument("--seed", type=int, default=EvalConfig.seed, help="the trials' seed (default hiwalk-eval's)")
+    parser.add_argument("--episodes", type=positive_int, default=EvalConfig.episodes,
+                        help="robots per trial (default 100)")
+    parser.add_argument("--seed", type=non_negative_int, default=EvalConfig.seed,
+                        help="the trials' seed (default hiwalk-eval's)")
     parser.add_argument("--stop-at-pass", action="store_true", help="stop at the first checkpoint passing all")
     parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
     args = parser.parse_args(argv)
-    if args.every < 1 or args.episodes < 1:
-        parser.exit(2, "time_to_floors: --every and --episodes: expected integers >= 1\n")
     try:
         robot = load_robot(args.robot)
         chosen = choose([it for it, _ in checkpoints(args.run)], args.every, args.start, args.checkpoints)
