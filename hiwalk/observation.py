@@ -167,11 +167,14 @@ def _constant(xp: Any, values: Any, like: Any) -> Any:
 
 def quat_to_rpy(xp: Any, quat_wxyz: Any) -> Any:
     """Roll, pitch, yaw (intrinsic Z-Y-X) of unit quaternions (..., 4) -> (..., 3)."""
-    w, x, y, z = (quat_wxyz[..., i] for i in range(4))
+    w, x, y, z = quat_wxyz[..., 0], quat_wxyz[..., 1], quat_wxyz[..., 2], quat_wxyz[..., 3]
     roll = xp.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = xp.arcsin(xp.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    yaw = xp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return xp.stack([roll, pitch, yaw], axis=-1)
+    sin_yaw_cos_pitch, cos_yaw_cos_pitch = 2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)
+    # atan2 against cos(pitch) rather than arcsin(sin(pitch)): no clip, and accurate near +-90 degrees.
+    pitch = xp.arctan2(2.0 * (w * y - z * x), xp.hypot(sin_yaw_cos_pitch, cos_yaw_cos_pitch))
+    yaw = xp.arctan2(sin_yaw_cos_pitch, cos_yaw_cos_pitch)
+    # concatenate, not stack: numpy's stack is Python-level, a third of the cost on one deploy frame.
+    return xp.concatenate([roll[..., None], pitch[..., None], yaw[..., None]], axis=-1)
 
 
 def gait_phase(time_s: Any, cycle_time: float) -> Any:

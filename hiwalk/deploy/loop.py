@@ -301,8 +301,8 @@ class DeployLoop:
         if self._stopping_since is not None:
             return np.zeros(3)
         wanted = self.commands.command(now - self._walk_started_at)
-        command = np.clip(wanted, self._command_low, self._command_high)
-        clipped = bool(np.any(command != wanted))
+        command = np.minimum(np.maximum(wanted, self._command_low), self._command_high)
+        clipped = bool((command != wanted).any())
         if clipped and not self._command_clipped:
             self.log.event(now - self.started_at, "command_clipped", wanted=wanted, sent=command)
         self._command_clipped = clipped
@@ -374,6 +374,9 @@ class DeployLoop:
 
     def _log_limit_onsets(self, elapsed: float, report: FilterReport) -> None:
         """An event when a joint starts being clamped or pulled back (the cycle rows have every cycle)."""
+        if not (report.position_clamped.any() or report.effort_limited.any()):
+            self._flags[:] = False  # nothing is limited, so nothing starts being limited: the usual cycle
+            return
         flags = np.stack([report.position_clamped, report.effort_limited])
         onsets = flags & ~self._flags
         self._flags = flags

@@ -20,6 +20,7 @@ motor command that skipped the filter cannot reach a motor through the loop's bu
 from __future__ import annotations
 
 import enum
+import functools
 import math
 from dataclasses import dataclass
 
@@ -80,6 +81,14 @@ class FilterReport:
 _KEY = object()
 
 
+@functools.cache
+def _read_only_zeros(n: int) -> np.ndarray:
+    """The velocity and torque feed-forward of every command: read-only, so one array serves them all."""
+    zeros = np.zeros(n)
+    zeros.flags.writeable = False
+    return zeros
+
+
 class SafeCommand:
     """A joint command that passed the safety layer (read-only); only SafetyLayer can make one."""
 
@@ -88,11 +97,11 @@ class SafeCommand:
     def __init__(self, mode: Mode, position: np.ndarray, kp: np.ndarray, kd: np.ndarray, key: object) -> None:
         if key is not _KEY:
             raise TypeError("a SafeCommand is made by SafetyLayer only (mit, passive, brake)")
-        zeros = np.zeros_like(position)
-        arrays = [np.array(a, dtype=float) for a in (position, zeros, zeros, kp, kd)]
-        for array in arrays:
+        position, kp, kd = (np.array(a, dtype=float) for a in (position, kp, kd))
+        for array in (position, kp, kd):
             array.flags.writeable = False
-        self.command = JointCommand(mode, *arrays)
+        zeros = _read_only_zeros(len(position))
+        self.command = JointCommand(mode, position, zeros, zeros, kp, kd)
 
     @property
     def mode(self) -> Mode:
@@ -232,7 +241,7 @@ class SafetyLayer:
         """Joint torques (model order) holding the measured pose against gravity, base as assessed."""
         # With the base at identity, rotating gravity into the base frame gives the same joint torques as
         # rotating the base: one kinematics pass serves the orientation and the gravity.
-        self.model.gravity = pin.Motion(self.base_rotation.T @ GRAVITY, np.zeros(3))
+        self.model.gravity.linear = self.base_rotation.T @ GRAVITY  # in place: a new Motion costs 4x more
         return pin.computeGeneralizedGravity(self.model, self._data, self._q)[self._idx_v]
 
     # ------------------------------------------------------------------------------------------------------
@@ -244,7 +253,7 @@ class SafetyLayer:
         if state is None:
             raise RuntimeError("SafetyLayer.mit before any assess(): no measured state to filter against")
         target = np.asarray(target, dtype=float)
-        if not np.all(np.isfinite(target)):
+        if not np.isfinite(target).all():
             raise ValueError("SafetyLayer.mit: non-finite target (check_finite should have tripped first)")
         kp, kd = np.asarray(kp, dtype=float), np.asarray(kd, dtype=float)
         q, qd = state.position, state.velocity
@@ -265,10 +274,11 @@ class SafetyLayer:
             bound = np.sign(estimate) * self.effort_limit
             pulled = np.where(over, q + (bound + kd * qd - gravity) / np.where(kp > 0, kp, 1.0), limited)
             final = np.minimum(np.maximum(pulled, self.soft_lower), self.soft_upper)
+            estimate = kp * (final - q) - kd * qd + gravity
         else:
             final = limited
         self._last_target = final
-        report = FilterReport(position_clamped, rate_limited, over, kp * (final - q) - kd * qd + gravity)
+        report = FilterReport(position_clamped, rate_limited, over, estimate)
         return SafeCommand(Mode.MIT, final, kp, kd, _KEY), report
 
     def passive(self) -> SafeCommand:
