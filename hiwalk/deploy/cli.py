@@ -1,7 +1,9 @@
-"""hiwalk-deploy: run a trained policy on the Hi (SocketCAN) or on the MuJoCo mock in this process (--mock).
+"""hiwalk-deploy: run a trained policy on the Hi (SocketCAN) or on the MuJoCo mock (--mock, or hiwalk-mock).
 
     hiwalk-deploy --can can0,can1,can2,can3                 the robot
     hiwalk-deploy --can vcan0 --mock                        the mock, in real time, on a virtual bus
+    hiwalk-deploy --interface udp_multicast --can 43113     hiwalk-mock in its own process, where there is no
+                                                            SocketCAN (hiwalk-mock --interface udp_multicast ...)
     hiwalk-deploy --mock --lockstep --duration 15           as fast as the CPU allows (tests, quick checks)
 
 Before anything moves: the policy's metadata is checked against the robot description, every motor must
@@ -16,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
 import signal
 import sys
 import time
@@ -49,7 +50,7 @@ from hiwalk.deploy.telemetry import (
     new_run_folder,
     write_meta,
 )
-from hiwalk.hal.bus import INTERFACES, MotorBus, parse_channels
+from hiwalk.hal.bus import INTERFACES, MotorBus, expand_channels
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
 from hiwalk.mock.robot import MockFaults, MockRobot
@@ -64,6 +65,9 @@ _END_CODES = {EndReason.FINISHED: "finished", EndReason.SAFETY: "safety", EndRea
               EndReason.TERMINATE: "terminate", EndReason.ERROR: "error"}
 IMU_WAIT_S = 0.5  # the first IMU sample must come within this
 MOCK_BEHIND_NOTICE_S = 0.1  # below this the mock kept real time, near enough
+# python-can's UDP bus costs about 30 us a frame in each process, its own frames looped back included: a cycle's
+# replies from hiwalk-mock take 3-5 ms to arrive where CAN's take about 1.
+UDP_REPLY_TIMEOUT_S = 0.012
 
 
 class SessionError(Exception):
@@ -80,7 +84,7 @@ class SessionOptions:
     robot: Path = DEFAULT_ROBOT_DIR
     can: str | None = None  # --can text; None: robot.yaml's port names
     interface: str | None = None  # None: virtual with the mock, else socketcan
-    imu: str | None = None  # None: the mock's CAN frames with the mock, else robot.yaml's
+    imu: str | None = None  # None: the mock's CAN frames with the mock or on UDP, else robot.yaml's
     command: str = "0,0,0"
     mock: bool = False
     lockstep: bool = False
@@ -93,17 +97,6 @@ class SessionOptions:
     mock_faults: MockFaults = field(default_factory=MockFaults)
     mock_initial: str = "standing"
     seed: int = 0
-
-
-def expand_channels(robot: Robot, text: str) -> dict[str, str]:
-    """`--can`: one channel per port (a,b,c,d), port=channel pairs, or for a multi-port robot one numbered
-    name standing for consecutive interfaces (vcan0 -> vcan0, vcan1, vcan2, vcan3)."""
-    ports = robot.can.ports
-    single = re.fullmatch(r"([A-Za-z_.-]*[A-Za-z_.-])(\d+)", text.strip())
-    if len(ports) > 1 and "," not in text and "=" not in text and single:
-        stem, first = single.group(1), int(single.group(2))
-        text = ",".join(f"{stem}{first + i}" for i in range(len(ports)))
-    return parse_channels(robot, text)
 
 
 def check_policy(policy: OnnxPolicy, robot: Robot) -> ObservationSpec:
@@ -197,8 +190,10 @@ class Session:
                 raise SessionError("usage", "--lockstep needs --mock (it steps the simulated robot)")
             self.clock = LockstepClock(self.mock, period)
         else:
-            self.clock = RealTimeClock(period, simulator=self.mock)
-        if (options.imu or ("can" if options.mock else robot.imu.source)) == "can":
+            timeout = {"udp_multicast": UDP_REPLY_TIMEOUT_S}.get(self.interface, RealTimeClock.reply_timeout_s)
+            self.clock = RealTimeClock(period, reply_timeout_s=timeout, simulator=self.mock)
+        mock_imu = options.mock or self.interface == "udp_multicast"  # only the mock speaks UDP
+        if (options.imu or ("can" if mock_imu else robot.imu.source)) == "can":
             self.imu = CanImu(clock=self.clock.now)
         else:
             self.imu = YesenseImu(robot.imu.device, baud=robot.imu.baud, clock=self.clock.now)
@@ -413,9 +408,11 @@ def parser() -> argparse.ArgumentParser:
                         "or one numbered name for consecutive ones (vcan0 = vcan0..vcan3); "
                         "default: robot.yaml's port names")
     p.add_argument("--interface", choices=INTERFACES,
-                   help="python-can interface (default: socketcan, virtual with --mock)")
+                   help="python-can interface (default: socketcan, virtual with --mock; udp_multicast: "
+                        "hiwalk-mock in another process on this host)")
     p.add_argument("--imu", choices=("can", "yesense"),
-                   help="IMU source (default: the mock's CAN frames with --mock, else robot.yaml imu.source)")
+                   help="IMU source (default: the mock's CAN frames with --mock or udp_multicast, else robot.yaml "
+                        "imu.source)")
     p.add_argument("--command", default="0,0,0",
                    help="velocity command: vx,vy,wz (m/s, m/s, rad/s), a script (.yaml/.csv rows of time, "
                         "vx, vy, wz; time from the start of walking), or 'keyboard'")

@@ -95,7 +95,9 @@ class RealTimeClock(ControlClock):
     """Wall-clock periods. A cycle that runs past the next start is a deadline miss; the periods it swallowed
     are skipped (the schedule keeps its phase) rather than run back to back."""
 
-    def __init__(self, period_s: float, reply_timeout_s: float = 0.004,
+    reply_timeout_s = 0.004  # the robot's: its replies are all in about 1 ms after the send
+
+    def __init__(self, period_s: float, reply_timeout_s: float = reply_timeout_s,
                  simulator: Simulator | None = None) -> None:
         self.period_s = period_s
         self.simulator = simulator

@@ -160,8 +160,8 @@ class CanTrafficLog:
         self.path = path
         self._buses = [_listening_bus(interface, channel, fd) for channel in channels]
         self._writer = can.CanutilsLogWriter(path)
-        # python-can's virtual bus hands a listener every frame as rx; SocketCAN marks local sends itself.
-        self._mark_direction = interface == "virtual"
+        # python-can's virtual and UDP buses hand a listener every frame as rx; SocketCAN marks local sends itself.
+        self._mark_direction = interface != "socketcan"
         self.frames = 0
 
     def drain(self) -> None:

@@ -1,6 +1,8 @@
 """The motor bus: every motor of the robot over python-can, one cycle = one command out, one reply back.
 
-One python-can bus per robot port (`robot.can.ports`). `send` writes a command frame to every motor (or
+One python-can bus per robot port (`robot.can.ports`): SocketCAN on the robot, python-can's `virtual` bus for a
+mock in the same process, or its `udp_multicast` bus for a mock in another process on this host (a machine
+without SocketCAN: macOS, a container). `send` writes a command frame to every motor (or
 one-to-many frames); `receive` polls the ports until every motor has answered or the deadline passes. There
 is no reader thread (nothing can die unnoticed) and no unbounded queue: the kernel socket (SocketCAN) or a
 bounded rx queue (virtual) holds frames until `receive` reads them, and only the latest state per motor is
@@ -13,6 +15,7 @@ is late (it still updates the state); a motor that has not answered when the nex
 from __future__ import annotations
 
 import errno
+import re
 import socket
 import time
 from collections.abc import Callable
@@ -52,7 +55,9 @@ from hiwalk.hal.protocol import (
 from hiwalk.hal.transmission import Transmission
 from hiwalk.robot import Robot
 
-INTERFACES = ("socketcan", "virtual")
+INTERFACES = ("socketcan", "virtual", "udp_multicast")
+UDP_GROUP = "239.74.163.2"  # python-can's IPv4 default group; each robot port is a UDP port in it
+UDP_PORTS = range(1024, 65536)
 COMMAND_MODES = (Mode.MIT, Mode.BRAKE, Mode.STOP)
 CAN_ERR_BUSOFF = 0x40  # linux/can/error.h: the error class bit SocketCAN sets when a controller goes bus-off
 VIRTUAL_RX_QUEUE = 1024  # frames a virtual channel buffers per reader: several cycles of 23 replies + IMU
@@ -80,6 +85,11 @@ def open_can_channel(interface: str, channel: str, *, fd: bool) -> can.BusABC:
             return can.Bus(interface="virtual", channel=channel, rx_queue_size=VIRTUAL_RX_QUEUE,
                            receive_own_messages=False, protocol=can.CanProtocol.CAN_FD if fd else
                            can.CanProtocol.CAN_20)
+        if interface == "udp_multicast":
+            # The channel names the UDP port: python-can binds every socket of a group to its port on all
+            # addresses, so two groups on one port would hear each other. Time to live 0: this host only.
+            return can.Bus(interface="udp_multicast", channel=UDP_GROUP, port=_udp_port(channel), hop_limit=0,
+                           fd=fd)
         return can.Bus(interface="socketcan", channel=channel, fd=fd, receive_own_messages=False)
     except (OSError, can.CanError) as error:
         code = getattr(error, "errno", None) or getattr(error, "error_code", None)
@@ -88,7 +98,16 @@ def open_can_channel(interface: str, channel: str, *, fd: bool) -> can.BusABC:
         if code == errno.ENODEV:
             raise HalError(f"CAN channel {channel}: no such network interface (see `ip link`; a virtual one: "
                            f"ip link add {channel} type vcan && ip link set {channel} up)") from None
-        raise HalError(f"CAN channel {channel}: python-can {interface} cannot open it ({error})") from None
+        hint = ("; this host needs a multicast route, e.g. `ip route add 224.0.0.0/4 dev lo`"
+                if interface == "udp_multicast" else "")
+        raise HalError(f"CAN channel {channel}: python-can {interface} cannot open it ({error}){hint}") from None
+
+
+def _udp_port(channel: str) -> int:
+    if not (channel.isdigit() and int(channel) in UDP_PORTS):
+        raise HalError(f"CAN channel {channel!r}: a udp_multicast channel is a UDP port number "
+                       f"({UDP_PORTS.start}-{UDP_PORTS.stop - 1}), e.g. --can 43113 for ports 43113..43116")
+    return int(channel)
 
 
 def parse_channels(robot: Robot, text: str) -> dict[str, str]:
@@ -109,6 +128,17 @@ def parse_channels(robot: Robot, text: str) -> dict[str, str]:
         raise HalError(f"--can {text}: expected {len(ports)} channels, one per port of robot.yaml "
                        f"({', '.join(ports)}), e.g. --can {','.join(f'v{p}' for p in ports)}")
     return dict(zip(ports, items, strict=True))
+
+
+def expand_channels(robot: Robot, text: str) -> dict[str, str]:
+    """`--can`: one channel per port (a,b,c,d), port=channel pairs, or for a multi-port robot one numbered
+    name standing for consecutive ones (vcan0 -> vcan0, vcan1, vcan2, vcan3; udp_multicast's 43113 -> 43113..43116)."""
+    ports = robot.can.ports
+    single = re.fullmatch(r"([A-Za-z_.-]*)(\d+)", text.strip())
+    if len(ports) > 1 and "," not in text and "=" not in text and single:
+        stem, first = single.group(1), int(single.group(2))
+        text = ",".join(f"{stem}{first + i}" for i in range(len(ports)))
+    return parse_channels(robot, text)
 
 
 @dataclass

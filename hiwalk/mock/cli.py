@@ -1,4 +1,4 @@
-"""hiwalk-mock: the simulated Hi as its own process, answering on SocketCAN (e.g. vcan) in real time."""
+"""hiwalk-mock: the simulated Hi as its own process, answering on SocketCAN (vcan) or a UDP bus in real time."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import signal
 import sys
 import threading
 
-from hiwalk.hal.bus import INTERFACES, parse_channels, socketcan_missing
+from hiwalk.hal.bus import INTERFACES, expand_channels, socketcan_missing
 from hiwalk.hal.errors import HalError
 from hiwalk.mock.robot import INITIAL_POSES, MockRobot
 from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot
@@ -17,10 +17,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="hiwalk-mock", description=__doc__.split(":", 1)[1].strip())
     parser.add_argument("--robot", default=str(DEFAULT_ROBOT_DIR), help="robot description directory")
     parser.add_argument("--can", required=True, metavar="CHANNELS",
-                        help="one channel per robot.yaml port, in order (vcan0,vcan1,vcan2,vcan3) "
-                             "or as port=channel pairs")
+                        help="one channel per robot.yaml port, in order (vcan0,vcan1,vcan2,vcan3), as "
+                             "port=channel pairs, or one numbered name for consecutive ones (vcan0; "
+                             "udp_multicast: a UDP port, 43113)")
     parser.add_argument("--interface", default="socketcan", choices=INTERFACES,
-                        help="python-can interface (virtual only reaches buses inside this process)")
+                        help="python-can interface: socketcan, or udp_multicast where this host has no "
+                             "SocketCAN (virtual only reaches buses inside this process)")
     parser.add_argument("--physics-dt", type=float, default=0.001, help="physics step in seconds")
     parser.add_argument("--initial", default="standing", choices=INITIAL_POSES)
     parser.add_argument("--imu-rate", type=float, default=500.0, help="IMU frames per second")
@@ -33,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
             if missing:
                 raise HalError(missing)
         robot = load_robot(args.robot)
-        mock = MockRobot(robot, interface=args.interface, channels=parse_channels(robot, args.can),
+        mock = MockRobot(robot, interface=args.interface, channels=expand_channels(robot, args.can),
                          physics_dt=args.physics_dt, initial=args.initial, imu_rate_hz=args.imu_rate)
         mock.open()
     except (HalError, RobotConfigError, ValueError) as error:
@@ -49,7 +51,10 @@ def main(argv: list[str] | None = None) -> int:
     wiring = ", ".join(f"{port}={channel}" for port, channel in mock.channels.items())
     print(f"hiwalk-mock: {robot.name} ({args.initial}) answering on {args.interface} {wiring}; Ctrl-C stops")
     try:
-        mock.run_realtime(stop)
+        # A robot standing with its motors off falls within a second: it is held until a host speaks.
+        if mock.wait_for_host(stop):
+            print(f"hiwalk-mock: a host spoke; simulating from {mock.sim_time:.2f} s")
+            mock.run_realtime(stop)
     finally:
         mock.close()
         if timer is not None:

@@ -231,6 +231,16 @@ class MockRobot:
         for step in range(round(seconds / self.physics_dt)):
             self._step(read_bus=step == 0)
 
+    def wait_for_host(self, stop_event: threading.Event, poll_s: float = 0.01) -> bool:
+        """Hold the simulation until the first frame arrives (and take it); False if stop_event came first."""
+        while not stop_event.is_set():
+            for port, bus in self._buses.items():
+                message = bus.recv(poll_s)
+                if message is not None:
+                    self._on_frame(port, message, self.sim_time)
+                    return True
+        return False
+
     def run_realtime(self, stop_event: threading.Event) -> None:
         """Step in pace with the wall clock until stop_event is set."""
         wall_start, sim_start = time.monotonic(), self.sim_time

@@ -9,7 +9,14 @@ import can
 import numpy as np
 import pytest
 
-from hiwalk.hal.bus import JointCommand, MotorBus, open_can_channel, parse_channels, socketcan_missing
+from hiwalk.hal.bus import (
+    JointCommand,
+    MotorBus,
+    expand_channels,
+    open_can_channel,
+    parse_channels,
+    socketcan_missing,
+)
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu
 from hiwalk.hal.imu_frames import ImuSample, encode_imu_frame
@@ -271,6 +278,20 @@ def test_unknown_interface_and_missing_port_are_named():
         MotorBus(ROBOT, interface="virtual", channels={"can0": "a", "can1": "b", "can2": "c"})
     with pytest.raises(HalError, match="not open"):
         MotorBus(ROBOT, interface="virtual").send(JointCommand.idle(Mode.STOP, N))
+
+
+@pytest.mark.parametrize("channel", ["vcan0", "80", "70000"])
+def test_a_udp_channel_must_be_a_port_number(channel):
+    with pytest.raises(HalError, match=f"CAN channel '{channel}': a udp_multicast channel is a UDP port number"):
+        open_can_channel("udp_multicast", channel, fd=True)
+
+
+def test_one_numbered_name_stands_for_consecutive_channels():
+    ports = ROBOT.can.ports
+    assert expand_channels(ROBOT, "vcan8") == {p: f"vcan{8 + i}" for i, p in enumerate(ports)}
+    assert expand_channels(ROBOT, "43113") == {p: str(43113 + i) for i, p in enumerate(ports)}
+    listed = ",".join(f"v{p}" for p in ports)
+    assert expand_channels(ROBOT, listed) == parse_channels(ROBOT, listed)
 
 
 def test_parse_channels_accepts_lists_and_pairs():

@@ -2,14 +2,22 @@
 
 from __future__ import annotations
 
+import random
 import re
+import signal
+import subprocess
+import sys
 import threading
 import time
 
 import numpy as np
 import pytest
 
-from hiwalk.hal.bus import JointCommand, MotorBus, socketcan_missing
+from hiwalk.deploy.cli import EXIT_CODES
+from hiwalk.deploy.cli import main as deploy_main
+from hiwalk.deploy.telemetry import read_cycles, read_meta
+from hiwalk.hal.bus import JointCommand, MotorBus, open_can_channel, socketcan_missing
+from hiwalk.hal.errors import HalError
 from hiwalk.hal.protocol import Mode
 from hiwalk.mock import MockRobot
 from hiwalk.mock.cli import main
@@ -66,11 +74,64 @@ def test_hiwalk_mock_names_a_bad_robot_directory(capsys, tmp_path):
     assert f"{tmp_path / 'robot.yaml'}: no such file" in capsys.readouterr().err
 
 
-def test_hiwalk_mock_runs_for_the_time_asked(capsys, channels):
-    started = time.monotonic()
+def test_hiwalk_mock_holds_the_robot_until_a_host_speaks(capsys, channels):
     assert main(["--can", ",".join(channels.values()), "--interface", "virtual", "--seconds", "0.2"]) == 0
-    wall = time.monotonic() - started
-    simulated = float(re.search(r"stopped at ([\d.]+) s simulated", capsys.readouterr().out).group(1))
-    assert 0.2 <= wall < 10.0
-    # Paced by the wall clock: never ahead of it; behind it only as far as a loaded machine makes it.
-    assert 0.0 < simulated <= 0.2 + 1e-3
+    out = capsys.readouterr().out
+    assert "stopped at 0.00 s simulated" in out and "a host spoke" not in out
+
+
+def test_hiwalk_mock_runs_for_the_time_asked_from_the_first_frame(capsys, channels):
+    host = MotorBus(ROBOT, interface="virtual", channels=channels)
+    speak = threading.Timer(0.3, lambda: host.send(JointCommand.idle(Mode.STOP, N)))
+    with host:
+        started = time.monotonic()
+        speak.start()
+        assert main(["--can", ",".join(channels.values()), "--interface", "virtual", "--seconds", "0.8"]) == 0
+        wall = time.monotonic() - started
+        speak.join()
+    out = capsys.readouterr().out
+    assert "a host spoke; simulating from 0.00 s" in out
+    simulated = float(re.search(r"stopped at ([\d.]+) s simulated", out).group(1))
+    assert 0.8 <= wall < 10.0
+    assert 0.0 < simulated <= 0.8 + 1e-3  # paced by the wall clock: never ahead of it
+
+
+def test_the_mock_is_held_until_its_first_frame_and_takes_it(channels):
+    mock = MockRobot(ROBOT, channels=channels)
+    host = MotorBus(ROBOT, interface="virtual", channels=channels)
+    with mock, host:
+        stop = threading.Event()
+        threading.Timer(0.1, stop.set).start()
+        assert not mock.wait_for_host(stop) and mock.sim_time == 0.0
+        host.send(JointCommand.idle(Mode.BRAKE, N))
+        assert mock.wait_for_host(threading.Event()) and mock.sim_time == 0.0
+        mock.advance(mock.physics_dt)
+        state = host.receive(0.0)
+    assert all(mode is Mode.BRAKE for mode in state.mode)  # every motor answered: the first frame was taken too
+
+
+def test_hiwalk_mock_and_hiwalk_deploy_walk_in_two_processes_over_udp(tmp_path):
+    """The rehearsal for a machine without SocketCAN: the mock in its own process, the deploy unchanged."""
+    first_port = str(random.Random().randrange(20000, 60000, len(ROBOT.can.ports)))
+    try:
+        open_can_channel("udp_multicast", first_port, fd=True).shutdown()
+    except HalError as error:
+        pytest.skip(f"no UDP multicast on this host: {error}")
+    mock = subprocess.Popen([sys.executable, "-m", "hiwalk.mock.cli", "--interface", "udp_multicast",
+                             "--can", first_port, "--seconds", "60"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert "answering on udp_multicast" in mock.stdout.readline()
+        code = deploy_main(["--interface", "udp_multicast", "--can", first_port, "--imu", "can",
+                            "--command", "0.3,0,0", "--stand-time", "0.5", "--duration", "4",
+                            "--runs", str(tmp_path)])
+    finally:
+        mock.send_signal(signal.SIGTERM)
+        out, _ = mock.communicate(timeout=30)
+    assert code == EXIT_CODES["finished"]
+    assert "a host spoke" in out and mock.returncode == 0
+    [folder] = tmp_path.iterdir()
+    meta = read_meta(folder)
+    assert [t[1] for t in meta["transitions"]] == ["passive", "ramp", "stand", "walk", "damp"]
+    assert meta["bus_stats"]["lost"] == 0 and meta["bus_stats"]["decode_errors"] == 0
+    cycles = read_cycles(folder)
+    assert cycles["tilt"].max() < 0.3  # walked, upright
