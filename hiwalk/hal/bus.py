@@ -4,7 +4,7 @@ One python-can bus per robot port (`robot.can.ports`): SocketCAN on the robot, p
 mock in the same process, or its `udp_multicast` bus for a mock in another process on this host (a machine
 without SocketCAN: macOS, a container). `send` writes a command frame to every motor (or
 one-to-many frames); `receive` polls the ports until every motor has answered or the deadline passes. There
-is no reader thread (nothing can die unnoticed) and no unbounded queue: the kernel socket (SocketCAN) or a
+is no reader thread (nothing can die unnoticed) and no unbounded queue: the kernel socket (SocketCAN, UDP) or a
 bounded rx queue (virtual) holds frames until `receive` reads them, and only the latest state per motor is
 kept. Commands go joint -> motor and states motor -> joint through the Transmission.
 
