@@ -1,9 +1,12 @@
-"""The deploy loop's timing in real time with the MuJoCo mock in the same process, over N seconds of walking.
+"""The deploy loop's timing in real time with the MuJoCo mock, over N seconds of walking.
 
     .venv/bin/python benchmarks/deploy_loop.py [--seconds 60] [--policy policies/hi_lstm.onnx] [--one-to-many]
+        [--mock-process]
 
 The session is `hiwalk-deploy --mock` (real time): one cycle per 20 ms; the mock simulates each period in the
 loop's thread before the clock sleeps to the period's start, so its physics is measured apart from the loop.
+With --mock-process it is the deploy as on the robot instead, alone in its process, its bus waiting on sockets:
+`hiwalk-mock` runs in a process of its own and both talk over python-can's UDP bus (docs/hal.md).
 Figures over the walking cycles:
 
     own work    from the replies being in to the next command being ready and recorded (safety checks,
@@ -29,6 +32,8 @@ generous --max-tilt if it does.
 from __future__ import annotations
 
 import argparse
+import random
+import subprocess
 import sys
 import tempfile
 import time
@@ -73,6 +78,18 @@ def inference_alone(policy_path: Path, period_s: float, calls: int = 300) -> dic
     return {"back to back": timed(lambda: None), "after a period": timed(clock.wait_next_tick)}
 
 
+def start_mock_process(first_port: str) -> subprocess.Popen:
+    """hiwalk-mock on the UDP bus in a process of its own, once it answers."""
+    process = subprocess.Popen([sys.executable, "-m", "hiwalk.mock.cli", "--interface", "udp_multicast",
+                                "--can", first_port], stdout=subprocess.PIPE, text=True)
+    assert process.stdout is not None
+    line = process.stdout.readline()
+    if "answering on" not in line:
+        process.kill()
+        raise SystemExit(f"hiwalk-mock did not start: {line.strip() or 'no output'}")
+    return process
+
+
 def row(name: str, values_ms: np.ndarray) -> str:
     if values_ms.size == 0:
         return f"{name:<14}{'-':>10}"
@@ -86,6 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policy", type=Path, default=None)
     parser.add_argument("--command", default="0.3,0,0")
     parser.add_argument("--one-to-many", action="store_true")
+    parser.add_argument("--mock-process", action="store_true",
+                        help="hiwalk-mock in its own process over python-can's UDP bus: the loop as on the robot")
     parser.add_argument("--max-tilt", type=float, default=SafetyConfig.max_tilt_rad)
     parser.add_argument("--overrun-budget-ms", type=float, default=SafetyConfig.max_lateness_s * 1e3,
                         help="the lateness that trips (a loaded machine may need more to finish a run)")
@@ -95,9 +114,15 @@ def main(argv: list[str] | None = None) -> int:
         policy = args.policy or (DEFAULT_POLICY if DEFAULT_POLICY.is_file()
                                  else untrained_policy(Path(scratch)))
         stand_s, ramp_s = 0.5, 2.0
+        mock_process = None
+        if args.mock_process:
+            first_port = str(random.randrange(20000, 60000, len(load_robot().can.ports)))
+            mock_process = start_mock_process(first_port)
+            wiring = {"mock": False, "interface": "udp_multicast", "can": first_port}
+        else:
+            wiring = {"mock": True, "can": ",".join(f"bench-{p}" for p in load_robot().can.ports)}
         options = SessionOptions(
-            policy=policy, mock=True, command=args.command, one_to_many=args.one_to_many,
-            can=",".join(f"bench-{p}" for p in load_robot().can.ports), stand_time=stand_s,
+            policy=policy, command=args.command, one_to_many=args.one_to_many, **wiring, stand_time=stand_s,
             runs=Path(scratch) / "runs", safety=replace(SafetyConfig(), max_tilt_rad=args.max_tilt,
                                                                 max_lateness_s=args.overrun_budget_ms / 1e3),
             loop=LoopConfig(ramp_min_s=ramp_s, duration_s=0.02 + ramp_s + stand_s + args.seconds),
@@ -106,22 +131,26 @@ def main(argv: list[str] | None = None) -> int:
         mock_time: list[float] = []
         try:
             session.open()
-            advance = session.mock.advance
+            if session.mock is not None:
+                advance = session.mock.advance
 
-            def timed_advance(seconds: float) -> None:
-                started = time.perf_counter()
-                advance(seconds)
-                mock_time.append(time.perf_counter() - started)
+                def timed_advance(seconds: float) -> None:
+                    started = time.perf_counter()
+                    advance(seconds)
+                    mock_time.append(time.perf_counter() - started)
 
-            session.mock.advance = timed_advance  # type: ignore[method-assign]
+                session.mock.advance = timed_advance  # type: ignore[method-assign]
             session.connect()
             mock_time.clear()
             started = time.monotonic()
             ending = session.run()
             wall = time.monotonic() - started
-            behind_s = session.timing()["mock_behind_s"]
+            behind_s = session.timing().get("mock_behind_s", 0.0)  # the in-process mock's only
         finally:
             session.close("finished", None)
+            if mock_process is not None:
+                mock_process.terminate()
+                mock_process.wait()
         loop = session.loop
         cycles = read_cycles(session.folder)
         alone = inference_alone(policy, 1.0 / load_robot().policy_rate_hz)
@@ -138,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
     misses = int(cycles["missed"][walking].sum())
     walked_s = walking.sum() / load_robot().policy_rate_hz
     cause = next((t.cause for t in reversed(loop.machine.history) if t.target is State.DAMP), "")
-    print(f"deploy loop, real time with the in-process mock: {walking.sum()} walking cycles "
+    where = "hiwalk-mock in its own process (udp_multicast)" if args.mock_process else "the in-process mock"
+    print(f"deploy loop, real time with {where}: {walking.sum()} walking cycles "
           f"({walked_s:.1f} s) of {len(walking)}, session {wall:.1f} s wall, ended: {ending} ({cause})")
     print(f"policy {policy.name}, bus {'one-to-many' if args.one_to_many else 'one frame per motor'}")
     print(f"{'ms':<14}{'p50':>10}{'p99':>10}{'max':>10}")
@@ -149,8 +179,9 @@ def main(argv: list[str] | None = None) -> int:
     print(row("flush", ms["flush"]))
     print(row("mock", mock_ms))
     print(row("jitter", ms["lateness"]))
-    print(f"deadline misses while walking: {misses}; the mock fell {behind_s:.2f} s behind the wall clock "
-          f"(simulating slower than real time)")
+    behind = "" if args.mock_process else (f"; the mock fell {behind_s:.2f} s behind the wall clock (simulating "
+                                           "slower than real time)")
+    print(f"deadline misses while walking: {misses}{behind}")
     print("the policy alone (the machine, not the loop):")
     for name, values in alone.items():
         print(row(f"  {name}", values))

@@ -190,7 +190,7 @@ class Session:
                 raise SessionError("usage", "--lockstep needs --mock (it steps the simulated robot)")
             self.clock = LockstepClock(self.mock, period)
         else:
-            timeout = {"udp_multicast": UDP_REPLY_TIMEOUT_S}.get(self.interface, RealTimeClock.reply_timeout_s)
+            timeout = UDP_REPLY_TIMEOUT_S if self.interface == "udp_multicast" else RealTimeClock.reply_timeout_s
             self.clock = RealTimeClock(period, reply_timeout_s=timeout, simulator=self.mock)
         mock_imu = options.mock or self.interface == "udp_multicast"  # only the mock speaks UDP
         if (options.imu or ("can" if mock_imu else robot.imu.source)) == "can":
