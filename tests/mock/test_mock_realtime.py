@@ -121,9 +121,8 @@ def test_hiwalk_mock_and_hiwalk_deploy_walk_in_two_processes_over_udp(tmp_path):
                              "--can", first_port, "--seconds", "60"], stdout=subprocess.PIPE, text=True)
     try:
         assert "answering on udp_multicast" in mock.stdout.readline()
-        code = deploy_main(["--interface", "udp_multicast", "--can", first_port, "--imu", "can",
-                            "--command", "0.3,0,0", "--stand-time", "0.5", "--duration", "4",
-                            "--runs", str(tmp_path)])
+        code = deploy_main(["--interface", "udp_multicast", "--can", first_port, "--command", "0.3,0,0",
+                            "--stand-time", "0.5", "--duration", "4", "--runs", str(tmp_path)])
     finally:
         mock.send_signal(signal.SIGTERM)
         out, _ = mock.communicate(timeout=30)
