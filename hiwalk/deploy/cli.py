@@ -50,7 +50,7 @@ from hiwalk.deploy.telemetry import (
     new_run_folder,
     write_meta,
 )
-from hiwalk.hal.bus import INTERFACES, MotorBus, expand_channels
+from hiwalk.hal.bus import INTERFACES, UDP_REPLY_TIMEOUT_S, MotorBus, expand_channels
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
 from hiwalk.mock.robot import MockFaults, MockRobot
@@ -65,9 +65,6 @@ _END_CODES = {EndReason.FINISHED: "finished", EndReason.SAFETY: "safety", EndRea
               EndReason.TERMINATE: "terminate", EndReason.ERROR: "error"}
 IMU_WAIT_S = 0.5  # the first IMU sample must come within this
 MOCK_BEHIND_NOTICE_S = 0.1  # below this the mock kept real time, near enough
-# python-can's UDP bus costs about 30 us a frame in each process, its own frames looped back included: a cycle's
-# replies from hiwalk-mock take 3-5 ms to arrive where CAN's take about 1.
-UDP_REPLY_TIMEOUT_S = 0.012
 
 
 class SessionError(Exception):

@@ -58,6 +58,9 @@ from hiwalk.robot import Robot
 INTERFACES = ("socketcan", "virtual", "udp_multicast")
 UDP_GROUP = "239.74.163.2"  # python-can's IPv4 default group; each robot port is a UDP port in it
 UDP_PORTS = range(1024, 65536)
+# python-can's UDP bus costs about 30 us a frame in each process, its own frames looped back included: a cycle's
+# replies from hiwalk-mock take 3-7 ms to arrive where CAN's take about 1.
+UDP_REPLY_TIMEOUT_S = 0.012
 COMMAND_MODES = (Mode.MIT, Mode.BRAKE, Mode.STOP)
 CAN_ERR_BUSOFF = 0x40  # linux/can/error.h: the error class bit SocketCAN sets when a controller goes bus-off
 VIRTUAL_RX_QUEUE = 1024  # frames a virtual channel buffers per reader: several cycles of 23 replies + IMU
