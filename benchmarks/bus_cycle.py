@@ -1,10 +1,13 @@
-"""One bus cycle for every motor of the robot: wall time on the virtual bus, frames and bytes it costs, and
-the time the same frames need on a real CAN-FD bus (the physical floor), with and without one-to-many frames.
+"""One bus transaction for every motor of the robot: wall time on the virtual bus, frames and bytes it costs, and
+the time the same frames need on a real CAN-FD bus (the physical floor), for the state request and for the MIT
+command with and without one-to-many frames. The deploy loop runs two per cycle: a state request at the tick,
+then the command as soon as it is ready.
 
     .venv/bin/python benchmarks/bus_cycle.py [--cycles 300]
 
-The virtual-bus figures are Python cost on this machine: MotorBus.send, one lockstep physics step of the mock
-(reading every command, answering it, the firmware law, mj_step), and MotorBus.receive(0). The physical floor
+The virtual-bus figures are Python cost on this machine: MotorBus.request_state or MotorBus.send, one lockstep
+physics step of the mock (reading every frame, answering it, the firmware law, mj_step), and
+MotorBus.receive(0). The physical floor
 counts bits of each CAN-FD frame (29-bit id, bit-rate switch) at robot.yaml's arbitration and data rates,
 without bit stuffing and with the worst case, per port; the ports run in parallel, so a cycle takes as long
 as its busiest port. Motor processing time between command and reply is not included.
@@ -15,6 +18,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import can
@@ -57,14 +61,17 @@ class Traffic:
     bytes_in: int
 
 
-def capture(robot: Robot, one_to_many: bool) -> Traffic:
-    """The frames of one lockstep MIT cycle, sniffed on every port."""
-    channels = {port: f"bench-capture-{one_to_many}-{port}" for port in robot.can.ports}
+Transaction = Callable[[MotorBus], None]  # what the host sends: every motor then owes a reply
+
+
+def capture(robot: Robot, name: str, transaction: Transaction, one_to_many: bool) -> Traffic:
+    """The frames of one lockstep transaction, sniffed on every port."""
+    channels = {port: f"bench-capture-{name}-{port}" for port in robot.can.ports}
     sniffers = {port: can.Bus(interface="virtual", channel=channel) for port, channel in channels.items()}
     mock = MockRobot(robot, channels=channels, initial="hanging")
     bus = MotorBus(robot, interface="virtual", channels=channels, one_to_many=one_to_many)
     with mock, bus:
-        bus.send(_hold(robot))
+        transaction(bus)
         mock.advance(mock.physics_dt)
         bus.receive(0)
     frames, out, into, bytes_out, bytes_in = {}, 0, 0, 0, 0
@@ -88,17 +95,17 @@ def _hold(robot: Robot) -> JointCommand:
                         robot.array("kp"), robot.array("kd"))
 
 
-def wall_times(robot: Robot, one_to_many: bool, cycles: int) -> dict[str, float]:
-    """Median seconds of each part of a lockstep cycle on the virtual bus."""
-    channels = {port: f"bench-wall-{one_to_many}-{port}" for port in robot.can.ports}
+def wall_times(robot: Robot, name: str, transaction: Transaction, one_to_many: bool, cycles: int
+               ) -> dict[str, float]:
+    """Median seconds of each part of a lockstep transaction on the virtual bus."""
+    channels = {port: f"bench-wall-{name}-{port}" for port in robot.can.ports}
     mock = MockRobot(robot, channels=channels, initial="hanging")
     bus = MotorBus(robot, interface="virtual", channels=channels, one_to_many=one_to_many)
-    command = _hold(robot)
     parts: dict[str, list[float]] = {"send": [], "mock step": [], "receive(0)": [], "bare step": []}
     with mock, bus:
         for _ in range(cycles):
             t0 = time.perf_counter()
-            bus.send(command)
+            transaction(bus)
             t1 = time.perf_counter()
             mock.advance(mock.physics_dt)
             t2 = time.perf_counter()
@@ -120,22 +127,34 @@ def main() -> None:
     robot = load_robot()
     rate, data_rate = robot.can.bitrate, robot.can.data_bitrate
     print(f"{robot.name}: {len(robot.joints)} motors on {len(robot.can.ports)} ports, CAN-FD "
-          f"{rate / 1e6:g} / {data_rate / 1e6:g} Mbit/s, one MIT command + one STATE_TEMP reply per motor\n")
-    header = (f"{'frames':<12} {'out':>4} {'in':>4} {'bytes out':>9} {'bytes in':>8} | {'send':>7} "
-              f"{'mock step':>9} {'receive':>7} {'cycle':>7} | {'floor nominal':>13} {'floor worst':>11}")
+          f"{rate / 1e6:g} / {data_rate / 1e6:g} Mbit/s, one STATE_TEMP reply per motor to each transaction\n")
+    header = (f"{'transaction':<16} {'out':>4} {'in':>4} {'bytes out':>9} {'bytes in':>8} | {'send':>7} "
+              f"{'mock step':>9} {'receive':>7} {'total':>7} | {'floor nominal':>13} {'floor worst':>11}")
     print(header)
     print("-" * len(header))
-    for one_to_many in (False, True):
-        traffic = capture(robot, one_to_many)
-        wall = wall_times(robot, one_to_many, args.cycles)
-        floors = [max(sum(frame_time_s(size, rate, data_rate, worst) for size in sizes)
-                      for sizes in traffic.frames.values()) for worst in (False, True)]
-        cycle = wall["send"] + wall["mock step"] + wall["receive(0)"]
-        name = "one-to-many" if one_to_many else "per motor"
-        print(f"{name:<12} {traffic.frames_out:>4} {traffic.frames_in:>4} {traffic.bytes_out:>9} "
+    hold = _hold(robot)
+    transactions: dict[str, tuple[Transaction, bool]] = {
+        "state request": (MotorBus.request_state, False),
+        "MIT per motor": (lambda bus: bus.send(hold), False),
+        "MIT one-to-many": (lambda bus: bus.send(hold), True),
+    }
+    floors: dict[str, list[float]] = {}
+    for name, (transaction, one_to_many) in transactions.items():
+        key = name.replace(" ", "-")
+        traffic = capture(robot, key, transaction, one_to_many)
+        wall = wall_times(robot, key, transaction, one_to_many, args.cycles)
+        floors[name] = [max(sum(frame_time_s(size, rate, data_rate, worst) for size in sizes)
+                            for sizes in traffic.frames.values()) for worst in (False, True)]
+        total = wall["send"] + wall["mock step"] + wall["receive(0)"]
+        print(f"{name:<16} {traffic.frames_out:>4} {traffic.frames_in:>4} {traffic.bytes_out:>9} "
               f"{traffic.bytes_in:>8} | {wall['send'] * 1e6:>5.0f}us "
-              f"{wall['mock step'] * 1e6:>7.0f}us {wall['receive(0)'] * 1e6:>5.0f}us {cycle * 1e6:>5.0f}us | "
-              f"{floors[0] * 1e6:>11.0f}us {floors[1] * 1e6:>9.0f}us")
+              f"{wall['mock step'] * 1e6:>7.0f}us {wall['receive(0)'] * 1e6:>5.0f}us {total * 1e6:>5.0f}us | "
+              f"{floors[name][0] * 1e6:>11.0f}us {floors[name][1] * 1e6:>9.0f}us")
+    period_us = 1e6 / robot.policy_rate_hz
+    for mit in ("MIT per motor", "MIT one-to-many"):
+        low, high = (1e6 * (r + m) for r, m in zip(floors["state request"], floors[mit], strict=True))
+        print(f"a deploy cycle, state request + {mit}: floor {low:.0f}-{high:.0f}us, "
+              f"{100 * low / period_us:.0f}-{100 * high / period_us:.0f}% of the {period_us / 1e3:g} ms period")
     imu = [frame_time_s(IMU_FRAME_SIZE, rate, data_rate, worst) for worst in (False, True)]
     print(f"\nwall: medians over {args.cycles} cycles; 'mock step' includes one physics step "
           f"(a step with no frames waiting takes {wall['bare step'] * 1e6:.0f}us)")

@@ -1,7 +1,7 @@
 """The deploy loop's timing in real time with the MuJoCo mock, over N seconds of walking.
 
     .venv/bin/python benchmarks/deploy_loop.py [--seconds 60] [--policy policies/hi_lstm.onnx] [--one-to-many]
-        [--mock-process]
+        [--mock-process] [--no-warm]
 
 The session is `hiwalk-deploy --mock` (real time): one cycle per 20 ms; the mock simulates each period in the
 loop's thread before the clock sleeps to the period's start, so its physics is measured apart from the loop.
@@ -9,20 +9,26 @@ With --mock-process it is the deploy as on the robot instead, alone in its proce
 `hiwalk-mock` runs in a process of its own and both talk over python-can's UDP bus (docs/hal.md).
 Figures over the walking cycles:
 
-    own work    from the replies being in to the next command being ready and recorded (safety checks,
+    own work    from the replies being in to the command being ready, plus recording its row (safety checks,
                 state machine, observation, inference, filter, telemetry row): everything but the bus
+    response    from the replies being in to the command being on the bus: the controller's part of the
+                latency from a motor's state to the command that answers it (own work before the send, and
+                the send)
     inference   the policy's onnxruntime call alone
-    bus send    MotorBus.send (encoding every motor's frame); bus receive: MotorBus.receive (decoding)
-    flush       telemetry written after the command is ready (CAN log lines, a cycle chunk every second)
+    warm-up     the policy run on scratch buffers before the replies are read (LoopConfig.warm_policy; on the
+                robot the replies are on the wire meanwhile; --no-warm: the loop without it)
+    request     MotorBus.request_state (every motor's state request); bus send: MotorBus.send (encoding and
+                writing every motor's command frame); bus receive: MotorBus.receive (waiting, decoding)
+    flush       telemetry written after the command is out (CAN log lines, a cycle chunk every second)
     mock        the simulator's share of each period (physics, firmware, answering frames)
     jitter      how late each period started against its schedule; deadline misses: periods that started
                 late because the previous one ran over (a mock slower than real time pushes the schedule
                 back instead: the figure says by how much)
 
 Then the same policy alone, to tell the code's cost from the machine's: its call back to back (caches hot),
-and once per period after the clock's wait (sleep, then spin to the period's start), as the loop calls it. On
-a virtual machine whose caches other tenants share the second is several times the first: what the loop's
-figures cost on a dedicated core lies nearer the hot one.
+once per period after the clock's wait (sleep, then spin to the period's start), and the same after a warm-up
+call. On a virtual machine whose caches other tenants share the second is several times the first: what the
+loop's figures cost on a dedicated core lies nearer the hot one.
 
 Without --policy (and no policies/hi_lstm.onnx) an untrained LSTM policy is exported first: its timing is that
 of the trained one (same network); it may fall, which ends the run early (the tilt trips), so give it a
@@ -60,14 +66,17 @@ def untrained_policy(folder: Path) -> Path:
 
 
 def inference_alone(policy_path: Path, period_s: float, calls: int = 300) -> dict[str, np.ndarray]:
-    """The policy's call (ms) back to back, and once per period after RealTimeClock's wait, as the loop calls it."""
+    """The policy's call (ms) back to back, once per period after RealTimeClock's wait, and the same after a
+    warm-up call."""
     policy = OnnxPolicy(policy_path)
     observation = np.zeros(policy.metadata.obs_dim, np.float32)
 
-    def timed(wait: Callable[[], object]) -> np.ndarray:
+    def timed(wait: Callable[[], object], warm: bool = False) -> np.ndarray:
         times = []
         for _ in range(calls):
             wait()
+            if warm:
+                policy.warm()
             started = time.perf_counter()
             policy(observation)
             times.append(time.perf_counter() - started)
@@ -75,7 +84,8 @@ def inference_alone(policy_path: Path, period_s: float, calls: int = 300) -> dic
 
     clock = RealTimeClock(period_s)
     clock.start()
-    return {"back to back": timed(lambda: None), "after a period": timed(clock.wait_next_tick)}
+    return {"back to back": timed(lambda: None), "after a period": timed(clock.wait_next_tick),
+            "warmed first": timed(clock.wait_next_tick, warm=True)}
 
 
 def start_mock_process(first_port: str) -> subprocess.Popen:
@@ -105,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--one-to-many", action="store_true")
     parser.add_argument("--mock-process", action="store_true",
                         help="hiwalk-mock in its own process over python-can's UDP bus: the loop as on the robot")
+    parser.add_argument("--no-warm", action="store_true", help="the loop without its warm-up of the policy")
     parser.add_argument("--max-tilt", type=float, default=SafetyConfig.max_tilt_rad)
     parser.add_argument("--overrun-budget-ms", type=float, default=SafetyConfig.max_lateness_s * 1e3,
                         help="the lateness that trips (a loaded machine may need more to finish a run)")
@@ -125,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
             policy=policy, command=args.command, one_to_many=args.one_to_many, **wiring, stand_time=stand_s,
             runs=Path(scratch) / "runs", safety=replace(SafetyConfig(), max_tilt_rad=args.max_tilt,
                                                                 max_lateness_s=args.overrun_budget_ms / 1e3),
-            loop=LoopConfig(ramp_min_s=ramp_s, duration_s=0.02 + ramp_s + stand_s + args.seconds),
+            loop=LoopConfig(ramp_min_s=ramp_s, duration_s=0.02 + ramp_s + stand_s + args.seconds,
+                            warm_policy=not args.no_warm),
         )
         session = Session(options)
         mock_time: list[float] = []
@@ -158,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     walking = cycles["state"] == STATES.index(State.WALK)
     times = loop.times
     ms = {name: np.asarray(getattr(times, name))[walking] * 1e3
-          for name in ("work", "send", "receive", "flush", "lateness")}
+          for name in ("work", "response", "request", "send", "receive", "flush", "lateness")}
     # Per cycle: the rest of the previous period (none before the first), then one step before the replies.
     pairs = np.asarray([0.0, *mock_time])
     per_cycle = pairs[: 2 * (len(pairs) // 2)].reshape(-1, 2).sum(axis=1)[: len(walking)] * 1e3
@@ -170,10 +182,14 @@ def main(argv: list[str] | None = None) -> int:
     where = "hiwalk-mock in its own process (udp_multicast)" if args.mock_process else "the in-process mock"
     print(f"deploy loop, real time with {where}: {walking.sum()} walking cycles "
           f"({walked_s:.1f} s) of {len(walking)}, session {wall:.1f} s wall, ended: {ending} ({cause})")
-    print(f"policy {policy.name}, bus {'one-to-many' if args.one_to_many else 'one frame per motor'}")
+    print(f"policy {policy.name}, bus {'one-to-many' if args.one_to_many else 'one frame per motor'}, "
+          f"warm-up {'off' if args.no_warm else 'on'}")
     print(f"{'ms':<14}{'p50':>10}{'p99':>10}{'max':>10}")
     print(row("own work", ms["work"]))
+    print(row("response", ms["response"]))
     print(row("inference", inference))
+    print(row("warm-up", np.asarray(times.warm) * 1e3))
+    print(row("request", ms["request"]))
     print(row("bus send", ms["send"]))
     print(row("bus receive", ms["receive"]))
     print(row("flush", ms["flush"]))

@@ -143,17 +143,31 @@ class OnnxPolicy:
         self._states = {name: (np.zeros((shape[0], batch_size, shape[2]), np.float32),
                                np.zeros((shape[0], batch_size, shape[2]), np.float32))
                         for name, shape in self._state_inputs.items()}
-        self._bindings = [self._bind(which) for which in (0, 1)]
+        self._bindings = [self._bind(self._obs, self._actions,
+                                     {name: (pair[which], pair[1 - which]) for name, pair in self._states.items()})
+                          for which in (0, 1)]
         self._current = 0  # which buffer of each state holds the state the next call reads
+        # warm()'s own buffers, held here because a binding does not keep the arrays it points into alive.
+        self._scratch = (np.zeros_like(self._obs), np.zeros_like(self._actions),
+                         {name: (np.zeros_like(pair[0]), np.zeros_like(pair[0]))
+                          for name, pair in self._states.items()})
+        self._warm_binding = self._bind(*self._scratch)
 
-    def _bind(self, which: int) -> ort.IOBinding:
+    def _bind(self, obs: np.ndarray, actions: np.ndarray,
+              states: dict[str, tuple[np.ndarray, np.ndarray]]) -> ort.IOBinding:
+        """A binding that reads `obs` and each state's first array, and writes `actions` and its second."""
         binding = self._session.io_binding()
-        binding.bind_ortvalue_input(OBS_INPUT, ort.OrtValue.ortvalue_from_numpy(self._obs))
-        binding.bind_ortvalue_output(ACTIONS_OUTPUT, ort.OrtValue.ortvalue_from_numpy(self._actions))
-        for name, buffers in self._states.items():
-            binding.bind_ortvalue_input(name, ort.OrtValue.ortvalue_from_numpy(buffers[which]))
-            binding.bind_ortvalue_output(_output_name(name), ort.OrtValue.ortvalue_from_numpy(buffers[1 - which]))
+        binding.bind_ortvalue_input(OBS_INPUT, ort.OrtValue.ortvalue_from_numpy(obs))
+        binding.bind_ortvalue_output(ACTIONS_OUTPUT, ort.OrtValue.ortvalue_from_numpy(actions))
+        for name, (state_in, state_out) in states.items():
+            binding.bind_ortvalue_input(name, ort.OrtValue.ortvalue_from_numpy(state_in))
+            binding.bind_ortvalue_output(_output_name(name), ort.OrtValue.ortvalue_from_numpy(state_out))
         return binding
+
+    def warm(self) -> None:
+        """Run the network once on scratch buffers, leaving the recurrent state and the last action as they
+        were: its weights and code come into the caches before a call that must be fast."""
+        self._session.run_with_iobinding(self._warm_binding)
 
     @property
     def is_recurrent(self) -> bool:

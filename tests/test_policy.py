@@ -57,6 +57,18 @@ def test_lstm_state_is_carried_between_calls_and_reset_restores_it(lstm_file, ob
     np.testing.assert_array_equal(policy(obs), second)
 
 
+def test_warming_leaves_the_memory_and_the_last_action_as_they_were(lstm_file, obs):
+    plain, warmed = OnnxPolicy(lstm_file), OnnxPolicy(lstm_file)
+    expected = [plain(obs * k) for k in (1.0, -0.5, 2.0)]
+    got = []
+    for k in (1.0, -0.5, 2.0):
+        warmed.warm()
+        action = warmed(obs * k)
+        warmed.warm()
+        got.append(action)
+    np.testing.assert_array_equal(np.stack(got), np.stack(expected))
+
+
 def test_a_stateless_policy_answers_the_same_input_the_same(tmp_path, obs):
     policy = OnnxPolicy(export(tmp_path / "mlp.onnx", "mlp"))
     assert not policy.is_recurrent

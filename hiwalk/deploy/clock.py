@@ -3,10 +3,10 @@
 The loop does the same thing with either clock, once per period:
 
     tick = clock.wait_next_tick()      # the rest of the last period passes (sleep / simulate)
-    bus.send(command)
+    bus.request_state()
     clock.wait_for_replies()           # with the in-process mock: it simulates one physics step and answers
     state = bus.receive(clock.reply_timeout_s)
-    ... compute the next command ...
+    ... compute the command, send it (the mock takes it at its next physics step) ...
 
 - RealTimeClock on the robot: sleeps to each period's start; receive() waits up to reply_timeout_s.
 - RealTimeClock with the in-process mock (`--mock`): the mock simulates the rest of each period in the loop's

@@ -2,15 +2,19 @@
 
 One cycle (see clock.py for what waiting means in real time and in lockstep):
 
-    tick -> send the command computed last cycle -> receive every motor's reply -> read the IMU
+    tick -> ask every motor for its state -> (walking: warm the policy) -> receive every reply -> read the IMU
          -> safety.assess (trips -> DAMP) -> operator requests, schedule -> compute the next command
-         -> safety filter -> record
+         -> safety filter -> send it -> record
 
-A trip or any other entry into DAMP sends the brake at once, without waiting for the next tick. Timed every
-cycle: the loop's own work (from the replies being in to the next command being ready and recorded: the
-controller, everything but the bus), the bus send (encoding the frames) and receive (waiting for and decoding
-the replies), the tick's lateness (jitter) and the policy's inference; `CycleTimes.summary()` gives the
-figures the benchmark prints.
+The command goes out as soon as it is ready, a millisecond or two after the state it answers, rather than at
+the next tick: two bus transactions per cycle (a state request, then the command, whose replies the next
+request drains) buy the policy a period less of latency. A trip or any other entry into DAMP therefore sends the
+brake in the cycle that decided it. Timed every cycle: the loop's own work (from the replies being in to the
+command being ready, plus recording the row: the controller, everything but the bus), the response (from the
+replies being in to the command being on the bus: the controller's share of the robot's latency), the state
+request, the command's send (encoding the frames), the receive (waiting for and decoding the replies), the
+tick's lateness (jitter), the policy's warm-up and its inference; `CycleTimes.summary()` gives the figures the
+benchmark prints.
 """
 
 from __future__ import annotations
@@ -49,6 +53,9 @@ class LoopConfig:
     stop_settle_s: float = 1.0  # a session that ends while walking: zero command this long, then DAMP
     damp_hold_s: float = 0.2  # brake commands keep going out this long before the loop returns
     duration_s: float | None = None  # the session ends by itself this long after it started
+    # While walking, run the network once on scratch buffers before the replies are read: after a period's wait
+    # its weights are out of the cache, and on the robot the replies' time on the wire hides the warm-up.
+    warm_policy: bool = True
 
 
 def cycle_fields(joints: int, actions: int) -> dict[str, tuple[tuple[int, ...], Any]]:
@@ -58,7 +65,8 @@ def cycle_fields(joints: int, actions: int) -> dict[str, tuple[tuple[int, ...], 
     return {
         "time": ((), np.float64), "state": ((), np.int8), "mode": ((), np.int8), "trip": ((), np.int8),
         "lateness": ((), np.float32), "missed": ((), np.bool_), "work": ((), np.float32),
-        "send": ((), np.float32), "receive": ((), np.float32), "inference": ((), np.float32),
+        "request": ((), np.float32), "send": ((), np.float32), "receive": ((), np.float32),
+        "warm": ((), np.float32), "inference": ((), np.float32),
         **{name: ((joints,), np.float32) for name in per_joint},
         "fault": ((joints,), np.int16), **{name: ((joints,), np.bool_) for name in flags},
         "action": ((actions,), np.float32), "command": ((3,), np.float32),
@@ -72,9 +80,12 @@ class CycleTimes:
     """Per-cycle timings (s), kept whole for the summary."""
 
     work: list[float] = field(default_factory=list)  # own work, recording the row included
+    response: list[float] = field(default_factory=list)  # replies in -> command on the bus
+    request: list[float] = field(default_factory=list)
     send: list[float] = field(default_factory=list)
     receive: list[float] = field(default_factory=list)
-    flush: list[float] = field(default_factory=list)  # telemetry written after the command is ready
+    warm: list[float] = field(default_factory=list)  # walking cycles only
+    flush: list[float] = field(default_factory=list)  # telemetry written after the command is out
     lateness: list[float] = field(default_factory=list)
     inference: list[float] = field(default_factory=list)  # walking cycles only
     missed: int = 0
@@ -88,8 +99,21 @@ class CycleTimes:
                     f"{name}_p99_ms": float(np.percentile(array, 99)), f"{name}_max_ms": float(array.max())}
 
         return {"cycles": len(self.work), "deadline_misses": self.missed, **stats("work", self.work),
+                **stats("response", self.response), **stats("request", self.request),
                 **stats("send", self.send), **stats("receive", self.receive), **stats("flush", self.flush),
-                **stats("jitter", self.lateness), **stats("inference", self.inference)}
+                **stats("jitter", self.lateness), **stats("warm", self.warm),
+                **stats("inference", self.inference)}
+
+
+@dataclass(frozen=True)
+class CycleSplit:
+    """Where one cycle's time went (s): the parts the row records."""
+
+    work: float  # replies in -> command ready
+    request: float
+    send: float
+    receive: float
+    warm: float  # nan: not warmed
 
 
 @dataclass(frozen=True)
@@ -143,6 +167,10 @@ class PolicyDriver:
             self._fresh = False
         return self.stack.push(frame)[0]
 
+    def warm(self) -> None:
+        """Bring the network into the caches before a call that must be fast; changes no state."""
+        self.policy.warm()
+
     def act(self, observation: np.ndarray) -> np.ndarray:
         return np.asarray(self.policy(observation), dtype=float)
 
@@ -186,7 +214,6 @@ class DeployLoop:
         self._command_low = np.array([ranges.get(k, (-math.inf, math.inf))[0] for k in COMMAND_RANGES])
         self._command_high = np.array([ranges.get(k, (-math.inf, math.inf))[1] for k in COMMAND_RANGES])
         self._pending: list[tuple[Event, str, EndReason]] = []
-        self._command: SafeCommand = safety.passive()
         self._ramp: Ramp | None = None
         self.started_at = math.nan
         self._walk_started_at = math.nan
@@ -224,9 +251,14 @@ class DeployLoop:
         """One control cycle; False once the session is over."""
         tick = self.clock.wait_next_tick()
         t0 = time.perf_counter()
-        self.bus.send(self._command)
+        self.bus.request_state()
         t1 = time.perf_counter()
         self.clock.wait_for_replies()
+        warm = math.nan
+        if self.config.warm_policy and self.machine.state is State.WALK:
+            started = time.perf_counter()
+            self.driver.warm()
+            warm = time.perf_counter() - started
         t2 = time.perf_counter()
         state = self.bus.receive(self.clock.reply_timeout_s)
         t3 = time.perf_counter()
@@ -239,15 +271,16 @@ class DeployLoop:
         ramp_done = self._ramp is not None and self._ramp.done(now)
         self._take(self.machine.automatic(now, ramp_done=ramp_done), now)
         decision = self._compute(now, state, imu)
-        if self.machine.state is State.DAMP and self._command.mode is not Mode.BRAKE:
-            self.bus.send(decision.command)  # brake now, not a period from now
-        self._command = decision.command
-        self._record(now, tick, state, imu, decision, trip, time.perf_counter() - t3, t1 - t0, t3 - t2)
         t4 = time.perf_counter()
-        self.log.flush()  # slack time: the command is ready and goes out at the next tick
-        # The summary's work includes recording the row; the row itself holds the part before.
-        self.times.work.append(t4 - t3)
-        self.times.flush.append(time.perf_counter() - t4)
+        self.bus.send(decision.command)
+        t5 = time.perf_counter()
+        self._record(now, tick, state, imu, decision, trip, CycleSplit(t4 - t3, t1 - t0, t5 - t4, t3 - t2, warm))
+        t6 = time.perf_counter()
+        self.log.flush()  # slack time: the command is out
+        # The summary's work includes recording the row; the row itself holds the part before the send.
+        self.times.work.append(t4 - t3 + t6 - t5)
+        self.times.response.append(t5 - t3)
+        self.times.flush.append(time.perf_counter() - t6)
         self.cycle_index += 1
         return not (self.machine.state is State.DAMP
                     and self.machine.time_in_state(now) >= self.config.damp_hold_s)
@@ -338,10 +371,13 @@ class DeployLoop:
         return Decision(*self.safety.mit(target, self.kp, self.kd), action, velocity, inference)
 
     def _record(self, now: float, tick: Tick, state: JointState, imu: ImuSample | None, decision: Decision,
-                trip: Trip | None, work: float, send: float, receive: float) -> None:
+                trip: Trip | None, split: CycleSplit) -> None:
         times = self.times
-        times.send.append(send)
-        times.receive.append(receive)
+        times.request.append(split.request)
+        times.send.append(split.send)
+        times.receive.append(split.receive)
+        if not math.isnan(split.warm):
+            times.warm.append(split.warm)
         times.lateness.append(tick.lateness)
         times.missed += tick.missed
         if decision.inference is not None:
@@ -354,8 +390,8 @@ class DeployLoop:
         row: dict[str, Any] = {
             "time": elapsed, "state": STATES.index(self.machine.state), "mode": MODES.index(command.mode),
             "trip": TRIP_CAUSES.index(trip.cause if trip is not None else None), "lateness": tick.lateness,
-            "missed": tick.missed, "work": work, "send": send, "receive": receive,
-            "inference": _or_nan(decision.inference),
+            "missed": tick.missed, "work": split.work, "request": split.request, "send": split.send,
+            "receive": split.receive, "warm": split.warm, "inference": _or_nan(decision.inference),
             "position": state.position, "velocity": state.velocity, "torque": state.torque,
             "temperature": state.temperature, "age": state.age_s, "fault": state.fault,
             "target": command.position if mit else math.nan,

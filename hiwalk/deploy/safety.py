@@ -119,6 +119,10 @@ class SafeBus:
             raise TypeError(f"SafeBus sends SafeCommand only, got {type(command).__name__}")
         self._bus.send(command.command)
 
+    def request_state(self) -> None:
+        """Ask every motor for its state: no command, so nothing to filter."""
+        self._bus.request_state()
+
     def receive(self, timeout_s: float) -> JointState:
         return self._bus.receive(timeout_s)
 

@@ -9,7 +9,8 @@ bounded rx queue (virtual) holds frames until `receive` reads them, and only the
 kept. Commands go joint -> motor and states motor -> joint through the Transmission.
 
 Cycle accounting: a reply that comes before `receive` gives up on its motor is fresh; one that comes after
-is late (it still updates the state); a motor that has not answered when the next command goes out is lost.
+is late (it still updates the state); a motor that has not answered when the next command or state request
+goes out is lost.
 """
 
 from __future__ import annotations
@@ -180,7 +181,7 @@ class BusStats:
     sent: int = 0  # frames written
     received: int = 0  # state replies decoded
     late: int = 0  # replies that came after receive() had given up on their motor
-    lost: int = 0  # motors that had not answered when the next command went out
+    lost: int = 0  # motors that had not answered when the next command or state request went out
     error_frames: int = 0  # CAN error frames (SocketCAN reports bus-off only this way)
     bus_off: int = 0  # error frames with the bus-off flag
     decode_errors: int = 0  # frames no decoder accepted, or replies from motors robot.yaml does not list

@@ -42,9 +42,13 @@ class ScriptedPolicy:
 
     def __init__(self, action: np.ndarray, fault=None, from_call: int = 0) -> None:
         self.action, self.fault, self.from_call, self.calls, self.resets = action, fault, from_call, 0, 0
+        self.warm_calls: list[int] = []  # how many calls had been made at each warm-up
 
     def reset(self) -> None:
         self.resets += 1
+
+    def warm(self) -> None:
+        self.warm_calls.append(self.calls)
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         self.calls += 1
@@ -289,3 +293,77 @@ def test_bad_usage_is_one_line_and_exit_2(policy_path, tmp_path, capsys, extra, 
     assert main(["--policy", str(policy_path), "--runs", str(tmp_path), *extra]) == EXIT_CODES["usage"]
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
+
+
+class BusSpy:
+    """The loop's SafeBus, with every call the loop makes recorded in order."""
+
+    def __init__(self, bus) -> None:
+        self.bus, self.calls = bus, []
+
+    def request_state(self) -> None:
+        self.calls.append("request")
+        self.bus.request_state()
+
+    def receive(self, timeout_s: float):
+        self.calls.append("receive")
+        return self.bus.receive(timeout_s)
+
+    def send(self, command) -> None:
+        self.calls.append(command)
+        self.bus.send(command)
+
+    @property
+    def stats(self):
+        return self.bus.stats
+
+
+def test_each_cycle_sends_the_command_it_computed_from_the_state_it_asked_for(open_session):
+    with open_session(stand_time=None) as session:
+        loop = session.loop
+        step_until(session, State.RAMP)
+        spy = loop.bus = BusSpy(loop.bus)
+        for _ in range(5):
+            loop.step()
+        folder = session.folder
+    assert spy.calls[0::3] == ["request"] * 5 and spy.calls[1::3] == ["receive"] * 5
+    sent = np.array([command.command.position for command in spy.calls[2::3]])
+    targets = read_cycles(folder)["target"][-5:]
+    # Each cycle's command goes out in that cycle: a loop that sent it at the next tick would lag a row behind.
+    np.testing.assert_allclose(sent, targets.astype(float), atol=1e-6)
+    assert not np.allclose(sent[1:], sent[:-1])  # the ramp moves, so a lag would show
+
+
+@pytest.mark.parametrize("warm", [True, False])
+def test_walking_cycles_warm_the_policy_before_its_call_and_only_when_asked(open_session, warm):
+    loop_config = LoopConfig(ramp_min_s=0.6, damp_hold_s=0.06, warm_policy=warm)
+    with open_session(stand_time=None, loop=loop_config) as session:
+        loop = session.loop
+        policy = ScriptedPolicy(np.zeros(14))
+        loop.driver.policy = policy
+        step_until(session, State.STAND)
+        loop.request(Event.WALK, "operator")
+        step_until(session, State.WALK)  # entering WALK: the policy runs, nothing warmed it
+        for _ in range(4):
+            loop.step()
+        folder = session.folder
+    # Each walking cycle after the first warms once, before its own call.
+    assert policy.warm_calls == ([1, 2, 3, 4] if warm else [])
+    assert len(loop.times.warm) == len(policy.warm_calls)
+    cycles = read_cycles(folder)
+    walking = cycles["state"] == STATES.index(State.WALK)
+    warmed = np.isfinite(cycles["warm"])
+    assert list(warmed[walking]) == [False] + [warm] * 4 and not warmed[~walking].any()
+
+
+def test_warming_changes_no_action(open_session):
+    actions = []
+    for warm in (True, False):
+        loop_config = LoopConfig(ramp_min_s=0.6, damp_hold_s=0.06, warm_policy=warm, duration_s=2.0)
+        with open_session(loop=loop_config) as session:
+            session.run()
+            folder = session.folder
+        cycles = read_cycles(folder)
+        actions.append(cycles["action"][cycles["state"] == STATES.index(State.WALK)])
+    assert len(actions[0]) > 40
+    np.testing.assert_array_equal(actions[0], actions[1])
