@@ -119,7 +119,8 @@ def plot_run(folder: str | Path) -> list[Path]:
     save(figure, "arm_leg_phase.png")
 
     figure, axis = plt.subplots(figsize=(10, 4))
-    for name in ("work", "send", "receive", "lateness"):
+    # "request" came with the two-transaction cycle: a run folder from before it has none.
+    for name in (n for n in ("work", "request", "send", "receive", "lateness") if n in cycles):
         axis.plot(time, cycles[name] * 1e3, lw=0.8, label=name)
     for event in read_events(folder):
         if event["kind"] == "trip":
