@@ -133,10 +133,14 @@ def main() -> None:
     print(header)
     print("-" * len(header))
     hold = _hold(robot)
+
+    def send_hold(bus: MotorBus) -> None:
+        bus.send(hold)
+
     transactions: dict[str, tuple[Transaction, bool]] = {
         "state request": (MotorBus.request_state, False),
-        "MIT per motor": (lambda bus: bus.send(hold), False),
-        "MIT one-to-many": (lambda bus: bus.send(hold), True),
+        "MIT per motor": (send_hold, False),
+        "MIT one-to-many": (send_hold, True),
     }
     floors: dict[str, list[float]] = {}
     for name, (transaction, one_to_many) in transactions.items():

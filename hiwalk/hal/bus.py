@@ -1,12 +1,13 @@
-"""The motor bus: every motor of the robot over python-can, one cycle = one command out, one reply back.
+"""The motor bus: every motor of the robot over python-can; a transaction = one frame out to every motor (a
+command or a state request), one reply back from each.
 
 One python-can bus per robot port (`robot.can.ports`): SocketCAN on the robot, python-can's `virtual` bus for a
 mock in the same process, or its `udp_multicast` bus for a mock in another process on this host (a machine
-without SocketCAN: macOS, a container). `send` writes a command frame to every motor (or
-one-to-many frames); `receive` polls the ports until every motor has answered or the deadline passes. There
-is no reader thread (nothing can die unnoticed) and no unbounded queue: the kernel socket (SocketCAN, UDP) or a
-bounded rx queue (virtual) holds frames until `receive` reads them, and only the latest state per motor is
-kept. Commands go joint -> motor and states motor -> joint through the Transmission.
+without SocketCAN: macOS, a container). `send` writes a command frame to every motor (or one-to-many frames),
+`request_state` a state request; `receive` polls the ports until every motor has answered or the deadline
+passes. There is no reader thread (nothing can die unnoticed) and no unbounded queue: the kernel socket
+(SocketCAN, UDP) or a bounded rx queue (virtual) holds frames until `receive` reads them, and only the latest
+state per motor is kept. Commands go joint -> motor and states motor -> joint through the Transmission.
 
 Cycle accounting: a reply that comes before `receive` gives up on its motor is fresh; one that comes after
 is late (it still updates the state); a motor that has not answered when the next command or state request
