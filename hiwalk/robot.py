@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from hiwalk.hal.protocol import COMMAND_TIMEOUT_MS, FIRMWARE_TABLES
+
 DEFAULT_ROBOT_DIR = Path(__file__).resolve().parent.parent / "robot_configs" / "hi"
 ROLES = ("policy", "held")
 IMU_SOURCES = ("yesense", "can")
@@ -287,19 +289,7 @@ def load_robot(directory: str | Path = DEFAULT_ROBOT_DIR, *, check_models: bool 
     links = _read_links(top.sub("links"))
     imu = top.sub("imu")
     imu.mapping({"source", "device", "baud"})
-    can = top.sub("can")
-    can.mapping({"firmware", "fd", "bitrate", "data_bitrate", "ports", "command_timeout_ms"})
-    fd = can.get("fd")
-    if not isinstance(fd, bool):
-        raise can.error(f"expected true or false, got {fd!r}", "fd")
-    can_config = CanConfig(
-        firmware=can.string("firmware"),
-        fd=fd,
-        bitrate=can.integer("bitrate", 1),
-        data_bitrate=can.integer("data_bitrate", 1),
-        ports=can.strings("ports"),
-        command_timeout_ms=can.integer("command_timeout_ms", 1, 60000),
-    )
+    can_config = _read_can(top.sub("can"))
 
     models = top.sub("motor_models")
     if not isinstance(models.data, dict) or not models.data:
@@ -342,6 +332,27 @@ def load_robot(directory: str | Path = DEFAULT_ROBOT_DIR, *, check_models: bool 
 
         _check(robot)
     return robot
+
+
+def _read_can(can: _Reader) -> CanConfig:
+    """The bus and the firmware table its motors speak, checked against what that table can carry."""
+    can.mapping({"firmware", "fd", "bitrate", "data_bitrate", "ports", "command_timeout_ms"})
+    table = FIRMWARE_TABLES[can.string("firmware", tuple(FIRMWARE_TABLES))]
+    fd = can.get("fd")
+    if not isinstance(fd, bool):
+        raise can.error(f"expected true or false, got {fd!r}", "fd")
+    if table.fd and not fd:
+        raise can.error(f"firmware {table.name} speaks CAN-FD only (its MIT and state frames exceed 8 bytes): "
+                        "expected true", "fd")
+    timeout = COMMAND_TIMEOUT_MS
+    return CanConfig(
+        firmware=table.name,
+        fd=fd,
+        bitrate=can.integer("bitrate", 1),
+        data_bitrate=can.integer("data_bitrate", 1),
+        ports=can.strings("ports"),
+        command_timeout_ms=can.integer("command_timeout_ms", timeout.start, timeout.stop - 1),
+    )
 
 
 def _read_links(links: _Reader) -> Links:

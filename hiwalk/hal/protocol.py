@@ -6,12 +6,18 @@ rad/s, rad/s², Nm, Nm/rad, Nm·s/rad, V, A and °C; output-shaft revolutions an
 Frame families (29-bit extended ids, little-endian payloads):
 
 - motor command   ``send_id(motor, dtype)``: ``[mode, query, params...]`` in the id's data type
-- system command  int16 send id: ``00 <query>`` state request, ``00 04|05|07`` version queries,
+- system command  int16 send id: ``00 <query>`` state request, ``00 04|05|07`` identification queries,
   ``03 03 01|02|03`` reboot / save / set zero, ``03 03 04 <id>`` change id, ``05 1F <u16 ms>`` command
   timeout, ``03 00 05 <query> <u32 us>`` periodic state replies
-- state reply     ``reply_id(motor, dtype)``: ``[query, mode, fault, fields...]``
+- state reply     ``reply_id(motor, dtype)``: ``[query, mode, fault, fields...]`` (0x0E: no mode byte)
+- identification  int16 reply id: ``04|05 patch minor major`` (or the packed ``.. B5 02|03 ..`` layout),
+  ``07 n <n ASCII bytes>`` (or their low nibbles); acknowledgement ``03 <result>``
 - one-to-many     ``0x18000 | block``: per-motor slots, then padding, the query code in the last byte
 - CAN-MIT         ``0x58000 | motor``: 8 bit-packed bytes (classic CAN firmware)
+
+HighTorque's older protocol (SDK 3.3.6, ``new_协议.txt``: int16 ids ``0x08000 | motor``, every mode from
+BRAKE on one code lower, state query 0x06) is not spoken: ``encode_older_version_query`` only lets the
+start-up probe recognise a motor that runs it, so that it is refused before anything moves.
 
 Decisions the bus and mock authors rely on:
 
@@ -21,19 +27,20 @@ Decisions the bus and mock authors rely on:
   limit / motor not addressed). Encoders refuse values that would produce it; decoders refuse it, except
   for a whole one-to-many slot, which means "this motor is not addressed".
 - Values round to the nearest wire step; a value outside the wire range is refused, never clipped.
-- MIT gains travel per output revolution in both known firmware tables (the HighTorque SDK multiplies
-  Nm/rad by 2π); ``FirmwareTable.gains_per_revolution`` switches that.
+  HighTorque's SDK truncates (a C cast) instead: the two differ by at most one step, rounding halves the
+  worst error and is symmetric about zero, where truncation pulls every value towards it.
+- MIT gains travel per output revolution (the HighTorque SDK multiplies Nm/rad by 2π);
+  ``FirmwareTable.gains_per_revolution`` switches that.
+- A reply is never lost to a mode byte the table does not name: it decodes as ``Mode.UNKNOWN`` with the
+  byte in ``MotorState.mode_code``, position, velocity and torque kept.
 
 Assumptions not settled by HighTorque's documents (unverified on hardware):
 
-- temperature scales like current: x10 in int16, x1000 in int32, x1 in float frames;
 - the 0x0A count is an unsigned integer as wide as the frame's data type (u32 in float frames);
 - ``Mode.NONE`` (0x00, no control mode) and ``Mode.FAULT`` (0x04) are the codes a motor reports outside
   the commanded modes (from new_协议.txt's mode enum); they cannot be commanded;
-- version reply ``[item, 0xB5, 0x02 firmware | 0x03 hardware, u16 LE major<<12 | minor<<4 | patch]``;
-  model reply ``[0x07, n, n ASCII digits]``, shown as ``dddd_dd...`` (the SDK prints ``5036_02``);
 - a CAN-MIT frame carries no query code: classic firmware answers it with ``Query.CLASSIC_STATE``;
-- the command timeout is 1..32767 ms (signed int16 on the wire; what 0 does is undocumented).
+- the command timeout is 1..32767 ms (the SDK passes it as int16); what 0 does is undocumented.
 """
 
 from __future__ import annotations
@@ -77,9 +84,10 @@ class Mode(enum.Enum):
     MIT = "mit"  # tau = kp (pos* - pos) + kd (vel* - vel) + torque
     NONE = "none"  # reported only: no control mode yet
     FAULT = "fault"  # reported only: a fault has latched
+    UNKNOWN = "unknown"  # reported only: a mode byte the table does not name (MotorState.mode_code has it)
 
 
-REPORTED_ONLY_MODES = frozenset({Mode.NONE, Mode.FAULT})
+REPORTED_ONLY_MODES = frozenset({Mode.NONE, Mode.FAULT, Mode.UNKNOWN})
 
 
 class Query(enum.Enum):
@@ -89,6 +97,7 @@ class Query(enum.Enum):
     STATE = "state"  # mode, fault, position, velocity, torque
     STATE_TEMP = "state_temp"  # mode, fault, temperature, position, velocity, torque
     CLASSIC_STATE = "classic_state"  # fault, position, velocity, torque (fits a classic 8-byte frame)
+    CURRENTS = "currents"  # mode, fault, d-axis and q-axis current
 
 
 class VersionItem(enum.Enum):
@@ -100,6 +109,16 @@ class VersionItem(enum.Enum):
 
 
 _VERSION_ITEM_CODES = frozenset(item.value for item in VersionItem)
+
+
+@dataclass(frozen=True, order=True)
+class Version:
+    major: int
+    minor: int
+    patch: int
+
+    def __str__(self) -> str:
+        return f"{self.major}.{self.minor}.{self.patch}"
 
 
 class Fault(enum.IntEnum):
@@ -161,6 +180,8 @@ class FirmwareTable:
     name: str
     mode_codes: Mapping[Mode, int] = field(hash=False)
     query_codes: Mapping[Query, int] = field(hash=False)
+    min_version: Version  # the oldest motor firmware that speaks this table
+    fd: bool = True  # its frames need CAN-FD (MIT and state frames exceed 8 bytes)
     gains_per_revolution: bool = True  # MIT kp/kd on the wire in Nm/rev and Nm·s/rev (else per rad)
     _mode_by_code: Mapping[int, Mode] = field(init=False, repr=False, compare=False, hash=False)
     _query_by_code: Mapping[int, Query] = field(init=False, repr=False, compare=False, hash=False)
@@ -171,6 +192,8 @@ class FirmwareTable:
         for what, codes in (("mode", modes), ("query", queries)):
             if len(set(codes.values())) != len(codes):
                 raise ProtocolError(f"firmware {self.name!r}: two {what}s share a code: {codes}")
+        if Mode.UNKNOWN in modes:
+            raise ProtocolError(f"firmware {self.name!r}: UNKNOWN stands for the codes a table lacks")
         for mode, code in modes.items():
             if mode not in REPORTED_ONLY_MODES and code in _SYSTEM_LEAD_BYTES:
                 raise ProtocolError(f"firmware {self.name!r}: {mode.name} 0x{code:02X} is a system byte")
@@ -194,6 +217,10 @@ class FirmwareTable:
         except KeyError:
             raise ProtocolError(f"firmware {self.name!r}: unknown mode code 0x{code:02X}") from None
 
+    def reported_mode(self, code: int) -> Mode:
+        """The mode a reply's mode byte names; UNKNOWN for a byte the table lacks (never an error)."""
+        return self._mode_by_code.get(code, Mode.UNKNOWN)
+
     def query_code(self, query: Query) -> int:
         try:
             return self.query_codes[query]
@@ -210,7 +237,8 @@ class FirmwareTable:
 FIRMWARE_TABLES: dict[str, FirmwareTable] = {
     table.name: table
     for table in (
-        # FDCan_Protocol.md of motor_fdcan_h730.
+        # motor_fdcan_h730: FDCan_Protocol.md tables 1, 3 and 4 (mode, one-to-many and scale tables), the
+        # query codes of its section 1.4 and of hightorque_fdcan.c (0x0D currents, 0x0E without mode).
         FirmwareTable(
             name="hightorque-v0.3.3",
             mode_codes={
@@ -220,21 +248,13 @@ FIRMWARE_TABLES: dict[str, FirmwareTable] = {
             },
             query_codes={
                 Query.MODE_FAULT_COUNT: 0x0A, Query.STATE: 0x0B, Query.STATE_TEMP: 0x0C,
-                Query.CLASSIC_STATE: 0x0E,
+                Query.CURRENTS: 0x0D, Query.CLASSIC_STATE: 0x0E,
             },
-        ),
-        # new_协议.txt: BRAKE..MIT one lower (STOP stays 0x01), the state query is 0x06.
-        FirmwareTable(
-            name="hightorque-new-protocol",
-            mode_codes={
-                Mode.NONE: 0x00, Mode.STOP: 0x01, Mode.FAULT: 0x04, Mode.BRAKE: 0x17, Mode.VOLT: 0x18,
-                Mode.CUR: 0x19, Mode.TQE: 0x1A, Mode.VEL: 0x1B, Mode.POS: 0x1C, Mode.VEL_ACC: 0x1D,
-                Mode.POS_VEL_TQE: 0x1E, Mode.POS_VEL_ACC: 0x1F, Mode.MIT: 0x20,
-            },
-            query_codes={Query.MODE_FAULT_COUNT: 0x0A, Query.STATE: 0x06, Query.STATE_TEMP: 0x0C},
+            min_version=Version(0, 3, 3),
         ),
     )
 }
+COMMAND_TIMEOUT_MS = range(1, 0x8000)  # what `05 1F <ms>` can carry: the SDK's int16, and 0 undocumented
 
 
 def firmware_table(name: str) -> FirmwareTable:
@@ -553,6 +573,9 @@ class MotorState:
     temperature: float | None = None  # °C
     count: int | None = None
     query: Query = Query.STATE
+    current_d: float | None = None  # A, d axis (a CURRENTS reply)
+    current_q: float | None = None  # A, q axis
+    mode_code: int | None = None  # the mode byte as sent; what Mode.UNKNOWN stood for
 
 
 _P, _V, _A, _T = _Quantity.POSITION, _Quantity.VELOCITY, _Quantity.ACCELERATION, _Quantity.TORQUE
@@ -578,6 +601,7 @@ _REPLY_LAYOUT: dict[Query, tuple[bool, _Layout]] = {
     Query.STATE: (True, _STATE_FIELDS),
     Query.STATE_TEMP: (True, (("temperature", _Quantity.TEMPERATURE), *_STATE_FIELDS)),
     Query.CLASSIC_STATE: (False, _STATE_FIELDS),
+    Query.CURRENTS: (True, (("current_d", _Quantity.CURRENT), ("current_q", _Quantity.CURRENT))),
 }
 
 
@@ -636,7 +660,12 @@ def encode_reply(
     if carries_mode:
         if state.mode is None:
             raise ProtocolError(f"a {query.name} reply carries the mode, state.mode is None")
-        body.append(table.mode_code(state.mode))
+        if state.mode is Mode.UNKNOWN:
+            if state.mode_code is None or table.reported_mode(state.mode_code) is not Mode.UNKNOWN:
+                raise ProtocolError(f"Mode.UNKNOWN needs a mode_code the table lacks, got {state.mode_code!r}")
+            body.append(_fault_byte(state.mode_code))
+        else:
+            body.append(table.mode_code(state.mode))
     body.append(_fault_byte(state.fault))
     names = [name for name, _ in layout]
     values = [getattr(state, name) for name in names]
@@ -657,9 +686,10 @@ def decode_reply(arbitration_id: int, data: bytes, *, table: FirmwareTable) -> M
     header = 3 if carries_mode else 2
     wire = _WIRE[frame.dtype]
     _check_length(f"{query.name} reply ({wire.name})", data, header + wire.size * len(layout))
-    mode = table.mode_for(data[1]) if carries_mode else None
+    mode, mode_code = (table.reported_mode(data[1]), data[1]) if carries_mode else (None, None)
     values = _words(layout, wire, table).unpack(data, header)
-    return MotorState(frame.sender, mode, data[header - 1], query=query, **values)  # type: ignore[arg-type]
+    return MotorState(frame.sender, mode, data[header - 1], query=query, mode_code=mode_code,
+                      **values)  # type: ignore[arg-type]
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -825,7 +855,6 @@ _OPERATION_BY_CODE = {code: kind for kind, code in _SYSTEM_OPERATIONS.items()}
 _SYSTEM_CONFIG = 0x03  # 03 03 <operation>
 _PERIODIC_SELECT = (0x00, 0x05)  # 03 00 05 <query> <u32 us>
 _MIN_PERIOD_US = 100
-_MAX_TIMEOUT_MS = 0x7FFF
 
 
 def _check_system_values(motor_id: int, command: SystemCommand) -> None:
@@ -834,8 +863,9 @@ def _check_system_values(motor_id: int, command: SystemCommand) -> None:
             raise ProtocolError("change id by broadcast would give every motor the same id")
         _check_motor_id(command.new_id, broadcast=False)
     elif isinstance(command, CommandTimeout):
-        if not isinstance(command.timeout_ms, int) or not 1 <= command.timeout_ms <= _MAX_TIMEOUT_MS:
-            raise ProtocolError(f"timeout_ms={command.timeout_ms!r} outside 1..{_MAX_TIMEOUT_MS}")
+        if not isinstance(command.timeout_ms, int) or command.timeout_ms not in COMMAND_TIMEOUT_MS:
+            raise ProtocolError(f"timeout_ms={command.timeout_ms!r} outside {COMMAND_TIMEOUT_MS.start}.."
+                                f"{COMMAND_TIMEOUT_MS.stop - 1}")
     elif isinstance(command, PeriodicReply):
         period = command.period_us
         if not isinstance(period, int) or not (period == 0 or _MIN_PERIOD_US <= period < 1 << 32):
@@ -901,67 +931,174 @@ def decode_system_command(
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Version and model replies (int16 reply ids)
+# Identification replies and acknowledgements (int16 reply ids)
 
-_VERSION_MARKER = 0xB5
-_VERSION_KIND = {VersionItem.FIRMWARE: 0x02, VersionItem.HARDWARE: 0x03}
+class VersionLayout(enum.Enum):
+    """The two layouts HighTorque's sources give for the answer to ``00 04`` / ``00 05``."""
+
+    BYTES = "bytes"  # [item, patch, minor, major]: motor.c's current parser, the newer FDCan_Protocol.md
+    PACKED = "packed"  # [any, B5, 02|03, patch | minor_hi << 4, minor_lo | major << 4]: FDCan_Protocol.md 3.2
+
+
+@dataclass(frozen=True)
+class VersionReply:
+    motor_id: int
+    item: VersionItem  # FIRMWARE or HARDWARE
+    version: Version
+    layout: VersionLayout
+
+
+_PACKED_MARKER = 0xB5
+_PACKED_KIND = {VersionItem.FIRMWARE: 0x02, VersionItem.HARDWARE: 0x03}
+_PACKED_ITEM = {code: item for item, code in _PACKED_KIND.items()}
+_VERSION_ITEM_BYTES = frozenset(item.value for item in _PACKED_KIND)
+_VERSION_BYTES_SIZE = 4
+_PACKED_SIZE = 5
 _MODEL_REPLY = VersionItem.MODEL.value
+_ACKNOWLEDGEMENT = 0x03
+_ACKNOWLEDGEMENT_SIZE = 2
 
 
-@dataclass(frozen=True, order=True)
-class Version:
-    major: int  # 0..15
-    minor: int  # 0..255
-    patch: int  # 0..15
-
-    def __str__(self) -> str:
-        return f"{self.major}.{self.minor}.{self.patch}"
-
-
-def encode_version_reply(motor_id: int, item: VersionItem, version: Version) -> tuple[int, bytes]:
-    """Motor side: ``[item, 0xB5, kind, u16 LE major<<12 | minor<<4 | patch]`` (layout is an assumption)."""
-    if item not in _VERSION_KIND:
+def encode_version_reply(
+    motor_id: int, item: VersionItem, version: Version, layout: VersionLayout = VersionLayout.BYTES
+) -> tuple[int, bytes]:
+    """Motor side: the answer to a firmware or hardware version query."""
+    if item not in _PACKED_KIND:
         raise ProtocolError(f"{item.name} is answered by encode_model_reply")
-    fields = (("major", version.major, 4), ("minor", version.minor, 8), ("patch", version.patch, 4))
-    for name, value, bits in fields:
-        if not isinstance(value, int) or not 0 <= value < 1 << bits:
-            raise ProtocolError(f"version {name}={value!r} does not fit {bits} bits")
-    packed = struct.pack("<H", version.major << 12 | version.minor << 4 | version.patch)
-    header = bytes([item.value, _VERSION_MARKER, _VERSION_KIND[item]])
-    return reply_id(motor_id, DataType.INT16), header + packed
+    bits = (4, 8, 4) if layout is VersionLayout.PACKED else (8, 8, 8)
+    for name, width in zip(("major", "minor", "patch"), bits, strict=True):
+        value = getattr(version, name)
+        if not isinstance(value, int) or not 0 <= value < 1 << width:
+            raise ProtocolError(f"version {name}={value!r} does not fit {width} bits ({layout.value} layout)")
+    if layout is VersionLayout.BYTES:
+        body = bytes([item.value, version.patch, version.minor, version.major])
+    else:
+        body = bytes([0x00, _PACKED_MARKER, _PACKED_KIND[item], version.patch | (version.minor >> 4) << 4,
+                      (version.minor & 0x0F) | version.major << 4])
+    return reply_id(motor_id, DataType.INT16), body
 
 
-def decode_version_reply(arbitration_id: int, data: bytes) -> tuple[int, VersionItem, Version]:
+def _packed_version(data: bytes) -> Version:
+    # HighTorque's parser ORs the two minor nibbles unshifted: the same number while minor < 16.
+    return Version(data[4] >> 4, (data[3] >> 4) << 4 | (data[4] & 0x0F), data[3] & 0x0F)
+
+
+def decode_version_reply(arbitration_id: int, data: bytes) -> VersionReply:
+    """Host side: either layout; the packed one's minor byte is split over two nibbles as its table says."""
     frame = _reply_frame(arbitration_id, "version reply")
     data = bytes(data)
-    _check_length("version reply", data, 5)
-    kinds = {code: item for item, code in _VERSION_KIND.items()}
-    if data[1] != _VERSION_MARKER or data[2] not in kinds:
-        raise ProtocolError(f"not a version reply: {data.hex(' ')}")
-    packed = struct.unpack_from("<H", data, 3)[0]
-    return frame.sender, kinds[data[2]], Version(packed >> 12, packed >> 4 & 0xFF, packed & 0x0F)
+    if len(data) == _PACKED_SIZE and data[1] == _PACKED_MARKER and data[2] in _PACKED_ITEM:
+        return VersionReply(frame.sender, _PACKED_ITEM[data[2]], _packed_version(data), VersionLayout.PACKED)
+    if len(data) == _VERSION_BYTES_SIZE and data[0] in _VERSION_ITEM_BYTES:
+        return VersionReply(frame.sender, VersionItem(data[0]), Version(data[3], data[2], data[1]),
+                            VersionLayout.BYTES)
+    raise ProtocolError(f"not a version reply in a known layout: {data.hex(' ')}")
 
 
-def encode_model_reply(motor_id: int, model: str) -> tuple[int, bytes]:
-    """Motor side: ``[0x07, n, n ASCII digits]`` for a model like ``"5047_36"`` (the ``_`` is not sent)."""
-    digits = model.replace("_", "", 1)
-    if not digits.isascii() or not digits.isdigit() or len(digits) > 62:
-        raise ProtocolError(f"model {model!r} is not 1..62 digits with an optional underscore")
-    return reply_id(motor_id, DataType.INT16), _pad(bytes([_MODEL_REPLY, len(digits)]) + digits.encode())
+@dataclass(frozen=True)
+class MotorModel:
+    """A model reply's bytes: ASCII (``5036_02``) or, from older firmware, one hex digit per byte's low
+    nibble (the underscore then reads F)."""
+
+    raw: bytes
+
+    @property
+    def is_ascii(self) -> bool:
+        return all(0x20 < byte < 0x7F for byte in self.raw)
+
+    def __str__(self) -> str:
+        if self.is_ascii:
+            return self.raw.decode("ascii")
+        return "".join("_" if nibble == 0x0F else f"{nibble:X}" for nibble in (b & 0x0F for b in self.raw))
+
+    def matches(self, name: str) -> bool:
+        """Whether the motor said robot.yaml's model name, in whichever layout it used."""
+        expected = name.encode("ascii", "replace")
+        if self.is_ascii:
+            return self.raw == expected
+        return [b & 0x0F for b in self.raw] == [b & 0x0F for b in expected]
 
 
-def decode_model_reply(arbitration_id: int, data: bytes) -> tuple[int, str]:
-    """Host side: ``(motor id, model)``; the firmware reads each digit from a byte's low nibble."""
+_MAX_MODEL_BYTES = 62  # a 64-byte FD frame less the code and the length byte
+
+
+def encode_model_reply(motor_id: int, model: str, *, nibbles: bool = False) -> tuple[int, bytes]:
+    """Motor side: ``[0x07, n, n bytes]``: the model's ASCII, or with ``nibbles`` their low nibbles only."""
+    if not model.isascii() or not model.isprintable() or not 0 < len(model) <= _MAX_MODEL_BYTES:
+        raise ProtocolError(f"model {model!r} is not 1..{_MAX_MODEL_BYTES} printable ASCII characters")
+    raw = bytes(b & 0x0F for b in model.encode()) if nibbles else model.encode()
+    return reply_id(motor_id, DataType.INT16), _pad(bytes([_MODEL_REPLY, len(raw)]) + raw)
+
+
+def decode_model_reply(arbitration_id: int, data: bytes) -> tuple[int, MotorModel]:
     frame = _reply_frame(arbitration_id, "model reply")
     data = bytes(data)
     if len(data) < 2 or data[0] != _MODEL_REPLY:
         raise ProtocolError(f"not a model reply: {data.hex(' ')}")
+    if not 0 < data[1] <= _MAX_MODEL_BYTES:
+        raise ProtocolError(f"model reply length byte {data[1]} outside 1..{_MAX_MODEL_BYTES}: {data.hex(' ')}")
     _check_length("model reply", data, 2 + data[1])
-    nibbles = [byte & 0x0F for byte in data[2:2 + data[1]]]
-    if not nibbles or max(nibbles) > 9:
-        raise ProtocolError(f"model reply digits are not decimal: {data.hex(' ')}")
-    digits = "".join(str(nibble) for nibble in nibbles)
-    return frame.sender, digits if len(digits) <= 4 else f"{digits[:4]}_{digits[4:]}"
+    return frame.sender, MotorModel(data[2:2 + data[1]])
+
+
+@dataclass(frozen=True)
+class Acknowledgement:
+    """``03 <result>``: a motor's answer to a ``03 ..`` system command (motor.c's parser)."""
+
+    motor_id: int
+    result: int  # 0: done; anything else is the firmware's reason code
+
+    @property
+    def ok(self) -> bool:
+        return self.result == 0
+
+
+def encode_acknowledgement(motor_id: int, result: int = 0) -> tuple[int, bytes]:
+    return reply_id(motor_id, DataType.INT16), bytes([_ACKNOWLEDGEMENT, _fault_byte(result)])
+
+
+def decode_acknowledgement(arbitration_id: int, data: bytes) -> Acknowledgement:
+    frame = _reply_frame(arbitration_id, "acknowledgement")
+    data = bytes(data)
+    if data[:1] != bytes([_ACKNOWLEDGEMENT]):
+        raise ProtocolError(f"not an acknowledgement: {data.hex(' ')}")
+    _check_length("acknowledgement", data, _ACKNOWLEDGEMENT_SIZE)
+    return Acknowledgement(frame.sender, data[1])
+
+
+# The older protocol's firmware version query (new_协议.txt, SDK 3.3.6 read_motor_version_int16): sent only
+# to motors that gave no answer to this protocol's queries, so that one running it is named, not "silent".
+_OLDER_INT16_PREFIX = 0x08000
+_OLDER_VERSION_QUERY = bytes([0x15, _PACKED_MARKER, _PACKED_KIND[VersionItem.FIRMWARE]])
+
+
+def encode_older_version_query(motor_id: int) -> tuple[int, bytes]:
+    return _OLDER_INT16_PREFIX | _check_motor_id(motor_id, broadcast=False), _OLDER_VERSION_QUERY
+
+
+def older_version_answer(arbitration_id: int, data: bytes) -> tuple[int, Version] | None:
+    """``(sender, version)`` when a frame looks like the older protocol's version answer (the packed layout on
+    any id whose bits 14:8 name the sender, as that SDK's parser reads them); None otherwise."""
+    data = bytes(data)
+    if len(data) != _PACKED_SIZE or data[1:3] != _OLDER_VERSION_QUERY[1:]:
+        return None
+    sender = arbitration_id >> _SENDER_SHIFT & _SEVEN_BITS
+    if not 1 <= sender <= MAX_MOTOR_ID:
+        return None
+    return sender, _packed_version(data)
+
+
+def older_version_query_target(arbitration_id: int, data: bytes) -> int | None:
+    """Motor side, for the mock's older-firmware motor: the motor an older version query addresses, or None."""
+    if arbitration_id & ~_SEVEN_BITS != _OLDER_INT16_PREFIX or bytes(data) != _OLDER_VERSION_QUERY:
+        return None
+    return arbitration_id & _SEVEN_BITS or None
+
+
+def encode_older_version_answer(motor_id: int, version: Version) -> tuple[int, bytes]:
+    """Motor side, for the mock's older-firmware motor: the packed layout on ``motor << 8`` (moteus style)."""
+    _, body = encode_version_reply(motor_id, VersionItem.FIRMWARE, version, VersionLayout.PACKED)
+    return _check_motor_id(motor_id, broadcast=False) << _SENDER_SHIFT, body
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -1036,6 +1173,7 @@ class FrameKind(enum.Enum):
     STATE_REPLY = "state_reply"  # decode_reply
     VERSION_REPLY = "version_reply"  # decode_version_reply
     MODEL_REPLY = "model_reply"  # decode_model_reply
+    ACKNOWLEDGEMENT = "acknowledgement"  # decode_acknowledgement
 
 
 def frame_kind(arbitration_id: int, data: bytes) -> FrameKind:
@@ -1053,8 +1191,11 @@ def frame_kind(arbitration_id: int, data: bytes) -> FrameKind:
             raise ProtocolError(f"one-to-many block 0x{block:02X} is not supported")
         is_system = len(data) > 0 and data[0] in _SYSTEM_LEAD_BYTES
         return FrameKind.SYSTEM_COMMAND if is_system else FrameKind.MOTOR_COMMAND
-    if len(data) >= 2 and data[1] == _VERSION_MARKER:
+    packed = len(data) == _PACKED_SIZE and data[1] == _PACKED_MARKER
+    if packed or (len(data) > 0 and data[0] in _VERSION_ITEM_BYTES):
         return FrameKind.VERSION_REPLY
     if data[:1] == bytes([_MODEL_REPLY]):
         return FrameKind.MODEL_REPLY
+    if data[:1] == bytes([_ACKNOWLEDGEMENT]):
+        return FrameKind.ACKNOWLEDGEMENT
     return FrameKind.STATE_REPLY
