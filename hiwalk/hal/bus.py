@@ -21,12 +21,13 @@ import re
 import socket
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import can
 import numpy as np
 
 from hiwalk.hal.errors import HalError
+from hiwalk.hal.identify import Identification
 from hiwalk.hal.imu import CanImu
 from hiwalk.hal.imu_frames import IMU_FRAME_ID
 from hiwalk.hal.protocol import (
@@ -43,13 +44,12 @@ from hiwalk.hal.protocol import (
     Version,
     VersionItem,
     VersionQuery,
-    decode_model_reply,
     decode_reply,
-    decode_version_reply,
     describe_fault,
     encode_command,
     encode_enable_many,
     encode_mit_many,
+    encode_older_version_query,
     encode_system_command,
     firmware_table,
     frame_kind,
@@ -194,7 +194,7 @@ class MotorInfo:
     joint: str
     port: str
     motor_id: int
-    model: str | None  # as the motor reports it, e.g. "5047_36"
+    model: str | None  # as the motor reports it, e.g. "5047_36"; None if it reported none
     firmware: Version | None
     hardware: Version | None
     mode: Mode | None
@@ -202,11 +202,10 @@ class MotorInfo:
     fault_text: str
     temperature: float  # °C, nan if not read
 
-
-@dataclass
-class _Identity:
-    model: str | None = None
-    versions: dict[VersionItem, Version] = field(default_factory=dict)
+    @property
+    def identified(self) -> bool:
+        """It reported its firmware version and model (else the operator accepted it unidentified)."""
+        return self.model is not None and self.firmware is not None
 
 
 class MotorBus:
@@ -260,7 +259,7 @@ class MotorBus:
         self._replied_at = np.full(n, -np.inf)
         self._awaiting = np.zeros(n, dtype=bool)
         self._gave_up = False
-        self._identity: dict[int, _Identity] = {}
+        self._identification: Identification | None = None  # set while probe() listens
         # Which joints a missing motor makes unknown: a nan motor must not spread through the linkage's zeros.
         self._depends = np.abs(self.transmission.motor_to_joint_matrix) > 0
 
@@ -339,42 +338,45 @@ class MotorBus:
             stamp=now,
         )
 
-    def probe(self, timeout_s: float = 0.1) -> dict[str, MotorInfo]:
-        """Ask every motor for its model, versions and state; HalError names the motors that stay silent."""
-        self._identity.clear()
+    def probe(self, timeout_s: float = 0.1, *, accept_unidentified: bool = False) -> dict[str, MotorInfo]:
+        """Ask every motor for its firmware and hardware version, model and state; HalError, one line naming
+        every motor that must not move (see hiwalk.hal.identify), before any motor is enabled. Returns as soon
+        as every motor has answered everything; a motor silent to all of it is then asked in the older
+        protocol, so that one running it is named for what it is."""
+        identification = Identification(self.robot, self.table)
         self._drain()
-        n = len(self.robot.joints)
-        answered_before = self._replied_at.copy()
+        before = self._replied_at.copy()
+        reports = identification.reports
+        n = len(reports)
+
+        def answered(i: int) -> bool:
+            reports[i].answered_state = bool(self._replied_at[i] > before[i])
+            return reports[i].complete
+
+        self._identification = identification
+        try:
+            for i in range(n):
+                for request in (VersionQuery(VersionItem.FIRMWARE), VersionQuery(VersionItem.HARDWARE),
+                                VersionQuery(VersionItem.MODEL), StateRequest(self.query)):
+                    self._transmit(self._ports[i], *encode_system_command(self._ids[i], request, table=self.table))
+            self._collect(lambda: all([answered(i) for i in range(n)]), timeout_s, None)
+            silent = [i for i in range(n) if not reports[i].heard]
+            for i in silent:
+                self._transmit(self._ports[i], *encode_older_version_query(self._ids[i]))
+            if silent:
+                self._collect(lambda: all(reports[i].older_version is not None for i in silent), timeout_s, None)
+        finally:
+            self._identification = None
         for i in range(n):
-            for request in (VersionQuery(VersionItem.FIRMWARE), VersionQuery(VersionItem.HARDWARE),
-                            VersionQuery(VersionItem.MODEL), StateRequest(self.query)):
-                arbitration_id, data = encode_system_command(self._ids[i], request, table=self.table)
-                self._transmit(self._ports[i], arbitration_id, data)
-
-        def complete(i: int) -> bool:
-            identity = self._identity.get(i)
-            return (self._replied_at[i] > answered_before[i] and identity is not None
-                    and identity.model is not None and len(identity.versions) == 2)
-
-        self._collect(lambda: all(complete(i) for i in range(n)), timeout_s, None)
-        silent = [i for i in range(n) if self._replied_at[i] <= answered_before[i]]
-        if silent:
-            names = ", ".join(self._describe(i) for i in silent)
-            raise HalError(f"no reply within {timeout_s:g} s from {len(silent)} of {n} motors: {names}; "
-                           "check power, wiring and the ids in robot.yaml")
-        infos: dict[str, MotorInfo] = {}
-        for i, joint in enumerate(self.robot.joints):
-            identity = self._identity.get(i, _Identity())
-            if identity.model is not None and identity.model != joint.motor.model.name:
-                raise HalError(f"{self._describe(i)} reports motor model {identity.model}, robot.yaml says "
-                               f"{joint.motor.model.name}: check the wiring and the ids")
-            infos[joint.name] = MotorInfo(
-                joint.name, self._ports[i], self._ids[i], identity.model,
-                identity.versions.get(VersionItem.FIRMWARE), identity.versions.get(VersionItem.HARDWARE),
-                self._mode[i], int(self._fault[i]), describe_fault(int(self._fault[i])),
-                float(self._temperature[i]),
-            )
-        return infos
+            answered(i)
+        refusals = identification.refusals(accept_unidentified=accept_unidentified, timeout_s=timeout_s)
+        if refusals:
+            raise HalError(f"{'; '.join(refusals)}; no motor was enabled")
+        return {report.joint: MotorInfo(
+            report.joint, report.port, report.motor_id, None if report.model is None else str(report.model),
+            report.versions.get(VersionItem.FIRMWARE), report.versions.get(VersionItem.HARDWARE),
+            self._mode[i], int(self._fault[i]), describe_fault(int(self._fault[i])), float(self._temperature[i]),
+        ) for i, report in enumerate(reports)}
 
     def set_command_timeout(self, ms: int) -> None:
         """Every motor brakes when no command reaches it for `ms` milliseconds."""
@@ -482,25 +484,19 @@ class MotorBus:
                 self.imu.feed(message.data)
             return
         data = bytes(message.data)
+        if self._identification is not None:
+            self._identification.feed(port, message.arbitration_id, data)
         try:
             kind = frame_kind(message.arbitration_id, data)
             if kind is FrameKind.STATE_REPLY:
                 self._on_state(port, decode_reply(message.arbitration_id, data, table=self.table))
-            elif kind is FrameKind.VERSION_REPLY:
-                motor_id, item, version = decode_version_reply(message.arbitration_id, data)
-                self._identify(port, motor_id).versions[item] = version
-            elif kind is FrameKind.MODEL_REPLY:
-                motor_id, model = decode_model_reply(message.arbitration_id, data)
-                self._identify(port, motor_id).model = model
-            # Commands from another host on the bus are none of our business.
+            # Identification replies are the probe's (fed above); commands from another host are none of
+            # our business.
         except (ProtocolError, KeyError):
             self.stats.decode_errors += 1
 
     def _describe(self, i: int) -> str:
         return f"{self.robot.joints[i].name} ({self._ports[i]} id {self._ids[i]})"
-
-    def _identify(self, port: str, motor_id: int) -> _Identity:
-        return self._identity.setdefault(self._index[port, motor_id], _Identity())
 
     def _on_state(self, port: str, reply: MotorState) -> None:
         i = self._index[port, reply.motor_id]
