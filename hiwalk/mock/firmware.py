@@ -8,6 +8,7 @@ its faults. Vectorised over the motors (index i = motor i = joint i); all quanti
   COMMUNICATION_TIMEOUT. The state latches, as moteus' watchdog does: MIT commands are refused until a STOP
   or BRAKE command acknowledges it. State requests and version queries do not feed the watchdog.
 - An injected fault code disables the output (no torque) and the motor reports Mode.FAULT with the code.
+- Identification (`FirmwareIdentity`): the versions and model each motor reports, in which layout, or none.
 
 Every mode is one PD law, tau = kp (p* - p) + kd (v* - v) + tau_ff, with the mode in its coefficients (BRAKE:
 kd = BRAKE_DAMPING, the rest 0; STOP and a fault: all 0). The coefficients change only when a command, a
@@ -17,10 +18,11 @@ timeout or a fault does, so the physics step evaluates the law and nothing else.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from hiwalk.hal.protocol import Fault, Mode, MotorCommand, MotorState
+from hiwalk.hal.protocol import Fault, Mode, MotorCommand, MotorState, Version, VersionLayout
 
 # Shorted-phase damping at the output shaft. Estimated as (output torque constant)^2 / phase resistance for a
 # 36:1 5047 (about 1.5 Nm/A, 1 ohm): order 2 Nm·s/rad; not measured on a motor.
@@ -28,6 +30,25 @@ BRAKE_DAMPING = 2.0  # Nm·s/rad
 AMBIENT_TEMPERATURE = 30.0  # °C, a motor's temperature before any ramp
 SUPPORTED_MODES = (Mode.STOP, Mode.BRAKE, Mode.MIT)
 _COUNTER = 1 << 16  # the firmware's command counter wraps like a uint16
+HARDWARE_VERSION = Version(1, 0, 0)
+
+
+@dataclass(frozen=True)
+class FirmwareIdentity:
+    """What one motor's firmware says about itself, and in which of the layouts HighTorque's sources show.
+
+    None for `firmware`, `hardware` or `model` means the motor does not answer that query at all.
+    `older_protocol`: the motor runs HighTorque's older protocol, deaf to every frame of this table; it
+    answers only that protocol's firmware version query (the start-up probe's last resort).
+    """
+
+    firmware: Version | None
+    model: str | None
+    hardware: Version | None = HARDWARE_VERSION
+    version_layout: VersionLayout = VersionLayout.BYTES
+    model_nibbles: bool = False  # the model as the low nibbles of its ASCII bytes (older firmware)
+    acknowledges: bool = True  # answers `03 ..` system commands with `03 00`
+    older_protocol: bool = False
 
 
 class MotorFirmware:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import can
@@ -40,10 +41,10 @@ from hiwalk.hal.protocol import (
     ProtocolError,
     Query,
     Reboot,
+    SaveSettings,
     SetZero,
     StateRequest,
     SystemCommand,
-    Version,
     VersionItem,
     VersionQuery,
     decode_classic_mit,
@@ -51,20 +52,22 @@ from hiwalk.hal.protocol import (
     decode_enable_many,
     decode_mit_many,
     decode_system_command,
+    encode_acknowledgement,
     encode_model_reply,
+    encode_older_version_answer,
     encode_reply,
     encode_version_reply,
     firmware_table,
     frame_kind,
+    older_version_query_target,
     parse_id,
 )
 from hiwalk.hal.transmission import Transmission
-from hiwalk.mock.firmware import MotorFirmware
+from hiwalk.mock.firmware import FirmwareIdentity, MotorFirmware
 from hiwalk.robot import Robot
 
 INITIAL_POSES = ("standing", "hanging")
 HANGING_HEIGHT = 1.0  # m, pelvis height of the hanging robot: the feet clear the floor
-HARDWARE_VERSION = Version(1, 0, 0)
 _MAX_DELAYED_REPLIES = 4096
 _MAX_LAG_S = 0.1  # run_realtime gives up catching up beyond this and lets the simulation fall behind
 _TIME_EPS = 1e-9  # data.time sums physics_dt steps: compare due times with this slack
@@ -109,7 +112,10 @@ class MockRobot:
         imu_port: str | None = None,
         imu_gyro_noise: float = 0.0,
         imu_accel_noise: float = 0.0,
+        identities: Mapping[str, FirmwareIdentity] | None = None,
     ) -> None:
+        """`identities`: joint name -> what that motor's firmware reports (the others: robot.yaml's model and
+        the oldest firmware robot.yaml's table accepts, in the current layouts)."""
         if initial not in INITIAL_POSES:
             raise ValueError(f"MockRobot initial={initial!r}: expected one of {', '.join(INITIAL_POSES)}")
         if not physics_dt > 0:
@@ -141,7 +147,8 @@ class MockRobot:
         self._ports = [j.motor.port for j in robot.joints]
         self._index = {(j.motor.port, j.motor.id): i for i, j in enumerate(robot.joints)}
         self._joint_index = {name: i for i, name in enumerate(robot.joint_names)}
-        self._version = _firmware_version(robot.can.firmware)
+        self.identities = self._identities(identities or {})
+        self._older = np.array([identity.older_protocol for identity in self.identities])
         self._rng = np.random.default_rng(seed)
         self._buses: dict[str, can.BusABC] = {}
         self._delayed: deque[tuple[float, str, int, bytes]] = deque(maxlen=_MAX_DELAYED_REPLIES)
@@ -155,6 +162,14 @@ class MockRobot:
         self._encoder = np.zeros(len(robot.joints))
         self._motor_velocity = np.zeros(len(robot.joints))
         self._silent = np.zeros(len(robot.joints), dtype=bool)
+
+    def _identities(self, given: Mapping[str, FirmwareIdentity]) -> list[FirmwareIdentity]:
+        unknown = sorted(set(given) - set(self.robot.joint_names))
+        if unknown:
+            raise ValueError(f"MockRobot identities: unknown joint {unknown[0]!r} (robot.yaml lists "
+                             f"{', '.join(self.robot.joint_names)})")
+        return [given.get(j.name, FirmwareIdentity(self.table.min_version, j.motor.model.name))
+                for j in self.robot.joints]
 
     # ----------------------------------------------------------------------------------------------------
     def _build_model(self, initial: str) -> mujoco.MjModel:
@@ -292,16 +307,21 @@ class MockRobot:
                              f"{', '.join(self.robot.joint_names)})") from None
 
     def _targets(self, port: str, motor_id: int) -> list[int]:
+        """The motors a frame of this table addresses; motors on the older protocol hear none of them."""
         if motor_id == BROADCAST_ID:
-            return [i for i, p in enumerate(self._ports) if p == port and not self._silent[i]]
+            return [i for i, p in enumerate(self._ports) if p == port and not self._silent[i] | self._older[i]]
         i = self._index.get((port, motor_id))
-        return [] if i is None or self._silent[i] else [i]
+        return [] if i is None or self._silent[i] or self._older[i] else [i]
 
     def _on_frame(self, port: str, message: can.Message, now: float) -> None:
         self.stats.frames_in += 1
         if message.is_error_frame or message.arbitration_id == IMU_FRAME_ID:
             return
         arbitration_id, data = message.arbitration_id, bytes(message.data)
+        older_target = older_version_query_target(arbitration_id, data)
+        if older_target is not None:
+            self._answer_older_query(port, older_target, now)
+            return
         try:
             kind = frame_kind(arbitration_id, data)
             if kind is FrameKind.MOTOR_COMMAND:
@@ -346,17 +366,29 @@ class MockRobot:
         else:
             self.firmware.set_zero(i, self._encoder[i])
 
+    def _answer_older_query(self, port: str, motor_id: int, now: float) -> None:
+        i = self._index.get((port, motor_id))
+        identity = None if i is None or self._silent[i] else self.identities[i]
+        if identity is not None and identity.older_protocol and identity.firmware is not None:
+            self._queue(port, *encode_older_version_answer(motor_id, identity.firmware), now)
+
+    def _identify(self, i: int, item: VersionItem, now: float) -> None:
+        identity, motor_id = self.identities[i], self._motor_ids[i]
+        if item is VersionItem.MODEL:
+            if identity.model is not None:
+                frame = encode_model_reply(motor_id, identity.model, nibbles=identity.model_nibbles)
+                self._queue(self._ports[i], *frame, now)
+            return
+        version = identity.firmware if item is VersionItem.FIRMWARE else identity.hardware
+        if version is not None:
+            self._queue(self._ports[i], *encode_version_reply(motor_id, item, version, identity.version_layout),
+                        now)
+
     def _system(self, i: int, command: SystemCommand, now: float, reply_type: DataType) -> None:
         if isinstance(command, StateRequest):
             self._reply(i, command.query, reply_type, now)
         elif isinstance(command, VersionQuery):
-            motor_id = self._motor_ids[i]
-            if command.item is VersionItem.MODEL:
-                frame = encode_model_reply(motor_id, self.robot.joints[i].motor.model.name)
-            else:
-                version = self._version if command.item is VersionItem.FIRMWARE else HARDWARE_VERSION
-                frame = encode_version_reply(motor_id, command.item, version)
-            self._queue(self._ports[i], *frame, now)
+            self._identify(i, command.item, now)
         elif isinstance(command, CommandTimeout):
             self.firmware.set_timeout(i, command.timeout_ms / 1000.0)
         elif isinstance(command, PeriodicReply):
@@ -373,6 +405,9 @@ class MockRobot:
             self._motor_ids[i] = command.new_id
             self._index[port, command.new_id] = i
         # SaveSettings: the mock keeps its settings for its lifetime anyway.
+        if self.identities[i].acknowledges and isinstance(command, (PeriodicReply, SaveSettings, SetZero, Reboot,
+                                                                     ChangeId)):
+            self._queue(self._ports[i], *encode_acknowledgement(self._motor_ids[i]), now)
 
     def _reply(self, i: int, query: Query, reply_type: DataType, now: float) -> None:
         state = self.firmware.state(i, self._motor_ids[i], self._encoder[i], self._motor_velocity[i])
@@ -428,12 +463,4 @@ class MockRobot:
         arbitration_id, data = encode_imu_frame(sample)
         if self.imu_port in self._buses:
             self._send(self.imu_port, arbitration_id, data)
-
-
-def _firmware_version(name: str) -> Version:
-    """`hightorque-v0.3.3` -> 0.3.3; names without a version read as 0.0.0."""
-    digits = name.rsplit("-v", 1)[-1].split(".")
-    if len(digits) == 3 and all(d.isdigit() for d in digits):
-        return Version(*(int(d) for d in digits))
-    return Version(0, 0, 0)
 
