@@ -32,7 +32,9 @@ from hiwalk.hal.protocol import (
     StateRequest,
     Version,
     VersionItem,
+    VersionLayout,
     VersionQuery,
+    decode_acknowledgement,
     decode_classic_mit,
     decode_command,
     decode_enable_many,
@@ -42,17 +44,22 @@ from hiwalk.hal.protocol import (
     decode_system_command,
     decode_version_reply,
     describe_fault,
+    encode_acknowledgement,
     encode_classic_mit,
     encode_command,
     encode_enable_many,
     encode_mit_many,
     encode_model_reply,
+    encode_older_version_answer,
+    encode_older_version_query,
     encode_reply,
     encode_system_command,
     encode_version_reply,
     fd_length,
     firmware_table,
     frame_kind,
+    older_version_answer,
+    older_version_query_target,
     parse_id,
     reply_id,
     send_id,
@@ -60,7 +67,10 @@ from hiwalk.hal.protocol import (
 
 TAU = 2 * math.pi
 V033 = firmware_table("hightorque-v0.3.3")
-NEW = firmware_table("hightorque-new-protocol")
+# A second, invented table: only to show that the codec takes every code and unit from its table.
+OTHER = FirmwareTable(
+    "other", {**V033.mode_codes, Mode.MIT: 0x30, Mode.BRAKE: 0x31},
+    {Query.MODE_FAULT_COUNT: 0x0A, Query.STATE: 0x06, Query.STATE_TEMP: 0x0C}, min_version=Version(9, 0, 0))
 INT16, INT32, FLOAT32 = DataType.INT16, DataType.INT32, DataType.FLOAT32
 
 
@@ -86,6 +96,8 @@ WIRE_FACTOR = {  # field: (int16 factor, int32 factor, wire units per SI unit)
     "kp": (1e1, 1e3, TAU),  # gains travel per revolution
     "kd": (1e1, 1e3, TAU),
     "temperature": (1e1, 1e3, 1.0),
+    "current_d": (1e1, 1e3, 1.0),
+    "current_q": (1e1, 1e3, 1.0),
 }
 LARGEST_WIRE_INT = {INT16: 2**15 - 1, INT32: 2**31 - 1}
 MODE_FIELDS = {
@@ -107,6 +119,7 @@ REPLY_FIELDS = {
     Query.STATE: ("position", "velocity", "torque"),
     Query.STATE_TEMP: ("temperature", "position", "velocity", "torque"),
     Query.CLASSIC_STATE: ("position", "velocity", "torque"),
+    Query.CURRENTS: ("current_d", "current_q"),
 }
 
 
@@ -206,7 +219,7 @@ def test_hand_computed_mit_int16_command():
     # kd 0.8 Nm·s/rad x 2π = 5.0265 Nm·s/rev x 10 = 50.3 -> 50 = 0x0032
     params = "1C 03 83 FD 96 00 5D 07 32 00"
     assert encode_command(5, command, table=V033) == (0x18005, frame("21 0B " + params))
-    assert encode_command(5, command, table=NEW) == (0x18005, frame("20 06 " + params))
+    assert encode_command(5, command, table=OTHER) == (0x18005, frame("30 06 " + params))
 
 
 def test_fd_lengths_and_padding():
@@ -248,7 +261,7 @@ def test_fields_the_mode_does_not_carry_are_ignored_even_when_not_finite():
     mode=st.sampled_from(list(MODE_FIELDS)),
     dtype=st.sampled_from([INT16, INT32, DataType.ONE_TO_MANY_INT16]),
     fractions=st.lists(st.floats(-1.0, 1.0), min_size=5, max_size=5),
-    table=st.sampled_from([V033, NEW]),
+    table=st.sampled_from([V033, OTHER]),
 )
 def test_command_round_trip_over_the_full_integer_range(mode, dtype, fractions, table):
     wire_dtype = INT32 if dtype is INT32 else INT16
@@ -334,17 +347,23 @@ def test_reported_only_codes_in_a_command_are_refused():
 
 # --- firmware tables ---------------------------------------------------------------------------------------
 
-def test_tables_disagree_by_one_from_brake_to_mit_and_on_the_state_query():
-    commandable = [mode for mode in Mode if mode not in REPORTED_ONLY_MODES]
-    assert V033.mode_code(Mode.STOP) == NEW.mode_code(Mode.STOP) == 0x01
-    assert V033.mode_code(Mode.BRAKE) == 0x18 and V033.mode_code(Mode.MIT) == 0x21
-    for mode in commandable:
-        if mode is not Mode.STOP:
-            assert NEW.mode_code(mode) == V033.mode_code(mode) - 1, mode
-    assert (V033.query_code(Query.STATE), NEW.query_code(Query.STATE)) == (0x0B, 0x06)
+def test_only_real_firmware_tables_exist():
+    # The hybrid "hightorque-new-protocol" took its codes from new_协议.txt but kept v0.3.3's ids.
+    assert set(protocol.FIRMWARE_TABLES) == {"hightorque-v0.3.3"}
+    assert V033.min_version == Version(0, 3, 3) and V033.fd
 
 
-@pytest.mark.parametrize("table", [V033, NEW])
+def test_the_older_protocols_mit_code_is_a_trapezoid_move_in_v033():
+    # new_协议.txt (motor_fdcan_h730): MIT is 0x20 and the state query 0x06 in the older protocol; in v0.3.3
+    # (FDCan_Protocol.md table 1) 0x20 is POS_VEL_ACC, whose frame is 8 bytes: a 12-byte frame is refused.
+    older_mit = frame("20 0C 00 00 00 00 00 00 64 00 0A 00")
+    with pytest.raises(ProtocolError, match="POS_VEL_ACC command"):
+        decode_command(0x18001, older_mit, table=V033)
+    with pytest.raises(ProtocolError, match="unknown query code 0x06"):
+        decode_reply(0x10100, frame("06 1B 00 00 00 00 00 00 00"), table=V033)
+
+
+@pytest.mark.parametrize("table", [V033, OTHER])
 def test_each_table_decodes_its_own_codes(table):
     for mode in MODE_FIELDS:
         arbitration_id, data = encode_command(3, MotorCommand(mode), table=table)
@@ -352,26 +371,13 @@ def test_each_table_decodes_its_own_codes(table):
         assert decode_command(arbitration_id, data, table=table)[1:] == (MotorCommand(mode), Query.STATE)
 
 
-def test_frames_of_one_table_are_refused_by_the_other():
-    # new-protocol MIT is 0x20, POS_VEL_ACC in v0.3.3, whose frame is 8 bytes, not 12.
-    mit = encode_command(1, MotorCommand(Mode.MIT), table=NEW, query=Query.STATE_TEMP)  # 0x0C in both
-    with pytest.raises(ProtocolError, match="POS_VEL_ACC command"):
-        decode_command(*mit, table=V033)
-    brake = encode_command(1, MotorCommand(Mode.BRAKE), table=NEW)
-    with pytest.raises(ProtocolError, match="unknown mode code 0x17"):
-        decode_command(*brake, table=V033)
-    reply = encode_reply(MotorState(1, Mode.STOP, 0, 0.0, 0.0, 0.0), table=NEW)
-    with pytest.raises(ProtocolError, match="unknown query code 0x06"):
-        decode_reply(*reply, table=V033)
-
-
 def test_a_query_missing_from_the_table_is_refused():
     with pytest.raises(ProtocolError, match="CLASSIC_STATE"):
-        encode_command(1, MotorCommand(Mode.STOP), table=NEW, query=Query.CLASSIC_STATE)
+        encode_command(1, MotorCommand(Mode.STOP), table=OTHER, query=Query.CLASSIC_STATE)
 
 
 def test_unknown_firmware_name_lists_the_known_ones():
-    with pytest.raises(ProtocolError, match=r"'hightorque-v9'.*hightorque-new-protocol, hightorque-v0\.3\.3"):
+    with pytest.raises(ProtocolError, match=r"'hightorque-v9'.*known: hightorque-v0\.3\.3$"):
         firmware_table("hightorque-v9")
 
 
@@ -379,14 +385,16 @@ def test_unknown_firmware_name_lists_the_known_ones():
     ({Mode.STOP: 0x01, Mode.BRAKE: 0x01}, {Query.STATE: 0x0B}, "share a code"),
     ({Mode.STOP: 0x03}, {Query.STATE: 0x0B}, "system byte"),
     ({Mode.STOP: 0x01}, {Query.STATE: 0x04}, "version query"),
+    ({Mode.STOP: 0x01, Mode.UNKNOWN: 0x7E}, {Query.STATE: 0x0B}, "UNKNOWN stands for"),
 ])
 def test_inconsistent_tables_are_refused(modes, queries, reason):
     with pytest.raises(ProtocolError, match=reason):
-        FirmwareTable("broken", modes, queries)
+        FirmwareTable("broken", modes, queries, min_version=Version(0, 3, 3))
 
 
 def test_gain_unit_follows_the_table():
-    per_radian = FirmwareTable("per-radian", V033.mode_codes, V033.query_codes, gains_per_revolution=False)
+    per_radian = FirmwareTable("per-radian", V033.mode_codes, V033.query_codes, min_version=Version(0, 3, 3),
+                               gains_per_revolution=False)
     command = MotorCommand(Mode.MIT, kp=10.0, kd=1.0)
     kp_kd = struct.unpack_from("<2h", encode_command(1, command, table=per_radian)[1], 8)
     assert kp_kd == (100, 10)
@@ -438,7 +446,8 @@ def test_reply_round_trip_over_the_full_range(query, dtype, fractions, mode, fau
     values = {field: fraction * LARGEST_WIRE_INT[dtype] * si_step(field, dtype)
               for field, fraction in zip(REPLY_FIELDS[query], fractions, strict=False)}
     mode_or_none = None if query is Query.CLASSIC_STATE else mode
-    state = MotorState(motor_id, mode_or_none, fault, query=query, **values)
+    mode_code = 0x16 if mode_or_none is Mode.UNKNOWN else None  # a byte v0.3.3's table does not name
+    state = MotorState(motor_id, mode_or_none, fault, query=query, mode_code=mode_code, **values)
     decoded = decode_reply(*encode_reply(state, table=V033, query=query, dtype=dtype), table=V033)
     header = (decoded.motor_id, decoded.mode, decoded.fault, decoded.query)
     assert header == (motor_id, mode_or_none, fault, query)
@@ -501,8 +510,8 @@ def test_unset_marker_in_a_reply_is_refused():
     (0x10000, "0B 1C 00 C8 00 90 01 03 00", "motor id 0"),  # sender 0 is the host
     (0x10180, "0B 1C 00 C8 00 90 01 03 00", "not a motor reply"),  # one-to-many flag
     (0x10100, "0B 1C 00 C8 00 90 01 03", "8 bytes"),
-    (0x10100, "0D 1C 00 C8 00 90 01 03 00", "unknown query"),
-    (0x10100, "0B 30 00 C8 00 90 01 03 00", "unknown mode"),
+    (0x10100, "0F 1C 00 C8 00 90 01 03 00", "unknown query"),
+    (0x10100, "0D 1C 00 C8 00 90 01 03 00", r"CURRENTS reply \(int16\): 9 bytes, expected 7"),
     (0x10100, "", "empty"),
 ])
 def test_malformed_replies_are_refused_with_the_reason(arbitration_id, data, reason):
@@ -550,12 +559,12 @@ def test_mit_many_layout_byte_for_byte():
 
 def test_mit_many_addresses_all_30_motors_in_five_frames():
     commands = {motor_id: MotorCommand(Mode.MIT, torque=motor_id / 10) for motor_id in range(1, 31)}
-    frames = encode_mit_many(commands, table=NEW, query=Query.STATE_TEMP)
+    frames = encode_mit_many(commands, table=OTHER, query=Query.STATE_TEMP)
     assert [arbitration_id for arbitration_id, _ in frames] == [0x18098, 0x18099, 0x1809A, 0x1809B, 0x1809C]
     decoded: dict[int, MotorCommand] = {}
     for arbitration_id, data in frames:
         assert frame_kind(arbitration_id, data) is FrameKind.MIT_MANY
-        block, query = decode_mit_many(arbitration_id, data, table=NEW)
+        block, query = decode_mit_many(arbitration_id, data, table=OTHER)
         assert query is Query.STATE_TEMP and len(data) == 64
         decoded |= block
     assert {motor_id: command.torque for motor_id, command in decoded.items()} == pytest.approx(
@@ -589,8 +598,8 @@ def test_enable_many_frame_byte_for_byte_and_back():
     assert decode_enable_many(arbitration_id, data, table=V033) == (ManyAction.STOP, frozenset({1, 3, 30}),
                                                                     Query.STATE)
     assert encode_enable_many(ManyAction.BRAKE, [2], table=V033)[0] == 0x18086
-    nobody = encode_enable_many(ManyAction.SET_ZERO, [], table=NEW)
-    assert decode_enable_many(*nobody, table=NEW)[1] == frozenset()
+    nobody = encode_enable_many(ManyAction.SET_ZERO, [], table=OTHER)
+    assert decode_enable_many(*nobody, table=OTHER)[1] == frozenset()
 
 
 def test_enable_many_refusals():
@@ -629,7 +638,7 @@ def test_system_commands_byte_exact_and_back(command, payload):
 
 
 def test_state_request_may_use_any_data_type_other_system_commands_only_int16():
-    arbitration_id, data = encode_system_command(3, StateRequest(Query.STATE), table=NEW, dtype=INT32)
+    arbitration_id, data = encode_system_command(3, StateRequest(Query.STATE), table=OTHER, dtype=INT32)
     assert (arbitration_id, data) == (0x28003, frame("00 06"))
     assert parse_id(arbitration_id).dtype is INT32  # the motor answers in the request's data type
     with pytest.raises(ProtocolError, match="int16"):
@@ -663,7 +672,7 @@ def test_periodic_reply_lower_bound_is_100_us():
     ("05 1F 00 00", "timeout_ms"),
     ("03 03 04 00", "motor id"),
     ("03 00 05 0B 10 00 00 00", "period_us"),
-    ("00 0D", "unknown query"),
+    ("00 0F", "unknown query"),
     ("00", "expected 2"),
 ])
 def test_malformed_system_commands_are_refused(data, reason):
@@ -671,37 +680,122 @@ def test_malformed_system_commands_are_refused(data, reason):
         decode_system_command(0x18001, frame(data), table=V033)
 
 
-def test_version_reply_round_trip_and_layout():
-    arbitration_id, data = encode_version_reply(1, VersionItem.FIRMWARE, Version(3, 3, 6))
-    # u16 LE of 3 << 12 | 3 << 4 | 6 = 0x3036
-    assert (arbitration_id, data) == (0x10100, frame("04 B5 02 36 30"))
-    assert frame_kind(arbitration_id, data) is FrameKind.VERSION_REPLY
-    assert decode_version_reply(arbitration_id, data) == (1, VersionItem.FIRMWARE, Version(3, 3, 6))
-    arbitration_id, data = encode_version_reply(9, VersionItem.HARDWARE, Version(15, 255, 15))
-    assert data[2] == 0x03
-    assert decode_version_reply(arbitration_id, data) == (9, VersionItem.HARDWARE, Version(15, 255, 15))
-    assert str(Version(0, 12, 1)) == "0.12.1"
+# Identification replies. Sources: motor_fdcan_h730 FDCan_Protocol.md section 3.2 (the packed layout and
+# the 5036_02 example) and src/motor/motor.c motor_process_state (04 patch minor major, ASCII models, 03 acks).
+
+def test_version_reply_bytes_layout_as_motor_c_parses_it():
+    # motor.c: "04 | patch | minor | major"; the newer doc's example 04 08 01 00 is firmware 0.1.8.
+    reply = decode_version_reply(0x10100, frame("04 08 01 00"))
+    assert (reply.motor_id, reply.item, reply.version) == (1, VersionItem.FIRMWARE, Version(0, 1, 8))
+    assert reply.layout is VersionLayout.BYTES
+    assert frame_kind(0x10100, frame("04 08 01 00")) is FrameKind.VERSION_REPLY
+    hardware = decode_version_reply(0x10300, frame("05 00 02 01"))  # motor.c: "05 | patch | minor | major"
+    assert (hardware.motor_id, hardware.item, hardware.version) == (3, VersionItem.HARDWARE, Version(1, 2, 0))
+    assert encode_version_reply(1, VersionItem.FIRMWARE, Version(0, 1, 8)) == (0x10100, frame("04 08 01 00"))
+
+
+def test_version_reply_packed_layout_as_fdcan_protocol_md_gives_it():
+    # FDCan_Protocol.md 3.2: byte 1 B5, byte 2 02 (03: hardware), byte 3 patch + minor's high nibble, byte 4
+    # major + minor's low nibble; motor.c's older parser reads 00 B5 02 03 03 as 0.3.3 (hiwalk read 0.48.3).
+    reply = decode_version_reply(0x10100, frame("00 B5 02 03 03"))
+    assert (reply.item, reply.version, reply.layout) == (VersionItem.FIRMWARE, Version(0, 3, 3),
+                                                         VersionLayout.PACKED)
+    assert decode_version_reply(0x10100, frame("00 B5 03 01 12")).version == Version(1, 2, 1)
+    assert decode_version_reply(0x10100, frame("00 B5 03 01 12")).item is VersionItem.HARDWARE
+    # A minor of 16 and more needs both nibbles, which the SDK's parser ORs unshifted; the table's reading:
+    assert decode_version_reply(0x10100, frame("00 B5 02 13 02")).version == Version(0, 0x12, 3)
+    packed = encode_version_reply(1, VersionItem.FIRMWARE, Version(0, 3, 3), VersionLayout.PACKED)
+    assert packed == (0x10100, frame("00 B5 02 03 03"))
+    for version in (Version(15, 255, 15), Version(0, 17, 9)):
+        for layout in VersionLayout:
+            assert decode_version_reply(*encode_version_reply(9, VersionItem.HARDWARE, version, layout)).version \
+                == version
 
 
 def test_version_reply_refusals():
     with pytest.raises(ProtocolError, match="minor"):
         encode_version_reply(1, VersionItem.FIRMWARE, Version(1, 256, 0))
+    with pytest.raises(ProtocolError, match=r"major.*packed"):
+        encode_version_reply(1, VersionItem.FIRMWARE, Version(16, 0, 0), VersionLayout.PACKED)
     with pytest.raises(ProtocolError, match="encode_model_reply"):
         encode_version_reply(1, VersionItem.MODEL, Version(1, 0, 0))
-    with pytest.raises(ProtocolError, match="not a version reply"):
-        decode_version_reply(0x10100, frame("04 B4 02 36 30"))
+    for data in ("04 B4 02 36 30", "04 08 01", "00 B5 04 03 03", "04 08 01 00 00"):
+        with pytest.raises(ProtocolError, match="not a version reply"):
+            decode_version_reply(0x10100, frame(data))
 
 
-def test_model_reply_round_trip():
-    arbitration_id, data = encode_model_reply(2, "5047_36")
-    assert (arbitration_id, data) == (0x10200, frame("07 06 35 30 34 37 33 36"))  # ASCII digits
-    assert frame_kind(arbitration_id, data) is FrameKind.MODEL_REPLY
-    assert decode_model_reply(arbitration_id, data) == (2, "5047_36")
-    assert decode_model_reply(0x10200, frame("07 04 04 05 03 08")) == (2, "4538")  # bare nibbles
-    with pytest.raises(ProtocolError, match="not decimal"):
-        decode_model_reply(0x10200, frame("07 02 3A 30"))
-    with pytest.raises(ProtocolError, match="digits"):
-        encode_model_reply(2, "50a7")
+def test_model_reply_ascii_as_fdcan_protocol_md_shows_it():
+    # FDCan_Protocol.md 3.2 and motor.c: 07, the length, then the model's ASCII, underscore included.
+    motor_id, model = decode_model_reply(0x10700, frame("07 07 35 30 33 36 5F 30 32"))
+    assert (motor_id, str(model), model.is_ascii) == (7, "5036_02", True)
+    assert model.matches("5036_02") and not model.matches("5036") and not model.matches("5047_36")
+    assert encode_model_reply(7, "5036_02") == (0x10700, frame("07 07 35 30 33 36 5F 30 32 00 00 00"))
+    assert frame_kind(0x10700, frame("07 07 35 30 33 36 5F 30 32")) is FrameKind.MODEL_REPLY
+
+
+def test_model_reply_low_nibbles_as_the_older_parser_reads_them():
+    # The older motor.c kept each byte's low nibble as a hex digit: the underscore's 0x5F reads F.
+    motor_id, model = decode_model_reply(0x10200, frame("07 07 05 00 04 07 0F 03 06"))
+    assert (motor_id, str(model), model.is_ascii) == (2, "5047_36", False)
+    assert model.matches("5047_36") and not model.matches("5047_32")
+    assert encode_model_reply(2, "5047_36", nibbles=True)[1][:9] == frame("07 07 05 00 04 07 0F 03 06")
+
+
+def test_model_reply_refusals():
+    for data, reason in (("07 00", "length byte 0"), ("07 05 35 30", "expected 7"), ("06 01 35", "not a model")):
+        with pytest.raises(ProtocolError, match=reason):
+            decode_model_reply(0x10200, frame(data))
+    with pytest.raises(ProtocolError, match="printable ASCII"):
+        encode_model_reply(2, "50\n7")
+
+
+def test_acknowledgements_as_motor_c_parses_them():
+    # motor.c: "03 | result", 0 done, anything else the reason (it answers 03 .. system commands).
+    done = decode_acknowledgement(0x10400, frame("03 00"))
+    failed = decode_acknowledgement(0x10400, frame("03 01"))
+    assert (done.motor_id, done.ok, failed.ok, failed.result) == (4, True, False, 1)
+    assert frame_kind(0x10400, frame("03 01")) is FrameKind.ACKNOWLEDGEMENT
+    assert encode_acknowledgement(4) == (0x10400, frame("03 00"))
+    with pytest.raises(ProtocolError, match="expected 2"):
+        decode_acknowledgement(0x10400, frame("03 00 00"))
+
+
+def test_currents_reply_keeps_mode_and_fault():
+    # hightorque_fdcan.c names 0x0D the d/q current query; motor.c: 0D, mode, fault, i_d, i_q (current x10 in
+    # int16, x1000 in int32: FDCan_Protocol.md table 4).
+    state = decode_reply(0x10100, frame("0D 21 00 F6 FF 2C 01"), table=V033)
+    assert (state.query, state.mode, state.fault) == (Query.CURRENTS, Mode.MIT, 0)
+    assert (state.current_d, state.current_q) == (pytest.approx(-1.0), pytest.approx(30.0))
+    assert state.position is None
+    state32 = decode_reply(0x20100, frame("0D 21 00 18 FC FF FF 30 75 00 00 00"), table=V033)
+    assert (state32.current_d, state32.current_q) == (pytest.approx(-1.0), pytest.approx(30.0))
+
+
+def test_a_mode_byte_the_table_lacks_keeps_the_state():
+    # 0x16 sits between FAULT and BRAKE in v0.3.3's enum, unnamed by the documents: reported, not fatal.
+    state = decode_reply(0x10100, frame("0B 16 00 C8 00 90 01 03 00"), table=V033)
+    assert (state.mode, state.mode_code) == (Mode.UNKNOWN, 0x16)
+    assert (state.position, state.velocity, state.torque) == (pytest.approx(rev(0.02)), pytest.approx(rev(0.1)),
+                                                              pytest.approx(0.03))
+    assert decode_reply(0x10100, frame("0B 1C 00 C8 00 90 01 03 00"), table=V033).mode_code == 0x1C
+    assert encode_reply(state, table=V033)[1][:9] == frame("0B 16 00 C8 00 90 01 03 00")
+    with pytest.raises(ProtocolError, match="mode_code the table lacks"):
+        encode_reply(MotorState(1, Mode.UNKNOWN, 0, 0.0, 0.0, 0.0, mode_code=0x21), table=V033)
+    with pytest.raises(ProtocolError, match="unknown mode code 0x16"):
+        decode_command(0x18001, frame("16 0B"), table=V033)
+
+
+def test_the_older_protocols_version_query_and_answer():
+    # new_协议.txt (SDK 3.3.6): int16 ids 0x08000 | id, read_motor_version_int16 sends 15 B5 02.
+    assert encode_older_version_query(3) == (0x08003, frame("15 B5 02"))
+    assert older_version_query_target(0x08003, frame("15 B5 02")) == 3
+    assert older_version_query_target(0x18003, frame("15 B5 02")) is None
+    assert older_version_query_target(0x08003, frame("00 04")) is None
+    answer = encode_older_version_answer(3, Version(3, 9, 1))
+    assert answer == (0x00300, frame("00 B5 02 01 39"))
+    assert older_version_answer(*answer) == (3, Version(3, 9, 1))
+    assert older_version_answer(0x08300, frame("25 B5 02 01 39")) == (3, Version(3, 9, 1))
+    assert older_version_answer(0x00300, frame("0B 1C 00 C8 00")) is None
 
 
 # --- classic CAN-MIT frame ---------------------------------------------------------------------------------
@@ -799,13 +893,16 @@ DECODERS = [
     lambda arbitration_id, data, table: decode_classic_mit(arbitration_id, data, table=table),
     lambda arbitration_id, data, table: decode_version_reply(arbitration_id, data),
     lambda arbitration_id, data, table: decode_model_reply(arbitration_id, data),
+    lambda arbitration_id, data, table: str(decode_model_reply(arbitration_id, data)[1]),
+    lambda arbitration_id, data, table: decode_acknowledgement(arbitration_id, data),
+    lambda arbitration_id, data, table: older_version_answer(arbitration_id, data),
     lambda arbitration_id, data, table: frame_kind(arbitration_id, data),
     lambda arbitration_id, data, table: parse_id(arbitration_id),
 ]
 KNOWN_IDS = [0x18001, 0x28001, 0x38001, 0x08001, 0x1807F, 0x10100, 0x20100, 0x30100, 0x00100, 0x58001,
              0x18098, 0x1809C, 0x1809D, 0x18085, 0x18088, 0x18080]
-CODES = sorted({*V033.mode_codes.values(), *V033.query_codes.values(), *NEW.mode_codes.values(),
-                *NEW.query_codes.values(), 0x03, 0x05, 0x07, 0xB5})
+CODES = sorted({*V033.mode_codes.values(), *V033.query_codes.values(), *OTHER.mode_codes.values(),
+                *OTHER.query_codes.values(), 0x03, 0x05, 0x07, 0xB5})
 ids = st.one_of(st.integers(0, 2**29 - 1), st.integers(0, 2**19 - 1), st.sampled_from(KNOWN_IDS))
 payloads = st.one_of(
     st.binary(max_size=64),
@@ -815,7 +912,8 @@ payloads = st.one_of(
 )
 VALID_FRAMES = [
     *(encode_command(1, command, table=V033, dtype=dtype) for command, dtype, _ in DOCUMENTED_COMMANDS),
-    *(encode_reply(MotorState(2, Mode.MIT, 0, 1.0, 2.0, 3.0, 40.0, 5), table=V033, query=query, dtype=dtype)
+    *(encode_reply(MotorState(2, Mode.MIT, 0, 1.0, 2.0, 3.0, 40.0, 5, current_d=1.0, current_q=-2.0), table=V033,
+                   query=query, dtype=dtype)
       for query in Query for dtype in DataType),
     *encode_mit_many({1: MotorCommand(Mode.MIT, torque=1.0), 30: MotorCommand(Mode.MIT)}, table=V033),
     encode_enable_many(ManyAction.BRAKE, [1, 2], table=V033),
@@ -823,7 +921,10 @@ VALID_FRAMES = [
     encode_system_command(1, ChangeId(4), table=V033),
     encode_system_command(1, CommandTimeout(100), table=V033),
     encode_version_reply(1, VersionItem.HARDWARE, Version(1, 2, 3)),
+    encode_version_reply(1, VersionItem.FIRMWARE, Version(0, 3, 3), VersionLayout.PACKED),
     encode_model_reply(1, "4438_32"),
+    encode_model_reply(1, "4438_32", nibbles=True),
+    encode_acknowledgement(1, 1),
     encode_classic_mit(1, 0.1, 0.2, 0.3, 0.4, 0.5),
 ]
 
@@ -846,7 +947,7 @@ def mutated_frames(draw):
 
 
 @settings(max_examples=1500, deadline=None)
-@given(frame=st.one_of(st.tuples(ids, payloads), mutated_frames()), table=st.sampled_from([V033, NEW]))
+@given(frame=st.one_of(st.tuples(ids, payloads), mutated_frames()), table=st.sampled_from([V033, OTHER]))
 def test_decoders_raise_nothing_but_protocol_error(frame, table):
     arbitration_id, data = frame
     for decoder in DECODERS:
