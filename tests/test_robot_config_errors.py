@@ -60,6 +60,22 @@ CASES = {
         lambda d: _joint(d, "l_knee")["motor"].update(model="9999"),
         r"motor\.model: unknown motor model '9999'",
     ),
+    "unknown firmware (the removed hybrid table)": (
+        lambda d: d["can"].update(firmware="hightorque-new-protocol"),
+        r"can\.firmware: expected one of hightorque-v0\.3\.3, got 'hightorque-new-protocol'",
+    ),
+    "an FD firmware on classic CAN": (
+        lambda d: d["can"].update(fd=False),
+        r"can\.fd: firmware hightorque-v0\.3\.3 speaks CAN-FD only .*expected true",
+    ),
+    "a command timeout the wire cannot carry": (
+        lambda d: d["can"].update(command_timeout_ms=60000),
+        r"can\.command_timeout_ms: expected an integer in \[1, 32767\], got 60000",
+    ),
+    "a command timeout of 0 (undocumented)": (
+        lambda d: d["can"].update(command_timeout_ms=0),
+        r"can\.command_timeout_ms: expected an integer in \[1, 32767\], got 0",
+    ),
 }
 
 
