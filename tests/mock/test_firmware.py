@@ -1,10 +1,18 @@
-"""The firmware's torque law per mode, and that it follows every change of command, timeout and fault at once."""
+"""The firmware's torque law per mode, and that it follows every change of command, timeout and fault at once;
+what each motor's firmware says about itself, and the start-up probe's verdict on it."""
+
+import itertools
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
 
-from hiwalk.hal.protocol import Mode, MotorCommand
-from hiwalk.mock.firmware import BRAKE_DAMPING, MotorFirmware
+from hiwalk.hal.bus import MotorBus
+from hiwalk.hal.errors import HalError
+from hiwalk.hal.protocol import Mode, MotorCommand, Version, VersionLayout
+from hiwalk.mock import MockRobot
+from hiwalk.mock.firmware import BRAKE_DAMPING, FirmwareIdentity, MotorFirmware
+from hiwalk.robot import load_robot
 
 TIMEOUT_S = 0.1
 LIMIT_NM = 10.0
@@ -72,3 +80,84 @@ def test_an_injected_fault_disables_the_output_until_cleared(firmware):
     assert firmware.reported_mode(0) is Mode.FAULT
     firmware.inject_faults(np.zeros(4, dtype=int))
     assert firmware.step(POSITION, VELOCITY, now=0.002)[0] == pytest.approx(mit_torque(0))
+
+
+# --- identification: the mock's FirmwareIdentity against MotorBus.probe -------------------------------------
+
+ROBOT = load_robot()
+KNEE = next(j for j in ROBOT.joints if j.name == "l_knee")
+WHO = rf"l_knee \({KNEE.motor.port} id {KNEE.motor.id}\)"
+_runs = itertools.count()
+
+
+@contextmanager
+def probing(**identities: FirmwareIdentity):
+    """A hanging mock whose motors report `identities` (joint -> identity), and a lockstep bus on it."""
+    channels = {port: f"identify-test-{next(_runs)}-{port}" for port in ROBOT.can.ports}
+    mock = MockRobot(ROBOT, channels=channels, initial="hanging", identities=identities)
+    bus = MotorBus(ROBOT, interface="virtual", channels=channels, clock=lambda: mock.sim_time,
+                   wait=lambda _: mock.advance(mock.physics_dt))
+    with mock, bus:
+        yield mock, bus
+
+
+def knee(**changes) -> FirmwareIdentity:
+    return FirmwareIdentity(**{"firmware": Version(0, 3, 3), "model": KNEE.motor.model.name, **changes})
+
+
+@pytest.mark.parametrize("identity", [
+    knee(),  # motor.c's current layouts: 04 patch minor major, ASCII model
+    knee(firmware=Version(1, 2, 0), version_layout=VersionLayout.PACKED, model_nibbles=True),  # the older ones
+], ids=["current layouts", "packed version, nibble model"])
+def test_probe_identifies_every_layout_and_returns_once_all_have_answered(identity):
+    with probing(l_knee=identity) as (mock, bus):
+        start = mock.sim_time
+        infos = bus.probe(timeout_s=0.5)
+        elapsed = mock.sim_time - start
+    assert infos["l_knee"].firmware == identity.firmware
+    assert infos["l_knee"].model == KNEE.motor.model.name and infos["l_knee"].identified
+    assert infos["l_knee"].hardware == identity.hardware
+    assert elapsed < 0.01  # simulated: one round trip, not the 0.5 s timeout
+
+
+@pytest.mark.parametrize(("identity", "refusal"), [
+    (knee(model="4538"), rf"{WHO} reports motor model 4538, robot.yaml says {KNEE.motor.model.name}"),
+    (knee(model="4538", model_nibbles=True), rf"{WHO} reports motor model 4538, robot.yaml says"),
+    (knee(firmware=Version(0, 1, 8)), rf"{WHO} reports firmware 0.1.8; robot.yaml's hightorque-v0.3.3 needs 0.3.3"),
+    (knee(firmware=None, model=None), rf"{WHO} answers state requests but reports no firmware version and no "
+                                      r"motor model; .*--accept-unidentified-motors"),
+    (knee(model=None), rf"{WHO} answers state requests but reports no motor model"),
+    (knee(firmware=Version(3, 9, 1), older_protocol=True),
+     rf"{WHO} answers only HighTorque's older protocol .*firmware 3.9.1; robot.yaml's hightorque-v0.3.3 needs"),
+])
+def test_probe_refuses_a_motor_that_is_not_what_robot_yaml_says(identity, refusal):
+    with probing(l_knee=identity) as (mock, bus), pytest.raises(HalError, match=refusal) as error:
+        bus.probe(timeout_s=0.05)
+    assert "no motor was enabled" in str(error.value) and "\n" not in str(error.value)
+    assert mock.firmware.mode == [Mode.STOP] * len(ROBOT.joints)  # nothing was commanded
+
+
+def test_the_override_accepts_only_a_firmware_that_reports_nothing():
+    with probing(l_knee=knee(firmware=None, model=None)) as (_, bus):
+        infos = bus.probe(timeout_s=0.05, accept_unidentified=True)
+    assert not infos["l_knee"].identified and infos["l_knee"].model is None
+    assert all(info.identified for name, info in infos.items() if name != "l_knee")
+    with probing(l_knee=knee(model="4538")) as (_, bus), pytest.raises(HalError, match="reports motor model 4538"):
+        bus.probe(timeout_s=0.05, accept_unidentified=True)
+
+
+def test_probe_names_a_motor_that_answers_in_an_unknown_layout():
+    with probing() as (mock, bus):
+        # The knee's firmware answers its state request with a query code v0.3.3 does not have.
+        real_reply = mock._reply
+
+        def odd_reply(i, query, reply_type, now):
+            if ROBOT.joints[i].name == "l_knee":
+                mock._queue(mock._ports[i], 0x10000 | KNEE.motor.id << 8, bytes.fromhex("0F 1C 00 C8 00"), now)
+            else:
+                real_reply(i, query, reply_type, now)
+
+        mock._reply = odd_reply
+        with pytest.raises(HalError, match=rf"{WHO} answers in a layout hiwalk does not know \(id 0x10400: 0f 1c"):
+            bus.probe(timeout_s=0.05)
+
