@@ -9,8 +9,9 @@
 Before anything moves: the policy's metadata is checked against the robot description, every motor must
 answer the probe without a fault, and the IMU must deliver. Exit codes (EXIT_CODES): 0 the session ended as
 planned (duration, operator), 1 an unexpected error (motors braked), 2 bad usage, 3 the policy or robot
-description was refused, 4 the hardware check failed (no SocketCAN, a silent or faulted motor, no IMU), 5 the
-safety layer tripped, 130 SIGINT (Ctrl-C), 143 SIGTERM. Every ending after the motors were reached is DAMP.
+description was refused, 4 the hardware check failed (no SocketCAN, a silent or faulted motor, a motor whose
+firmware or model differs from robot.yaml, no IMU), 5 the safety layer tripped, 130 SIGINT (Ctrl-C),
+143 SIGTERM. Every ending after the motors were reached is DAMP.
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ from hiwalk.deploy.telemetry import (
 from hiwalk.hal.bus import INTERFACES, UDP_REPLY_TIMEOUT_S, MotorBus, expand_channels
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
+from hiwalk.mock.firmware import FirmwareIdentity
 from hiwalk.mock.robot import MockFaults, MockRobot
 from hiwalk.observation import ObservationSpec, ObservationSpecError
 from hiwalk.policy import OnnxPolicy, PolicyFileError, PolicyMismatchError, check_compatible
@@ -93,7 +95,9 @@ class SessionOptions:
     loop: LoopConfig = field(default_factory=LoopConfig)
     mock_faults: MockFaults = field(default_factory=MockFaults)
     mock_initial: str = "standing"
+    mock_identities: dict[str, FirmwareIdentity] = field(default_factory=dict)  # joint -> what its motor reports
     seed: int = 0
+    accept_unidentified_motors: bool = False  # motors whose firmware reports no version or model may move
 
 
 def check_policy(policy: OnnxPolicy, robot: Robot) -> ObservationSpec:
@@ -181,7 +185,8 @@ class Session:
         period = 1.0 / robot.policy_rate_hz
         if options.mock:
             self.mock = MockRobot(robot, interface=self.interface, channels=self.channels,
-                                  faults=options.mock_faults, seed=options.seed, initial=options.mock_initial)
+                                  faults=options.mock_faults, seed=options.seed, initial=options.mock_initial,
+                                  identities=options.mock_identities)
         if options.lockstep:
             if self.mock is None:
                 raise SessionError("usage", "--lockstep needs --mock (it steps the simulated robot)")
@@ -219,13 +224,21 @@ class Session:
         assert self.imu is not None and self.loop is not None
         bus, clock, log = self.bus, self.clock, self.log
         try:
-            self.infos = bus.probe()
+            self.infos = bus.probe(accept_unidentified=self.options.accept_unidentified_motors)
         except HalError as exc:
             raise SessionError("hardware", str(exc)) from None
         log.event(0.0, "probe", motors={name: {"port": i.port, "id": i.motor_id, "model": i.model,
                                                "firmware": str(i.firmware), "hardware": str(i.hardware),
-                                               "fault": i.fault, "temperature": i.temperature}
+                                               "identified": i.identified, "fault": i.fault,
+                                               "temperature": i.temperature}
                                         for name, i in self.infos.items()})
+        unidentified = [name for name, info in self.infos.items() if not info.identified]
+        if unidentified:
+            # The operator's override, on record where the run is judged later.
+            log.event(0.0, "unidentified_motors_accepted", joints=unidentified)
+            self._meta["unidentified_motors_accepted"] = unidentified
+            assert self.folder is not None
+            write_meta(self.folder, self._meta)
         faulted = [f"{name}: {info.fault_text}" for name, info in self.infos.items() if info.fault]
         if faulted:
             raise SessionError("hardware", f"motor faults before start: {'; '.join(faulted)}; clear them "
@@ -426,6 +439,9 @@ def parser() -> argparse.ArgumentParser:
                         f"(default {Schedule.stand_s:g}; keyboard: manual)")
     p.add_argument("--max-tilt", type=float, default=SafetyConfig.max_tilt_rad, help="tilt trip (rad)")
     p.add_argument("--runs", type=Path, default=DEFAULT_RUNS_DIR, help="where run folders go")
+    p.add_argument("--accept-unidentified-motors", action="store_true",
+                   help="let motors move whose firmware answers state requests but reports no firmware version "
+                        "or model (recorded in the run folder); a wrong model or firmware is refused regardless")
     return p
 
 
@@ -447,6 +463,7 @@ def main(argv: list[str] | None = None) -> int:
         passive_time=_schedule_time(args.passive_time, defaults.passive_time, keyboard),
         stand_time=_schedule_time(args.stand_time, defaults.stand_time, keyboard),
         runs=args.runs, safety=safety, loop=replace(defaults.loop, duration_s=args.duration),
+        accept_unidentified_motors=args.accept_unidentified_motors,
     )
     return run_session(options)
 
