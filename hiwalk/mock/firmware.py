@@ -24,8 +24,10 @@ import numpy as np
 
 from hiwalk.hal.protocol import Fault, Mode, MotorCommand, MotorState, Version, VersionLayout
 
-# Shorted-phase damping at the output shaft. Estimated as (output torque constant)^2 / phase resistance for a
-# 36:1 5047 (about 1.5 Nm/A, 1 ohm): order 2 Nm·s/rad; not measured on a motor.
+# Output torque per q-axis ampere of a 36:1 5047, an estimate (not measured): it gives the CURRENTS reply.
+TORQUE_CONSTANT = 1.5  # Nm/A
+# Shorted-phase damping at the output shaft. Estimated as TORQUE_CONSTANT^2 / phase resistance (about 1 ohm):
+# order 2 Nm·s/rad; not measured on a motor.
 BRAKE_DAMPING = 2.0  # Nm·s/rad
 AMBIENT_TEMPERATURE = 30.0  # °C, a motor's temperature before any ramp
 SUPPORTED_MODES = (Mode.STOP, Mode.BRAKE, Mode.MIT)
@@ -152,4 +154,5 @@ class MotorFirmware:
             motor_id=motor_id, mode=self.reported_mode(i), fault=self.reported_fault(i),
             position=float(encoder_position - self.zero[i]), velocity=float(np.clip(velocity, -limit, limit)),
             torque=float(self.torque[i]), temperature=float(self.temperature[i]), count=int(self.count[i]),
+            current_d=0.0, current_q=float(self.torque[i]) / TORQUE_CONSTANT,
         )

@@ -6,10 +6,13 @@ from contextlib import contextmanager
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hiwalk.hal.bus import MotorBus
 from hiwalk.hal.errors import HalError
-from hiwalk.hal.protocol import Mode, MotorCommand, Version, VersionLayout
+from hiwalk.hal.identify import Identification
+from hiwalk.hal.protocol import Mode, MotorCommand, Query, Version, VersionLayout, firmware_table
 from hiwalk.mock import MockRobot
 from hiwalk.mock.firmware import BRAKE_DAMPING, FirmwareIdentity, MotorFirmware
 from hiwalk.robot import load_robot
@@ -161,3 +164,27 @@ def test_probe_names_a_motor_that_answers_in_an_unknown_layout():
         with pytest.raises(HalError, match=rf"{WHO} answers in a layout hiwalk does not know \(id 0x10400: 0f 1c"):
             bus.probe(timeout_s=0.05)
 
+
+
+def test_the_mock_answers_a_currents_query_and_the_bus_keeps_position():
+    with probing() as (mock, bus):
+        bus.probe(timeout_s=0.05)
+        before = bus.state().position.copy()
+        bus.query = Query.CURRENTS
+        bus.request_state()
+        mock.advance(mock.physics_dt)
+        state = bus.receive(0)
+    assert mock.stats.encode_errors == 0 and bus.stats.decode_errors == 0
+    assert bus.stats.received >= 2 * len(ROBOT.joints)
+    np.testing.assert_array_equal(state.position, before)  # a CURRENTS reply carries no position: kept
+    assert (state.age_s < 2 * mock.physics_dt).all()
+
+
+@settings(max_examples=400, deadline=None)
+@given(arbitration_id=st.one_of(st.integers(0, 2**29 - 1), st.sampled_from([0x10400, 0x00400, 0x08400, 0x20400])),
+       data=st.one_of(st.binary(max_size=64), st.builds(lambda head, rest: head + rest, st.sampled_from(
+           [b"\x04", b"\x05", b"\x07", b"\x03", b"\x0b", b"\x00\xb5\x02", b"\x25\xb5\x02"]), st.binary(max_size=12))))
+def test_identification_reads_any_frame_without_raising(arbitration_id, data):
+    identification = Identification(ROBOT, firmware_table(ROBOT.can.firmware))
+    identification.feed(KNEE.motor.port, arbitration_id, data)
+    identification.refusals(accept_unidentified=False, timeout_s=0.1)
