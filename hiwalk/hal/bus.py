@@ -495,9 +495,6 @@ class MotorBus:
         except (ProtocolError, KeyError):
             self.stats.decode_errors += 1
 
-    def _describe(self, i: int) -> str:
-        return f"{self.robot.joints[i].name} ({self._ports[i]} id {self._ids[i]})"
-
     def _on_state(self, port: str, reply: MotorState) -> None:
         i = self._index[port, reply.motor_id]
         self.stats.received += 1

@@ -463,4 +463,3 @@ class MockRobot:
         arbitration_id, data = encode_imu_frame(sample)
         if self.imu_port in self._buses:
             self._send(self.imu_port, arbitration_id, data)
-

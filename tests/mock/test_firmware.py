@@ -4,6 +4,7 @@ what each motor's firmware says about itself, and the start-up probe's verdict o
 import itertools
 from contextlib import contextmanager
 
+import can
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -12,7 +13,18 @@ from hypothesis import strategies as st
 from hiwalk.hal.bus import MotorBus
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.identify import Identification
-from hiwalk.hal.protocol import Mode, MotorCommand, Query, Version, VersionLayout, firmware_table
+from hiwalk.hal.protocol import (
+    Acknowledgement,
+    Mode,
+    MotorCommand,
+    Query,
+    SetZero,
+    Version,
+    VersionLayout,
+    decode_acknowledgement,
+    encode_system_command,
+    firmware_table,
+)
 from hiwalk.mock import MockRobot
 from hiwalk.mock.firmware import BRAKE_DAMPING, FirmwareIdentity, MotorFirmware
 from hiwalk.robot import load_robot
@@ -188,3 +200,17 @@ def test_identification_reads_any_frame_without_raising(arbitration_id, data):
     identification = Identification(ROBOT, firmware_table(ROBOT.can.firmware))
     identification.feed(KNEE.motor.port, arbitration_id, data)
     identification.refusals(accept_unidentified=False, timeout_s=0.1)
+
+
+@pytest.mark.parametrize("acknowledges", [True, False])
+def test_the_mock_acknowledges_system_commands_as_motor_c_expects(acknowledges):
+    # motor.c parses "03 <result>" after 03 .. commands; the mock answers 03 00 unless told not to.
+    with probing(l_knee=knee(acknowledges=acknowledges)) as (mock, _):
+        channel = mock.channels[KNEE.motor.port]
+        with can.Bus(interface="virtual", channel=channel, protocol=can.CanProtocol.CAN_FD) as host:
+            arbitration_id, data = encode_system_command(KNEE.motor.id, SetZero(), table=mock.table)
+            host.send(can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=True, is_fd=True))
+            mock.advance(mock.physics_dt)
+            replies = [host.recv(0) for _ in range(3)]
+    acks = [decode_acknowledgement(m.arbitration_id, m.data) for m in replies if m is not None]
+    assert acks == ([Acknowledgement(KNEE.motor.id, 0)] if acknowledges else [])
