@@ -28,12 +28,13 @@ imu:
   baud: 460800
 
 can:
-  firmware: hightorque-v0.3.3 # selects the mode/query code table of the motor firmware
-  fd: true
+  firmware: hightorque-v0.3.3 # the protocol table the motors speak (docs/hal.md); the start-up probe refuses a
+                              # motor that reports older firmware, another model or HighTorque's older protocol
+  fd: true                    # this table needs CAN-FD
   bitrate: 1000000
   data_bitrate: 5000000
   ports: [can0, can1, can2, can3]
-  command_timeout_ms: 100     # the motors brake when no command arrives for this long
+  command_timeout_ms: 100     # the motors brake when no command arrives for this long (1..32767)
 
 motor_models:
   "5047_36": {torque_limit: 60.0, velocity_limit: 50.0, armature: 0.01, damping: 0.1, frictionloss: 0.0}

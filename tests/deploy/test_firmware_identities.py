@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 
+from hiwalk.deploy import cli
 from hiwalk.deploy.cli import EXIT_CODES, run_session
 from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.state_machine import State
@@ -69,3 +70,11 @@ def test_hiwalk_deploy_refuses_a_motor_robot_yaml_does_not_describe(policy_path,
     meta = read_meta(folder)
     assert meta["exit"] == "hardware" and message in meta["message"]
     assert [t[1] for t in meta["transitions"]] == []  # the loop never left CONNECT: nothing was enabled
+
+
+def test_the_override_flag_reaches_the_session(monkeypatch, tmp_path):
+    seen = []
+    monkeypatch.setattr(cli, "run_session", lambda options: seen.append(options) or 0)
+    assert cli.main(["--mock", "--runs", str(tmp_path)]) == 0
+    assert cli.main(["--mock", "--runs", str(tmp_path), "--accept-unidentified-motors"]) == 0
+    assert [options.accept_unidentified_motors for options in seen] == [False, True]
