@@ -1,4 +1,8 @@
-"""HighTorque CAN codec: documented frames byte for byte, ranges, refusals, and fuzzed decoders."""
+"""HighTorque CAN codec: documented frames byte for byte, ranges, refusals, and fuzzed decoders.
+
+Sources named in the tests: motor_fdcan_h730 is github.com/HighTorque-Robotics/motor_fdcan_h730, each file by its
+path there.
+"""
 
 import contextlib
 import math
@@ -179,7 +183,7 @@ def test_ids_with_reserved_bits_are_refused(arbitration_id):
 
 # --- documented command frames -----------------------------------------------------------------------------
 
-DOCUMENTED_COMMANDS = [  # FDCan_Protocol.md examples, all for motor 1 with query 0x0B
+DOCUMENTED_COMMANDS = [  # motor_fdcan_h730 FDCan_Protocol.md examples, all for motor 1 with query 0x0B
     (MotorCommand(Mode.STOP), INT16, "01 0B"),
     (MotorCommand(Mode.BRAKE), INT16, "18 0B"),
     (MotorCommand(Mode.VOLT, voltage=1.5), INT16, "19 0B 00 00 0F 00"),
@@ -354,8 +358,8 @@ def test_only_real_firmware_tables_exist():
 
 
 def test_the_older_protocols_mit_code_is_a_trapezoid_move_in_v033():
-    # new_协议.txt (motor_fdcan_h730): MIT is 0x20 and the state query 0x06 in the older protocol; in v0.3.3
-    # (FDCan_Protocol.md table 1) 0x20 is POS_VEL_ACC, whose frame is 8 bytes: a 12-byte frame is refused.
+    # motor_fdcan_h730 new_协议.txt: MIT is 0x20 and the state query 0x06 in the older protocol; in v0.3.3
+    # (motor_fdcan_h730 FDCan_Protocol.md table 1) 0x20 is POS_VEL_ACC, an 8-byte frame: a 12-byte one is refused.
     older_mit = frame("20 0C 00 00 00 00 00 00 64 00 0A 00")
     with pytest.raises(ProtocolError, match="POS_VEL_ACC command"):
         decode_command(0x18001, older_mit, table=V033)
@@ -681,22 +685,24 @@ def test_malformed_system_commands_are_refused(data, reason):
 
 
 # Identification replies. Sources: motor_fdcan_h730 FDCan_Protocol.md section 3.2 (the packed layout and
-# the 5036_02 example) and src/motor/motor.c motor_process_state (04 patch minor major, ASCII models, 03 acks).
+# the 5036_02 example) and motor_fdcan_h730 src/motor/motor.c motor_process_state, in its revisions
+# (version bytes, ASCII and nibble models, 03 acknowledgements).
 
 def test_version_reply_bytes_layout_as_motor_c_parses_it():
-    # motor.c: "04 | patch | minor | major"; the newer doc's example 04 08 01 00 is firmware 0.1.8.
+    # motor_fdcan_h730 src/motor/motor.c: item code, then patch, minor, major, one byte each: 04 08 01 00 is 0.1.8.
     reply = decode_version_reply(0x10100, frame("04 08 01 00"))
     assert (reply.motor_id, reply.item, reply.version) == (1, VersionItem.FIRMWARE, Version(0, 1, 8))
     assert reply.layout is VersionLayout.BYTES
     assert frame_kind(0x10100, frame("04 08 01 00")) is FrameKind.VERSION_REPLY
-    hardware = decode_version_reply(0x10300, frame("05 00 02 01"))  # motor.c: "05 | patch | minor | major"
+    hardware = decode_version_reply(0x10300, frame("05 00 02 01"))  # the same source, item 05: hardware
     assert (hardware.motor_id, hardware.item, hardware.version) == (3, VersionItem.HARDWARE, Version(1, 2, 0))
     assert encode_version_reply(1, VersionItem.FIRMWARE, Version(0, 1, 8)) == (0x10100, frame("04 08 01 00"))
 
 
 def test_version_reply_packed_layout_as_fdcan_protocol_md_gives_it():
-    # FDCan_Protocol.md 3.2: byte 1 B5, byte 2 02 (03: hardware), byte 3 patch + minor's high nibble, byte 4
-    # major + minor's low nibble; motor.c's older parser reads 00 B5 02 03 03 as 0.3.3 (hiwalk read 0.48.3).
+    # motor_fdcan_h730 FDCan_Protocol.md 3.2: byte 1 B5, byte 2 02 (03: hardware), byte 3 patch and minor's high
+    # nibble, byte 4 major and minor's low nibble; motor_fdcan_h730 src/motor/motor.c (older revision)
+    # reads 00 B5 02 03 03 as 0.3.3, where hiwalk read 0.48.3.
     reply = decode_version_reply(0x10100, frame("00 B5 02 03 03"))
     assert (reply.item, reply.version, reply.layout) == (VersionItem.FIRMWARE, Version(0, 3, 3),
                                                          VersionLayout.PACKED)
@@ -725,7 +731,7 @@ def test_version_reply_refusals():
 
 
 def test_model_reply_ascii_as_fdcan_protocol_md_shows_it():
-    # FDCan_Protocol.md 3.2 and motor.c: 07, the length, then the model's ASCII, underscore included.
+    # motor_fdcan_h730 FDCan_Protocol.md 3.2 and src/motor/motor.c: 07, the length, then the model's ASCII.
     motor_id, model = decode_model_reply(0x10700, frame("07 07 35 30 33 36 5F 30 32"))
     assert (motor_id, str(model), model.is_ascii) == (7, "5036_02", True)
     assert model.matches("5036_02") and not model.matches("5036") and not model.matches("5047_36")
@@ -734,7 +740,7 @@ def test_model_reply_ascii_as_fdcan_protocol_md_shows_it():
 
 
 def test_model_reply_low_nibbles_as_the_older_parser_reads_them():
-    # The older motor.c kept each byte's low nibble as a hex digit: the underscore's 0x5F reads F.
+    # motor_fdcan_h730 src/motor/motor.c (older revision) keeps each byte's low nibble as a hex digit: 0x5F reads F.
     motor_id, model = decode_model_reply(0x10200, frame("07 07 05 00 04 07 0F 03 06"))
     assert (motor_id, str(model), model.is_ascii) == (2, "5047_36", False)
     assert model.matches("5047_36") and not model.matches("5047_32")
@@ -750,7 +756,7 @@ def test_model_reply_refusals():
 
 
 def test_acknowledgements_as_motor_c_parses_them():
-    # motor.c: "03 | result", 0 done, anything else the reason (it answers 03 .. system commands).
+    # motor_fdcan_h730 src/motor/motor.c: 03 then a result byte, 0 done, else the reason, after 03 .. system commands.
     done = decode_acknowledgement(0x10400, frame("03 00"))
     failed = decode_acknowledgement(0x10400, frame("03 01"))
     assert (done.motor_id, done.ok, failed.ok, failed.result) == (4, True, False, 1)
@@ -761,8 +767,8 @@ def test_acknowledgements_as_motor_c_parses_them():
 
 
 def test_currents_reply_keeps_mode_and_fault():
-    # hightorque_fdcan.c names 0x0D the d/q current query; motor.c: 0D, mode, fault, i_d, i_q (current x10 in
-    # int16, x1000 in int32: FDCan_Protocol.md table 4).
+    # motor_fdcan_h730 src/hightorque_fdcan/hightorque_fdcan.c: 0x0D asks for the d/q currents; src/motor/motor.c:
+    # 0D, mode, fault, i_d, i_q (current x10 in int16, x1000 in int32: FDCan_Protocol.md table 4).
     state = decode_reply(0x10100, frame("0D 21 00 F6 FF 2C 01"), table=V033)
     assert (state.query, state.mode, state.fault) == (Query.CURRENTS, Mode.MIT, 0)
     assert (state.current_d, state.current_q) == (pytest.approx(-1.0), pytest.approx(30.0))
@@ -786,7 +792,7 @@ def test_a_mode_byte_the_table_lacks_keeps_the_state():
 
 
 def test_the_older_protocols_version_query_and_answer():
-    # new_协议.txt (SDK 3.3.6): int16 ids 0x08000 | id, read_motor_version_int16 sends 15 B5 02.
+    # motor_fdcan_h730 new_协议.txt (SDK 3.3.6): int16 ids 0x08000 | id, its version query is 15 B5 02.
     assert encode_older_version_query(3) == (0x08003, frame("15 B5 02"))
     assert older_version_query_target(0x08003, frame("15 B5 02")) == 3
     assert older_version_query_target(0x18003, frame("15 B5 02")) is None

@@ -204,7 +204,8 @@ def test_identification_reads_any_frame_without_raising(arbitration_id, data):
 
 @pytest.mark.parametrize("acknowledges", [True, False])
 def test_the_mock_acknowledges_system_commands_as_motor_c_expects(acknowledges):
-    # motor.c parses "03 <result>" after 03 .. commands; the mock answers 03 00 unless told not to.
+    # HighTorque-Robotics/motor_fdcan_h730 src/motor/motor.c reads 03 <result> after 03 .. commands; the
+    # mock answers 03 00 unless told not to.
     with probing(l_knee=knee(acknowledges=acknowledges)) as (mock, _):
         channel = mock.channels[KNEE.motor.port]
         with can.Bus(interface="virtual", channel=channel, protocol=can.CanProtocol.CAN_FD) as host:
