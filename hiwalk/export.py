@@ -3,8 +3,8 @@
 The graph comes from rsl-rl's own export wrappers (`model.as_onnx()`: observation normaliser, recurrent
 cell, MLP head, deterministic output), written with torch's TorchScript exporter (`dynamo=False`: one file,
 no side `.onnx.data`, and 0.05 s instead of 2 s, which matters at every checkpoint). The batch axis is left
-dynamic so evaluation can run many robots through one session. The metadata record (`hiwalk.policy`) binds
-the file to the robot description it was trained for.
+dynamic so evaluation can run many robots through one session. The metadata record (`hiwalk.policy_file`)
+binds the file to the robot description it was trained for and carries the digest of the network written.
 
     hiwalk-export runs/NAME [--checkpoint model_500.pt] [--output policy.onnx]
 """
@@ -24,7 +24,8 @@ from rsl_rl.models import MLPModel, RNNModel
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 
-from hiwalk.policy import ACTIONS_OUTPUT, METADATA_KEY, OBS_INPUT, OnnxPolicy, PolicyMetadata
+from hiwalk.policy import ACTIONS_OUTPUT, OBS_INPUT, OnnxPolicy
+from hiwalk.policy_file import PolicyMetadata, stamp
 from hiwalk.robot import Robot
 from hiwalk.train.config import TrainConfig, control_timing, preset
 from hiwalk.train.models import model_cfgs
@@ -53,12 +54,12 @@ def export_policy(
     gait cycle, command ranges and architecture recorded in the metadata. The file appears atomically.
     """
     actor = source.alg.get_policy() if isinstance(source, OnPolicyRunner) else source
-    metadata = policy_metadata(cfg, robot, obs_dim=actor.obs_dim, iteration=iteration, env_steps=env_steps)
+    record = policy_record(cfg, robot, obs_dim=actor.obs_dim, iteration=iteration, env_steps=env_steps)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(f".{path.name}.partial")
     try:
-        write_onnx(actor, partial, metadata)
+        metadata = write_onnx(actor, partial, record)
         if check:
             check_parity(actor, partial)
         os.replace(partial, path)
@@ -67,29 +68,30 @@ def export_policy(
     return metadata
 
 
-def policy_metadata(
+def policy_record(
     cfg: TrainConfig, robot: Robot, *, obs_dim: int, iteration: int, env_steps: int
-) -> PolicyMetadata:
+) -> dict[str, Any]:
+    """The metadata record (PolicyMetadata's fields) but the network digest, which `stamp` adds."""
     joints = robot.policy_joints
-    return PolicyMetadata(
-        robot_name=robot.name,
-        description_hash=robot.description_hash,
-        joint_names=robot.policy_joint_names,
-        policy_rate_hz=control_timing(cfg.env, robot).policy_rate_hz,  # the rate it learned at
-        observation=cfg.observation.to_dict(),
-        obs_dim=obs_dim,
-        action_dim=len(joints),
-        action_scale=float(cfg.env.action_scale),
-        action_clip=float(cfg.env.action_clip),
-        default_joint_pos=tuple(robot.array("default_position", joints).tolist()),
-        kp=tuple(robot.array("kp", joints).tolist()),
-        kd=tuple(robot.array("kd", joints).tolist()),
-        cycle_time=float(cfg.gait.cycle_time),
-        commands=_plain(cfg.commands),
-        arch=cfg.model.arch,
-        iteration=iteration,
-        env_steps=env_steps,
-    )
+    return {
+        "robot_name": robot.name,
+        "description_hash": robot.description_hash,
+        "joint_names": robot.policy_joint_names,
+        "policy_rate_hz": control_timing(cfg.env, robot).policy_rate_hz,  # the rate it learned at
+        "observation": cfg.observation.to_dict(),
+        "obs_dim": obs_dim,
+        "action_dim": len(joints),
+        "action_scale": float(cfg.env.action_scale),
+        "action_clip": float(cfg.env.action_clip),
+        "default_joint_pos": robot.array("default_position", joints).tolist(),
+        "kp": robot.array("kp", joints).tolist(),
+        "kd": robot.array("kd", joints).tolist(),
+        "cycle_time": float(cfg.gait.cycle_time),
+        "commands": _plain(cfg.commands),
+        "arch": cfg.model.arch,
+        "iteration": iteration,
+        "env_steps": env_steps,
+    }
 
 
 def _plain(value: Any) -> Any:
@@ -103,8 +105,9 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def write_onnx(actor: MLPModel, path: Path, metadata: PolicyMetadata) -> None:
-    """The deterministic actor as ONNX: obs[, h_in, c_in] -> actions[, h_out, c_out].
+def write_onnx(actor: MLPModel, path: Path, record: dict[str, Any]) -> PolicyMetadata:
+    """The deterministic actor as ONNX: obs[, h_in, c_in] -> actions[, h_out, c_out], stamped with `record`
+    and the digest of the network written.
 
     States are (layers, batch, hidden), as torch's LSTM/GRU keep them.
     """
@@ -124,11 +127,11 @@ def write_onnx(actor: MLPModel, path: Path, metadata: PolicyMetadata) -> None:
                           input_names=inputs, output_names=outputs, dynamic_axes=dynamic_axes)
     model = onnx.load(str(path))
     model.producer_name = "hiwalk"
-    model.doc_string = (f"hiwalk {metadata.arch} policy for {metadata.robot_name} "
-                        f"(description {metadata.description_hash}), iteration {metadata.iteration}")
-    entry = model.metadata_props.add()
-    entry.key, entry.value = METADATA_KEY, metadata.to_json()
+    model.doc_string = (f"hiwalk {record['arch']} policy for {record['robot_name']} "
+                        f"(description {record['description_hash']}), iteration {record['iteration']}")
+    metadata = stamp(model, record, path)
     onnx.save(model, str(path))
+    return metadata
 
 
 def check_parity(

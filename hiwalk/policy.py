@@ -1,116 +1,42 @@
 """The trained policy at run time: one ONNX file, onnxruntime on the CPU, no torch.
 
 The file carries its recurrent state as explicit inputs and outputs
-(`obs, h_in[, c_in] -> actions, h_out[, c_out]`) and a JSON metadata record that binds it to the robot it was
-trained for. `OnnxPolicy` feeds the state back every step; `check_compatible` refuses a policy trained for
-another description, joint order, rate or observation size.
+(`obs, h_in[, c_in] -> actions, h_out[, c_out]`) and a metadata record that binds it to the robot it was
+trained for (`hiwalk.policy_file`: the record's schema and the network's digest, verified on loading).
+`OnnxPolicy` feeds the state back every step. The robot description is the authority: `check_compatible`
+refuses a policy whose record disagrees with it (description, joint order, rate, default pose, gains,
+observation size), `check_deployable` also one trained on commands outside what robot.yaml allows, and
+`command_bounds` is what a command sent to the policy is clamped to.
 """
 
 from __future__ import annotations
 
-import json
 import math
-from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import onnxruntime as ort
 from onnxruntime.capi import onnxruntime_pybind11_state as ort_errors
 
 from hiwalk.observation import ObservationSpec, ObservationSpecError
-from hiwalk.robot import Robot
+from hiwalk.policy_file import PolicyFileError, PolicyMetadata, read_policy_file
+from hiwalk.robot import COMMAND_AXES, Robot
 
-METADATA_KEY = "hiwalk_policy"
-FORMAT = "hiwalk-policy/1"
+__all__ = ["OnnxPolicy", "PolicyFileError", "PolicyMetadata", "PolicyMismatchError", "check_compatible",
+           "check_deployable", "command_bounds", "read_metadata"]
+
 OBS_INPUT = "obs"
 ACTIONS_OUTPUT = "actions"
+FLOAT_TENSOR = "tensor(float)"
+MAX_STATE_SIZE = 65_536  # layers x hidden of one recurrent state
+# robot.yaml and the record agree when they round to the same float32 the network was trained with
+TOLERANCE = {"rel_tol": 1e-6, "abs_tol": 1e-9}
 _ORT_LOAD_ERRORS = (ort_errors.InvalidProtobuf, ort_errors.InvalidGraph, ort_errors.Fail,
                     ort_errors.InvalidArgument, ort_errors.NotImplemented, ort_errors.RuntimeException)
 
 
-class PolicyFileError(ValueError):
-    """A file that is not a usable hiwalk ONNX policy; the message names the file."""
-
-
 class PolicyMismatchError(ValueError):
-    """A valid policy trained for a different robot description; the message says what differs."""
-
-
-@dataclass(frozen=True)
-class PolicyMetadata:
-    """What a policy needs from the deployment to act as it did in training."""
-
-    robot_name: str
-    description_hash: str
-    joint_names: tuple[str, ...]  # policy joints, action order
-    policy_rate_hz: float
-    observation: dict[str, Any]  # ObservationSpec.to_dict(): layout, frames, scales
-    obs_dim: int
-    action_dim: int
-    action_scale: float
-    action_clip: float
-    default_joint_pos: tuple[float, ...]  # action order
-    kp: tuple[float, ...]
-    kd: tuple[float, ...]
-    cycle_time: float
-    commands: dict[str, Any]  # the command ranges it was trained on
-    arch: str
-    iteration: int
-    env_steps: int
-    format: str = FORMAT
-
-    def to_json(self) -> str:
-        return json.dumps(asdict(self), sort_keys=True)
-
-    @classmethod
-    def from_json(cls, text: str) -> PolicyMetadata:
-        """Parse and type-check; raises ValueError naming the first bad field."""
-        data = json.loads(text)
-        if not isinstance(data, dict):
-            raise ValueError("expected a JSON object")
-        if data.get("format") != FORMAT:
-            raise ValueError(f"format: expected {FORMAT!r}, got {data.get('format')!r}")
-        names = {f.name for f in fields(cls)}
-        missing = sorted(names - set(data))
-        if missing:
-            raise ValueError(f"missing field {missing[0]!r}")
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f"unknown field {unknown[0]!r}")
-        for key in ("robot_name", "description_hash", "arch"):
-            _expect(isinstance(data[key], str) and data[key], key, "a non-empty string", data[key])
-        for key in ("obs_dim", "action_dim"):
-            _expect(_is_int(data[key]) and data[key] >= 1, key, "an integer >= 1", data[key])
-        for key in ("iteration", "env_steps"):
-            _expect(_is_int(data[key]) and data[key] >= 0, key, "an integer >= 0", data[key])
-        for key in ("policy_rate_hz", "action_scale", "action_clip", "cycle_time"):
-            _expect(_is_number(data[key]) and data[key] > 0, key, "a number > 0", data[key])
-        for key in ("observation", "commands"):
-            _expect(isinstance(data[key], dict), key, "an object", data[key])
-        names = data["joint_names"]
-        names_ok = isinstance(names, list) and all(isinstance(n, str) for n in names)
-        _expect(names_ok and len(names) == data["action_dim"], "joint_names",
-                f"a list of {data['action_dim']} names", names)
-        for key in ("default_joint_pos", "kp", "kd"):
-            value = data[key]
-            ok = isinstance(value, list) and len(value) == data["action_dim"] and all(map(_is_number, value))
-            _expect(ok, key, f"a list of {data['action_dim']} numbers", value)
-        tuples = {k: tuple(data[k]) for k in ("joint_names", "default_joint_pos", "kp", "kd")}
-        return cls(**{**data, **tuples})
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _expect(ok: bool, key: str, expected: str, value: Any) -> None:
-    if not ok:
-        raise ValueError(f"{key}: expected {expected}, got {value!r}")
+    """A valid policy that does not fit this robot description or deployment; the message says what differs."""
 
 
 class OnnxPolicy:
@@ -122,18 +48,18 @@ class OnnxPolicy:
     def __init__(self, path: str | Path, batch_size: int = 1) -> None:
         self.path = Path(path)
         self.batch_size = batch_size
-        if not self.path.is_file():
-            raise PolicyFileError(f"{self.path}: no such file (expected an ONNX policy exported by hiwalk)")
+        policy_file = read_policy_file(self.path)
+        self.metadata = policy_file.metadata
         options = ort.SessionOptions()
         # One thread: at batch 1 threads only add jitter, and deploy shares the CPU with the CAN loop.
         options.intra_op_num_threads = 1
         options.inter_op_num_threads = 1
         try:
-            self._session = ort.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
+            # The bytes that were verified, not the path again: the file cannot change in between.
+            self._session = ort.InferenceSession(policy_file.data, options, providers=["CPUExecutionProvider"])
         except _ORT_LOAD_ERRORS as exc:
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise PolicyFileError(f"{self.path}: not a loadable ONNX model ({reason})") from None
-        self.metadata = _metadata_of(self._session, self.path)
         self._state_inputs = self._check_signature()
         # Every buffer is allocated once and bound to the session (onnxruntime's I/O binding): a call copies the
         # observation in and the action out, and the state output of one call is the next call's input (the two
@@ -197,23 +123,34 @@ class OnnxPolicy:
 
     def _check_signature(self) -> dict[str, tuple[int, int, int]]:
         """The state inputs and their (layers, batch, hidden) shapes; the graph must match its metadata."""
-        inputs = {i.name: i.shape for i in self._session.get_inputs()}
-        outputs = {o.name: o.shape for o in self._session.get_outputs()}
+        inputs = {i.name: i for i in self._session.get_inputs()}
+        outputs = {o.name: o for o in self._session.get_outputs()}
         if OBS_INPUT not in inputs or ACTIONS_OUTPUT not in outputs:
             raise PolicyFileError(f"{self.path}: expected an input {OBS_INPUT!r} and an output "
                                   f"{ACTIONS_OUTPUT!r}, got inputs {sorted(inputs)} and outputs "
                                   f"{sorted(outputs)}")
-        obs_size, action_size = inputs[OBS_INPUT][-1], outputs[ACTIONS_OUTPUT][-1]
-        if (obs_size, action_size) != (self.metadata.obs_dim, self.metadata.action_dim):
-            raise PolicyFileError(f"{self.path}: the network maps {obs_size} -> {action_size} values but its "
-                                  f"metadata says {self.metadata.obs_dim} -> {self.metadata.action_dim}")
-        states = {name: shape for name, shape in inputs.items() if name != OBS_INPUT}
+        for arg in (*inputs.values(), *outputs.values()):
+            if arg.type != FLOAT_TENSOR:
+                raise PolicyFileError(f"{self.path}: {arg.name} is a {arg.type}, expected a {FLOAT_TENSOR}")
+        obs_shape, action_shape = inputs[OBS_INPUT].shape, outputs[ACTIONS_OUTPUT].shape
+        if (len(obs_shape), len(action_shape)) != (2, 2) or (obs_shape[-1], action_shape[-1]) != (
+                self.metadata.obs_dim, self.metadata.action_dim):
+            raise PolicyFileError(f"{self.path}: the network maps {obs_shape} -> {action_shape} but its "
+                                  f"metadata says (batch, {self.metadata.obs_dim}) -> "
+                                  f"(batch, {self.metadata.action_dim})")
+        states = {name: arg.shape for name, arg in inputs.items() if name != OBS_INPUT}
         for name, shape in states.items():
-            if _output_name(name) not in outputs or len(shape) != 3:
+            output = outputs.get(_output_name(name))
+            if output is None or len(shape) != 3 or output.shape != shape:
                 raise PolicyFileError(f"{self.path}: state input {name!r} needs a matching output "
                                       f"{_output_name(name)!r} of shape (layers, batch, hidden)")
-            if shape[1] != self.batch_size and not isinstance(shape[1], str):
-                raise PolicyFileError(f"{self.path}: the network has a fixed batch of {shape[1]}, "
+            layers, batch, hidden = shape
+            if not (isinstance(layers, int) and isinstance(hidden, int) and layers >= 1 and hidden >= 1
+                    and layers * hidden <= MAX_STATE_SIZE):
+                raise PolicyFileError(f"{self.path}: state {name!r} of shape {shape}, expected fixed layers x "
+                                      f"hidden sizes of at most {MAX_STATE_SIZE} values")
+            if batch != self.batch_size and not isinstance(batch, str):
+                raise PolicyFileError(f"{self.path}: the network has a fixed batch of {batch}, "
                                       f"asked for {self.batch_size}")
         return states
 
@@ -227,19 +164,44 @@ def read_metadata(path: str | Path) -> PolicyMetadata:
     return OnnxPolicy(path).metadata
 
 
-def _metadata_of(session: ort.InferenceSession, path: Path) -> PolicyMetadata:
-    text = session.get_modelmeta().custom_metadata_map.get(METADATA_KEY)
-    if text is None:
-        raise PolicyFileError(f"{path}: an ONNX model without {METADATA_KEY!r} metadata, not a hiwalk policy "
-                              "(export it with hiwalk-export)")
-    try:
-        return PolicyMetadata.from_json(text)
-    except ValueError as exc:
-        raise PolicyFileError(f"{path}: bad policy metadata: {exc}") from None
-
-
 def check_compatible(metadata: PolicyMetadata, robot: Robot, where: str | Path = "policy") -> None:
-    """Raise PolicyMismatchError listing every way the policy does not fit this robot description."""
+    """Raise PolicyMismatchError naming every field of the record that disagrees with the robot description."""
+    _refuse(where, robot, _mismatches(metadata, robot))
+
+
+def check_deployable(metadata: PolicyMetadata, robot: Robot, where: str | Path = "policy",
+                     pinned: str | None = None) -> None:
+    """check_compatible, and what this robot allows: trained command ranges inside robot.yaml's
+    command_limits; the network digest among robot.yaml's policy_digests and equal to `pinned`, where given."""
+    problems = _mismatches(metadata, robot)
+    for axis in COMMAND_AXES:
+        (low, high), (least, most) = metadata.commands[axis], robot.command_limits[axis]
+        if low < least or high > most:
+            problems.append(f"commands.{axis}: trained on [{low:g}, {high:g}], outside robot.yaml "
+                            f"command_limits.{axis} [{least:g}, {most:g}]")
+    digest = metadata.network_sha256
+    if robot.policy_digests is not None and digest not in robot.policy_digests:
+        problems.append(f"network sha256 {digest} is not among robot.yaml policy_digests "
+                        f"({len(robot.policy_digests)} allowed)")
+    if pinned is not None and digest != pinned:
+        problems.append(f"network sha256 {digest}, --policy-digest pins {pinned}")
+    _refuse(where, robot, problems)
+
+
+def command_bounds(metadata: PolicyMetadata, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) per command axis (vx, vy, wz): what the policy was trained on and robot.yaml allows."""
+    trained = np.array([metadata.commands[axis] for axis in COMMAND_AXES])
+    allowed = np.array([robot.command_limits[axis] for axis in COMMAND_AXES])
+    return np.maximum(trained[:, 0], allowed[:, 0]), np.minimum(trained[:, 1], allowed[:, 1])
+
+
+def _refuse(where: str | Path, robot: Robot, problems: list[str]) -> None:
+    if problems:
+        raise PolicyMismatchError(f"{where}: does not fit robot {robot.name} ({robot.directory}): "
+                                  + "; ".join(problems))
+
+
+def _mismatches(metadata: PolicyMetadata, robot: Robot) -> list[str]:
     problems = []
     if metadata.robot_name != robot.name:
         problems.append(f"trained for robot {metadata.robot_name!r}, this is {robot.name!r}")
@@ -255,11 +217,14 @@ def check_compatible(metadata: PolicyMetadata, robot: Robot, where: str | Path =
             i = next(i for i, (ours, theirs) in enumerate(pairs) if ours != theirs)
             problems.append(f"joint order differs at action {i}: policy {metadata.joint_names[i]!r}, "
                             f"robot {robot.policy_joint_names[i]!r}")
-    if metadata.policy_rate_hz != robot.policy_rate_hz:
+    if not math.isclose(metadata.policy_rate_hz, robot.policy_rate_hz, **TOLERANCE):
         problems.append(f"policy rate {metadata.policy_rate_hz:g} Hz, the robot runs "
                         f"{robot.policy_rate_hz:g} Hz")
     if metadata.action_dim != len(robot.policy_joints):
         problems.append(f"{metadata.action_dim} actions for {len(robot.policy_joints)} policy joints")
+    else:
+        for name, field in (("default_joint_pos", "default_position"), ("kp", "kp"), ("kd", "kd")):
+            problems.extend(_differences(name, getattr(metadata, name), robot, field))
     try:
         built = ObservationSpec.from_dict(metadata.observation).actor_dim
     except ObservationSpecError as exc:
@@ -268,6 +233,17 @@ def check_compatible(metadata: PolicyMetadata, robot: Robot, where: str | Path =
         if built != metadata.obs_dim:
             problems.append(f"the network takes {metadata.obs_dim} observation values, its observation spec "
                             f"builds {built}")
-    if problems:
-        raise PolicyMismatchError(f"{where}: does not fit robot {robot.name} ({robot.directory}): "
-                                  + "; ".join(problems))
+    return problems
+
+
+def _differences(name: str, recorded: tuple[float, ...], robot: Robot, field: str) -> list[str]:
+    """`kp differs from robot.yaml at l_knee (300 vs 60), ...`: the joints whose value is not robot.yaml's."""
+    joints = robot.policy_joints
+    wanted = robot.array(field, joints)
+    differ = [f"{joint.name} ({value:g} vs {expected:g})"
+              for joint, value, expected in zip(joints, recorded, wanted, strict=True)
+              if not math.isclose(value, expected, **TOLERANCE)]
+    if not differ:
+        return []
+    shown = ", ".join(differ[:3]) + (f" and {len(differ) - 3} more" if len(differ) > 3 else "")
+    return [f"{name} differs from robot.yaml at {shown}"]

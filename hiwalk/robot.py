@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -20,6 +21,8 @@ import yaml
 DEFAULT_ROBOT_DIR = Path(__file__).resolve().parent.parent / "robot_configs" / "hi"
 ROLES = ("policy", "held")
 IMU_SOURCES = ("yesense", "can")
+COMMAND_AXES = ("lin_vel_x", "lin_vel_y", "ang_vel_z")  # vx, vy (m/s), wz (rad/s): a velocity command's order
+_DIGEST = re.compile(r"[0-9a-f]{64}")
 
 
 class RobotConfigError(ValueError):
@@ -109,6 +112,8 @@ class Robot:
     motor_models: dict[str, MotorModel]
     parallel_ankles: tuple[ParallelAnkle, ...]
     joints: tuple[Joint, ...]
+    command_limits: dict[str, tuple[float, float]]  # COMMAND_AXES -> what the operator allows
+    policy_digests: tuple[str, ...] | None  # the network sha256 of each policy allowed here; None: any
 
     @cached_property
     def joint_names(self) -> tuple[str, ...]:
@@ -271,6 +276,8 @@ def load_robot(directory: str | Path = DEFAULT_ROBOT_DIR, *, check_models: bool 
             "motor_models",
             "parallel_ankles",
             "joints",
+            "command_limits",
+            "policy_digests",
         }
     )
 
@@ -334,6 +341,8 @@ def load_robot(directory: str | Path = DEFAULT_ROBOT_DIR, *, check_models: bool 
         motor_models=motor_models,
         parallel_ankles=ankles,
         joints=joints,
+        command_limits=_read_command_limits(top.sub("command_limits")),
+        policy_digests=_read_policy_digests(top),
     )
     if not robot.kinematics_path.is_file():
         raise top.error(f"file {robot.kinematics_path} does not exist", "kinematics")
@@ -461,3 +470,29 @@ def _read_ankles(ankles: _Reader, joints: dict[str, Joint]) -> tuple[ParallelAnk
             )
         result.append(pair)
     return tuple(result)
+
+
+def _read_command_limits(limits: _Reader) -> dict[str, tuple[float, float]]:
+    limits.mapping(set(COMMAND_AXES))
+    result = {}
+    for axis in COMMAND_AXES:
+        low, high = limits.vector(axis, 2)
+        # A stop is a zero command: it must be one the robot may be given.
+        if not low <= 0.0 <= high or low == high:
+            raise limits.error(f"expected [low, high] with low <= 0 <= high and low < high, got [{low}, {high}]",
+                               axis)
+        result[axis] = (low, high)
+    return result
+
+
+def _read_policy_digests(top: _Reader) -> tuple[str, ...] | None:
+    if not isinstance(top.data, dict) or "policy_digests" not in top.data:
+        return None
+    digests = top.strings("policy_digests")
+    if not digests:
+        raise top.error("expected at least one sha256 (leave the field out to allow any policy)", "policy_digests")
+    for i, digest in enumerate(digests):
+        if not _DIGEST.fullmatch(digest):
+            raise top.child("policy_digests", digests).error(
+                f"expected a sha256 in 64 lowercase hex digits (hiwalk-deploy prints it), got {digest!r}", i)
+    return digests

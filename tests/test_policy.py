@@ -12,17 +12,20 @@ from rsl_rl.runners import OnPolicyRunner
 
 from hiwalk.export import export_policy
 from hiwalk.policy import (
-    METADATA_KEY,
     OnnxPolicy,
     PolicyFileError,
-    PolicyMetadata,
     PolicyMismatchError,
     check_compatible,
+    check_deployable,
+    command_bounds,
 )
+from hiwalk.policy_file import METADATA_KEY, stamp
 from hiwalk.robot import load_robot
 from hiwalk.train.config import apply_overrides, preset
 from hiwalk.train.null_env import null_env_for
 from hiwalk.train.runner import build_train_cfg
+
+from .deploy.conftest import doctored_policy
 
 ROBOT = load_robot()
 
@@ -127,16 +130,6 @@ def test_an_observation_spec_that_builds_another_size_is_refused(lstm_file):
         check_compatible(stacked, ROBOT)
 
 
-def test_metadata_json_round_trips_and_names_a_bad_field(lstm_file):
-    metadata = OnnxPolicy(lstm_file).metadata
-    assert PolicyMetadata.from_json(metadata.to_json()) == metadata
-    data = json.loads(metadata.to_json())
-    with pytest.raises(ValueError, match="kp: expected a list of 14 numbers"):
-        PolicyMetadata.from_json(json.dumps({**data, "kp": data["kp"][:3]}))
-    with pytest.raises(ValueError, match="format: expected 'hiwalk-policy/1'"):
-        PolicyMetadata.from_json(json.dumps({**data, "format": "other/2"}))
-
-
 def _one_line_file_error(path, match):
     with pytest.raises(PolicyFileError, match=match) as caught:
         OnnxPolicy(path)
@@ -158,13 +151,73 @@ def test_files_that_are_not_our_policies_are_refused_in_one_line(tmp_path, lstm_
 
 
 def test_a_graph_that_contradicts_its_metadata_is_refused(tmp_path, lstm_file):
-    model = onnx.load(str(lstm_file))
-    data = json.loads(model.metadata_props[0].value)
-    model.metadata_props[0].value = json.dumps({**data, "obs_dim": 795})
-    onnx.save(model, str(tmp_path / "liar.onnx"))
-    _one_line_file_error(tmp_path / "liar.onnx", "maps 53 -> 14 values but its metadata says 795 -> 14")
+    liar = doctored_policy(lstm_file, tmp_path / "liar.onnx", lambda record: record.update(obs_dim=795))
+    _one_line_file_error(liar, r"maps \['batch', 53\] -> \['batch', 14\] but its metadata says \(batch, 795\)")
 
 
 def test_the_runtime_does_not_import_torch():
     code = "import sys, hiwalk.policy; sys.exit('torch' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+def _refusal(metadata, robot=ROBOT, **deployment) -> str:
+    with pytest.raises(PolicyMismatchError) as caught:
+        check_deployable(metadata, robot, "p.onnx", **deployment)
+    assert "\n" not in str(caught.value)
+    return str(caught.value)
+
+
+def test_robot_yaml_decides_gains_and_pose_and_names_each_field_that_differs(lstm_file):
+    metadata = OnnxPolicy(lstm_file).metadata
+    doctored = dataclasses.replace(metadata, kp=tuple(5 * k for k in metadata.kp),
+                                   kd=(*metadata.kd[:-1], metadata.kd[-1] * 2),
+                                   default_joint_pos=(*metadata.default_joint_pos[:3], 0.9,
+                                                      *metadata.default_joint_pos[4:]))
+    message = _refusal(doctored)
+    assert "kp differs from robot.yaml at l_hip_pitch (300 vs 60), l_hip_roll (225 vs 45), l_hip_yaw (225 vs " \
+           "45) and 11 more" in message
+    assert "kd differs from robot.yaml at r_shoulder_pitch (0.6 vs 0.3)" in message
+    assert "default_joint_pos differs from robot.yaml at l_knee (0.9 vs 0.5)" in message
+    # within the float tolerance a record agrees
+    check_compatible(dataclasses.replace(metadata, kp=tuple(k * (1 + 1e-9) for k in metadata.kp)), ROBOT)
+
+
+def test_trained_command_ranges_must_lie_inside_the_robots_command_limits(lstm_file):
+    metadata = OnnxPolicy(lstm_file).metadata
+    widened = dataclasses.replace(metadata, commands={**metadata.commands, "lin_vel_x": [-5.0, 5.0]})
+    check_compatible(widened, ROBOT)  # the description alone does not decide what the robot may be asked
+    assert "commands.lin_vel_x: trained on [-5, 5], outside robot.yaml command_limits.lin_vel_x [-0.5, 0.8]" \
+        in _refusal(widened)
+    with pytest.raises(ValueError, match="low < high"):
+        dataclasses.replace(metadata, commands={**metadata.commands, "lin_vel_x": [0.6, -0.3]})
+
+
+def test_commands_are_bounded_by_the_trained_ranges_and_the_robots_limits(lstm_file):
+    metadata = OnnxPolicy(lstm_file).metadata  # trained on vx -0.3..0.6, vy -0.3..0.3, wz -0.6..0.6
+    narrow = dataclasses.replace(ROBOT, command_limits={"lin_vel_x": (-0.1, 0.4), "lin_vel_y": (-0.5, 0.5),
+                                                        "ang_vel_z": (-0.2, 1.0)})
+    low, high = command_bounds(metadata, narrow)
+    np.testing.assert_array_equal(low, [-0.1, -0.3, -0.2])
+    np.testing.assert_array_equal(high, [0.4, 0.3, 0.6])
+
+
+def test_digest_pins_refuse_any_other_network(lstm_file):
+    metadata = OnnxPolicy(lstm_file).metadata
+    digest = metadata.network_sha256
+    other = "0" * 64
+    check_deployable(metadata, dataclasses.replace(ROBOT, policy_digests=(other, digest)), pinned=digest)
+    assert f"network sha256 {digest} is not among robot.yaml policy_digests (1 allowed)" in _refusal(
+        metadata, dataclasses.replace(ROBOT, policy_digests=(other,)))
+    assert f"--policy-digest pins {other}" in _refusal(metadata, pinned=other)
+
+
+def test_a_network_with_other_than_float_inputs_is_refused(tmp_path, lstm_file):
+    double = onnx.helper.make_tensor_value_info
+    graph = onnx.helper.make_graph([onnx.helper.make_node("Identity", ["obs"], ["actions"])], "double",
+                                   [double("obs", onnx.TensorProto.DOUBLE, ["batch", 53])],
+                                   [double("actions", onnx.TensorProto.DOUBLE, ["batch", 14])])
+    model = onnx.helper.make_model(graph, opset_imports=[onnx.helper.make_opsetid("", 18)])
+    record = json.loads(next(p.value for p in onnx.load(str(lstm_file)).metadata_props if p.key == METADATA_KEY))
+    stamp(model, record, "double.onnx")
+    onnx.save(model, str(tmp_path / "double.onnx"))
+    _one_line_file_error(tmp_path / "double.onnx", r"obs is a tensor\(double\), expected a tensor\(float\)")

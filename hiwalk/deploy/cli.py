@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import signal
 import sys
 import time
@@ -31,7 +32,6 @@ import numpy as np
 from hiwalk.deploy.clock import ControlClock, LockstepClock, RealTimeClock
 from hiwalk.deploy.commands import CommandError, CommandSource, KeyboardCommand, command_source
 from hiwalk.deploy.loop import (
-    COMMAND_RANGES,
     MODES,
     STATES,
     TRIP_CAUSES,
@@ -54,8 +54,8 @@ from hiwalk.hal.bus import INTERFACES, UDP_REPLY_TIMEOUT_S, MotorBus, expand_cha
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
 from hiwalk.mock.robot import MockFaults, MockRobot
-from hiwalk.observation import ObservationSpec, ObservationSpecError
-from hiwalk.policy import OnnxPolicy, PolicyFileError, PolicyMismatchError, check_compatible
+from hiwalk.observation import ObservationSpec
+from hiwalk.policy import OnnxPolicy, PolicyFileError, PolicyMismatchError, check_deployable
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
 
 DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "policies" / "hi_lstm.onnx"
@@ -89,6 +89,7 @@ class SessionOptions:
     passive_time: float | None = Schedule.passive_s
     stand_time: float | None = Schedule.stand_s
     runs: Path = DEFAULT_RUNS_DIR
+    policy_digest: str | None = None  # --policy-digest: the network sha256 this session may run
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
     mock_faults: MockFaults = field(default_factory=MockFaults)
@@ -96,18 +97,12 @@ class SessionOptions:
     seed: int = 0
 
 
-def check_policy(policy: OnnxPolicy, robot: Robot) -> ObservationSpec:
-    """Robot hash, joint order, rate (check_compatible), then the observation layout this code builds."""
-    check_compatible(policy.metadata, robot, policy.path)
-    try:
-        spec = ObservationSpec.from_dict(policy.metadata.observation)
-    except ObservationSpecError as exc:
-        raise PolicyMismatchError(f"{policy.path}: observation layout: {exc}") from None
-    if spec.actor_dim != policy.metadata.obs_dim:
-        raise PolicyMismatchError(f"{policy.path}: the network takes {policy.metadata.obs_dim} observations, "
-                                  f"its layout {spec.layout} ({spec.actor_frames} x {spec.actor_frame_dim}) "
-                                  f"builds {spec.actor_dim}")
-    return spec
+def check_policy(policy: OnnxPolicy, robot: Robot, pinned: str | None = None) -> ObservationSpec:
+    """The record agrees with the robot description, its command ranges lie within robot.yaml's limits and
+    its digest is one this robot (and --policy-digest) allows (check_deployable); the observation spec it
+    builds."""
+    check_deployable(policy.metadata, robot, policy.path, pinned)
+    return ObservationSpec.from_dict(policy.metadata.observation)
 
 
 class Session:
@@ -126,7 +121,7 @@ class Session:
             raise SessionError("refused", str(exc)) from None
         try:
             self.policy = OnnxPolicy(options.policy)
-            self.spec = check_policy(self.policy, self.robot)
+            self.spec = check_policy(self.policy, self.robot, options.policy_digest)
         except (PolicyFileError, PolicyMismatchError) as exc:
             raise SessionError("refused", str(exc)) from None
         try:
@@ -168,7 +163,8 @@ class Session:
         self._meta = {
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "robot": robot.name,
             "robot_dir": robot.directory, "description_hash": robot.description_hash,
-            "policy": options.policy, "policy_metadata": asdict(self.policy.metadata),
+            "policy": options.policy, "policy_sha256": self.policy.metadata.network_sha256,
+            "policy_metadata": asdict(self.policy.metadata),
             "options": {"can": options.can, "interface": self.interface, "channels": self.channels,
                         "command": options.command, "mock": options.mock, "lockstep": options.lockstep,
                         "one_to_many": options.one_to_many},
@@ -207,10 +203,9 @@ class Session:
         except HalError as exc:
             raise SessionError("hardware", str(exc)) from None
         schedule = Schedule(passive_s=options.passive_time, stand_s=options.stand_time)
-        ranges = {k: v for k, v in self.policy.metadata.commands.items() if k in COMMAND_RANGES}
         driver = PolicyDriver(robot, self.policy, self.spec)
         self.loop = DeployLoop(robot, driver, SafeBus(self.bus), self.imu, self.safety, self.clock,
-                               self.commands, self.log, schedule, options.loop, ranges)
+                               self.commands, self.log, schedule, options.loop)
 
     def connect(self) -> None:
         """Every motor answers, none reports a fault or a temperature over the limit, the IMU delivers;
@@ -310,6 +305,7 @@ def run_session(options: SessionOptions) -> int:
         print(f"hiwalk-deploy: {session.robot.name} on {session.interface} "
               f"{', '.join(f'{p}={c}' for p, c in session.channels.items())}"
               f"{' (mock, lockstep)' if options.lockstep else ' (mock, real time)' if options.mock else ''};"
+              f" policy {options.policy} (network sha256 {session.policy.metadata.network_sha256});"
               f" run folder {session.folder}", file=sys.stdout)
         if isinstance(session.commands, KeyboardCommand):
             print("keys: " + ", ".join(f"{'space' if k == ' ' else k} {what}"
@@ -393,6 +389,13 @@ def _positive(text: str) -> float:
     return value
 
 
+def _sha256(text: str) -> str:
+    if not re.fullmatch(r"[0-9a-f]{64}", text):
+        raise argparse.ArgumentTypeError(f"expected 64 lowercase hex digits (the network sha256 hiwalk-deploy "
+                                         f"prints), got {text!r}")
+    return text
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hiwalk-deploy", description=__doc__.split("\n")[0].split(": ", 1)[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -425,6 +428,9 @@ def parser() -> argparse.ArgumentParser:
                    help="stand this long before walking; 'manual': key g or SIGUSR1 "
                         f"(default {Schedule.stand_s:g}; keyboard: manual)")
     p.add_argument("--max-tilt", type=float, default=SafetyConfig.max_tilt_rad, help="tilt trip (rad)")
+    p.add_argument("--policy-digest", type=_sha256, metavar="SHA256",
+                   help="refuse any policy whose network sha256 is not this one (robot.yaml policy_digests "
+                        "pins the allowed ones for the robot)")
     p.add_argument("--runs", type=Path, default=DEFAULT_RUNS_DIR, help="where run folders go")
     return p
 
@@ -446,7 +452,8 @@ def main(argv: list[str] | None = None) -> int:
         command=args.command, mock=args.mock, lockstep=args.lockstep, one_to_many=args.one_to_many,
         passive_time=_schedule_time(args.passive_time, defaults.passive_time, keyboard),
         stand_time=_schedule_time(args.stand_time, defaults.stand_time, keyboard),
-        runs=args.runs, safety=safety, loop=replace(defaults.loop, duration_s=args.duration),
+        runs=args.runs, policy_digest=args.policy_digest, safety=safety,
+        loop=replace(defaults.loop, duration_s=args.duration),
     )
     return run_session(options)
 

@@ -37,13 +37,12 @@ from hiwalk.hal.imu import ImuSource
 from hiwalk.hal.imu_frames import ImuSample
 from hiwalk.hal.protocol import Mode
 from hiwalk.observation import FrameStack, ObservationSpec, actor_frame, gait_phase
-from hiwalk.policy import OnnxPolicy
+from hiwalk.policy import OnnxPolicy, command_bounds
 from hiwalk.robot import Robot
 
 STATES = tuple(State)
 MODES = (Mode.STOP, Mode.BRAKE, Mode.MIT)
 TRIP_CAUSES = (None, *TripCause)  # index 0: no trip
-COMMAND_RANGES = ("lin_vel_x", "lin_vel_y", "ang_vel_z")  # CommandConfig fields, in command order
 
 
 @dataclass(frozen=True)
@@ -132,14 +131,18 @@ def _or_nan(value: Any) -> Any:
 
 
 class PolicyDriver:
-    """State -> observation -> policy -> joint targets, with the observation code training uses."""
+    """State -> observation -> policy -> joint targets, with the observation code training uses.
+
+    The default pose the actions offset comes from the robot description (the policy's record was checked to
+    agree with it); the velocity command is bounded to what the policy was trained on and robot.yaml allows.
+    """
 
     def __init__(self, robot: Robot, policy: OnnxPolicy, spec: ObservationSpec) -> None:
         metadata = policy.metadata
         self.policy, self.spec = policy, spec
         self.index = robot.policy_to_model
-        self.default = np.array(metadata.default_joint_pos)
-        self.kp, self.kd = np.array(metadata.kp), np.array(metadata.kd)
+        self.default = robot.array("default_position", robot.policy_joints)
+        self.command_low, self.command_high = command_bounds(metadata, robot)
         self.action_scale, self.action_clip = metadata.action_scale, metadata.action_clip
         self.cycle_time = metadata.cycle_time
         self.stack = FrameStack(np, 1, self.spec.actor_frames, self.spec.actor_frame_dim,
@@ -166,6 +169,10 @@ class PolicyDriver:
             self.stack.reset(np.array([0]), frame[0])
             self._fresh = False
         return self.stack.push(frame)[0]
+
+    def bound_command(self, wanted: np.ndarray) -> np.ndarray:
+        """The velocity command clamped into the trained ranges and robot.yaml's command_limits."""
+        return np.clip(wanted, self.command_low, self.command_high)
 
     def warm(self) -> None:
         """Bring the network into the caches before a call that must be fast; changes no state."""
@@ -202,17 +209,13 @@ class Ramp:
 class DeployLoop:
     def __init__(self, robot: Robot, driver: PolicyDriver, bus: SafeBus, imu: ImuSource, safety: SafetyLayer,
                  clock: ControlClock, commands: CommandSource, log: RunLog, schedule: Schedule,
-                 config: LoopConfig, command_ranges: dict[str, Any] | None = None) -> None:
+                 config: LoopConfig) -> None:
         self.robot, self.driver, self.bus, self.imu, self.safety = robot, driver, bus, imu, safety
         self.clock, self.commands, self.log, self.config = clock, commands, log, config
         self.machine = StateMachine(schedule, clock.now())
         self.times = CycleTimes()
         self.default = robot.array("default_position")
         self.kp, self.kd = robot.array("kp"), robot.array("kd")
-        self.kp[driver.index], self.kd[driver.index] = driver.kp, driver.kd
-        ranges = command_ranges or {}
-        self._command_low = np.array([ranges.get(k, (-math.inf, math.inf))[0] for k in COMMAND_RANGES])
-        self._command_high = np.array([ranges.get(k, (-math.inf, math.inf))[1] for k in COMMAND_RANGES])
         self._pending: list[tuple[Event, str, EndReason]] = []
         self._ramp: Ramp | None = None
         self.started_at = math.nan
@@ -334,7 +337,7 @@ class DeployLoop:
         if self._stopping_since is not None:
             return np.zeros(3)
         wanted = self.commands.command(now - self._walk_started_at)
-        command = np.minimum(np.maximum(wanted, self._command_low), self._command_high)
+        command = self.driver.bound_command(wanted)
         clipped = bool((command != wanted).any())
         if clipped and not self._command_clipped:
             self.log.event(now - self.started_at, "command_clipped", wanted=wanted, sent=command)

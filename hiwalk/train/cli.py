@@ -4,8 +4,10 @@
     tail -f runs/walk1/train.log
     hiwalk-train --run-name walk1 --resume [--max-iterations 3000]
     hiwalk-export runs/walk1 [--checkpoint model_500.pt] [--output walk1.onnx]
+    hiwalk-export --restamp old_policy.onnx [--output new_policy.onnx]
 
-A bad argument or setting ends with one line naming it (exit code 2), never a traceback.
+A bad argument or setting ends with one line naming it (exit code 2), never a traceback. Checkpoints are read
+as data only (hiwalk.train.runner.load_checkpoint): one whose pickle would run code is refused.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from rsl_rl.env import VecEnv
 
 from hiwalk.export import ExportParityError, export_policy
 from hiwalk.policy import PolicyFileError, PolicyMetadata
+from hiwalk.policy_file import FORMAT, restamp
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
 from hiwalk.train.config import PRESETS, ConfigError, TrainConfig, apply_overrides, preset
 from hiwalk.train.models import ARCHS, ModelSetupError
@@ -34,6 +37,7 @@ from hiwalk.train.null_env import null_env_for
 from hiwalk.train.runner import (
     CONFIG_FILE,
     POLICY_FILE,
+    CheckpointError,
     HiWalkRunner,
     build_train_cfg,
     check_run_dir,
@@ -43,7 +47,7 @@ from hiwalk.train.runner import (
 )
 
 LOG_FILE = "train.log"
-_USER_ERRORS = (ConfigError, RobotConfigError, ModelSetupError, PolicyFileError)
+_USER_ERRORS = (ConfigError, RobotConfigError, ModelSetupError, PolicyFileError, CheckpointError)
 
 
 def _train_parser() -> argparse.ArgumentParser:
@@ -154,11 +158,20 @@ def _make_env(cfg: TrainConfig, robot: Robot, seed: int, compiled: bool = True) 
 
 def export_main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="hiwalk-export", description="Export a checkpoint to ONNX.")
-    parser.add_argument("run", type=Path, help="the run directory (runs/NAME)")
+    parser.add_argument("run", type=Path, nargs="?", help="the run directory (runs/NAME)")
     parser.add_argument("--checkpoint", help="model_<it>.pt in the run (default: the latest)")
-    parser.add_argument("--output", type=Path, help="the .onnx file (default: beside the checkpoint)")
+    parser.add_argument("--output", type=Path, help="the .onnx file (default: beside the checkpoint; with "
+                                                    "--restamp: the file itself)")
     parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+    parser.add_argument("--restamp", type=Path, metavar="FILE",
+                        help=f"rewrite an older policy file's metadata as {FORMAT} with its network digest, the "
+                             "network unchanged (this vouches for the network: only for files you trust)")
     args = parser.parse_args(argv)
+    if (args.restamp is None) == (args.run is None) or (args.restamp is not None and args.checkpoint):
+        parser.exit(2, "hiwalk-export: error: expected a run directory, or --restamp FILE (without "
+                       "--checkpoint)\n")
+    if args.restamp is not None:
+        return _restamp(parser, args.restamp, args.output or args.restamp)
     try:
         robot = load_robot(args.robot)
         checkpoint = _pick_checkpoint(args.run, args.checkpoint)
@@ -168,6 +181,15 @@ def export_main(argv: list[str] | None = None) -> int:
         parser.exit(2, f"hiwalk-export: error: {exc}\n")
     print(f"{output}: {metadata.arch} policy, iteration {metadata.iteration}, {metadata.obs_dim} -> "
           f"{metadata.action_dim}, parity checked")
+    return 0
+
+
+def _restamp(parser: argparse.ArgumentParser, source: Path, target: Path) -> int:
+    try:
+        metadata = restamp(source, target)
+    except (PolicyFileError, OSError) as exc:
+        parser.exit(2, f"hiwalk-export: error: {exc}\n")
+    print(f"{target}: {metadata.format}, network sha256 {metadata.network_sha256}")
     return 0
 
 
@@ -183,8 +205,11 @@ def export_checkpoint(run_dir: Path, checkpoint: Path, output: Path, robot: Robo
     if trained_on is not None and trained_on != robot.description_hash:
         raise PolicyFileError(f"{checkpoint}: trained on robot description {trained_on}, {robot.directory} is "
                               f"{robot.description_hash}")
+    env_steps = infos.get("env_steps", 0)
+    if isinstance(env_steps, bool) or not isinstance(env_steps, int) or env_steps < 0:
+        raise CheckpointError(f"{checkpoint}: infos.env_steps: expected an integer >= 0, got {env_steps!r}")
     return export_policy(runner, cfg, robot, output, iteration=runner.current_learning_iteration,
-                         env_steps=int(infos.get("env_steps", 0)))
+                         env_steps=env_steps)
 
 
 def _pick_checkpoint(run_dir: Path, name: str | None) -> Path:

@@ -7,7 +7,8 @@
     runs/NAME/rsl_rl.log        rsl-rl's own per-iteration report (losses, reward terms)
 stdout gets one flushed progress line per iteration. `model_<it>.pt` holds the state after iteration `it`,
 so a resumed run continues at `it + 1`; checkpoints and exports are written to a side file and renamed into
-place, so an interrupted write never leaves a broken file.
+place, so an interrupted write never leaves a broken file. A checkpoint is data, never code: it is read back
+(resume, export, play) through torch's weights-only unpickler, whatever rsl-rl's own `load` does.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import dataclasses
 import datetime
 import io
 import os
+import pickle
 import re
 import statistics
 import time
@@ -46,6 +48,31 @@ _CHECKPOINT = re.compile(r"model_(\d+)\.pt")
 COLLECTION_TIME, LEARNING_TIME = "Perf/collection_time", "Perf/learning_time"
 
 Metrics = dict[str, dict[int, float]]  # tag -> iteration -> value
+_UNPICKLER_REASON = re.compile(r"WeightsUnpickler error: (.*?)(?:\. |\n|$)")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is refused or cannot be read; the message names the file and is one line."""
+
+
+def load_checkpoint(path: str | Path, map_location: str | None = None) -> dict[str, Any]:
+    """A checkpoint's contents, read with `torch.load(weights_only=True)`: tensors and plain types only, so a
+    file whose pickle would call code (`__reduce__`) is refused before anything in it runs."""
+    try:
+        loaded = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as exc:
+        found = _UNPICKLER_REASON.search(str(exc))
+        reason = found.group(1) if found else "not a torch checkpoint"
+        raise CheckpointError(f"{path}: refused: a checkpoint holds tensors and plain data only ({reason})") \
+            from None
+    except (RuntimeError, EOFError, OSError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise CheckpointError(f"{path}: not a readable checkpoint ({reason})") from None
+    if not isinstance(loaded, dict) or not isinstance(loaded.get("iter"), int) \
+            or not isinstance(loaded.get("infos"), dict | None):
+        raise CheckpointError(f"{path}: not a checkpoint of this runner (expected a mapping with an integer "
+                              "'iter' and 'infos')")
+    return loaded
 
 
 def build_train_cfg(cfg: TrainConfig, run_name: str | None = None) -> dict[str, Any]:
@@ -196,6 +223,19 @@ class HiWalkRunner(OnPolicyRunner):
         export_policy(self, self.train_config, self.robot, Path(path).parent / POLICY_FILE, iteration=it,
                       env_steps=env_steps)
         self._saved_iteration = it
+
+    def load(self, path: str, load_cfg: dict | None = None, strict: bool = True,
+             map_location: str | None = None) -> dict:
+        """rsl-rl's load, through `load_checkpoint` instead of its `torch.load(weights_only=False)`."""
+        loaded = load_checkpoint(path, map_location)
+        try:
+            load_iteration = self.alg.load(loaded, load_cfg, strict)
+        except (KeyError, RuntimeError, TypeError, ValueError) as exc:
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise CheckpointError(f"{path}: does not fit this run's networks ({reason})") from None
+        if load_iteration:
+            self.current_learning_iteration = loaded["iter"]
+        return loaded["infos"] or {}
 
     def resume(self, checkpoint: Path) -> None:
         """Load a checkpoint and continue with the iteration after it."""

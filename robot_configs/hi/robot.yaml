@@ -35,6 +35,17 @@ can:
   ports: [can0, can1, can2, can3]
   command_timeout_ms: 100     # the motors brake when no command arrives for this long
 
+# What the operator allows the robot to be asked for: vx, vy (m/s, base frame), wz (rad/s). A policy trained on a
+# wider range is refused; every command is clamped to these and to the policy's trained ranges.
+command_limits:
+  lin_vel_x: [-0.5, 0.8]
+  lin_vel_y: [-0.4, 0.4]
+  ang_vel_z: [-1.0, 1.0]
+
+# Optional: the network digests (sha256, as hiwalk-deploy prints them) of the only policies this robot may run;
+# any other file is refused. Left out: any policy that fits this description.
+# policy_digests: [<64 hex digits>]
+
 motor_models:
   "5047_36": {torque_limit: 60.0, velocity_limit: 50.0, armature: 0.01, damping: 0.1, frictionloss: 0.0}
   "4438_32": {torque_limit: 24.0, velocity_limit: 40.0, armature: 0.01, damping: 0.1, frictionloss: 0.0}

@@ -18,7 +18,7 @@ from hiwalk.deploy.cli import Session, SessionOptions
 from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.state_machine import State
 from hiwalk.export import export_untrained_lstm
-from hiwalk.policy import METADATA_KEY
+from hiwalk.policy_file import METADATA_KEY
 from hiwalk.robot import load_robot
 
 ROBOT = load_robot()

@@ -1,0 +1,282 @@
+"""The policy file: an ONNX model carrying one metadata record, validated as a schema, and the digest of its
+network.
+
+The record (`hiwalk_policy`, JSON) says what the policy was trained for. It is read with pydantic's own JSON
+parser into a frozen `PolicyMetadata`: every field typed, every number finite, every list sized, nesting
+bounded; a bad record is one line, `file: field: what was expected`. The network digest is the SHA-256 of the
+model (graph, weights, opsets, every other metadata entry) serialised without the record itself, so the
+record can carry it: the exporter stamps it, and `read_policy_file` recomputes it and refuses a file whose
+network is not the one the record was stamped for. Nothing here imports torch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import onnx
+from google.protobuf.message import DecodeError
+from pydantic import AfterValidator, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
+from pydantic.dataclasses import dataclass
+from typing_extensions import TypedDict
+
+METADATA_KEY = "hiwalk_policy"
+FORMAT = "hiwalk-policy/2"
+OLD_FORMATS = ("hiwalk-policy/1",)  # no network digest: hiwalk-export --restamp adds one
+MAX_RECORD_CHARS = 1 << 16  # the shipped record is 2 kB
+MAX_POLICY_BYTES = 1 << 28  # 256 MB; the shipped policy is 0.65 MB
+# The gait clock: sampled at least twice per cycle (else its phase aliases), and a cycle slower than this is
+# standing still, not a gait.
+MAX_CYCLE_TIME_S = 10.0
+MAX_TARGET_OFFSET_RAD = 2 * math.pi  # action_scale x action_clip: no joint turns further than once round
+
+
+class PolicyFileError(ValueError):
+    """A file that is not a usable hiwalk ONNX policy; the message names the file and is one line."""
+
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Name = Annotated[str, Field(min_length=1, max_length=64)]
+Count = Annotated[int, Field(ge=0, le=10**15)]
+Size = Annotated[int, Field(ge=1, le=100_000)]
+Short = Annotated[list[Finite], Field(max_length=64)]
+
+
+def _rising(pair: list[float]) -> list[float]:
+    if not pair[0] < pair[1]:
+        raise ValueError(f"expected [low, high] with low < high, got {pair}")
+    return pair
+
+
+Range = Annotated[list[Finite], Field(min_length=2, max_length=2), AfterValidator(_rising)]
+
+
+class ObservationRecord(TypedDict):
+    """`ObservationSpec.to_dict()`; what the terms mean is ObservationSpec's to check."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid", strict=True)  # type: ignore[misc]
+    layout: Name
+    actor_frames: Size
+    critic_frames: Size
+    actor_terms: Annotated[list[tuple[Name, Size]], Field(max_length=64)]
+    scales: Annotated[dict[Name, Finite | Short], Field(max_length=64)]
+    noise: Annotated[dict[Name, Finite], Field(max_length=64)]
+
+
+class CommandRecord(TypedDict):
+    """`CommandConfig` as trained: a range per command axis (robot.COMMAND_AXES) and how commands were drawn."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid", strict=True)  # type: ignore[misc]
+    lin_vel_x: Range  # m/s
+    lin_vel_y: Range  # m/s
+    ang_vel_z: Range  # rad/s
+    resample_interval_s: Positive
+    standing_fraction: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+
+
+@dataclass(frozen=True, config=ConfigDict(strict=True, extra="forbid"))
+class PolicyMetadata:
+    """What a policy needs from the deployment to act as it did in training. Validated on construction
+    (also by `dataclasses.replace`); the robot description, not this record, decides what the deploy uses."""
+
+    robot_name: Name
+    description_hash: Annotated[str, Field(pattern=r"^[0-9a-f]{16}$")]
+    joint_names: Annotated[tuple[Name, ...], Field(min_length=1, max_length=64)]  # policy joints, action order
+    policy_rate_hz: Annotated[float, Field(gt=0, le=10_000, allow_inf_nan=False)]
+    observation: ObservationRecord
+    obs_dim: Size
+    action_dim: Size
+    action_scale: Positive
+    action_clip: Positive
+    default_joint_pos: tuple[Finite, ...]  # action order
+    kp: tuple[Positive, ...]
+    kd: tuple[Positive, ...]
+    cycle_time: Positive  # s, the gait clock's period
+    commands: CommandRecord  # the command ranges it was trained on
+    arch: Name
+    iteration: Count
+    env_steps: Count
+    network_sha256: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
+    format: Literal["hiwalk-policy/2"] = FORMAT
+
+    @model_validator(mode="after")
+    def _consistent(self) -> PolicyMetadata:
+        for name in ("joint_names", "default_joint_pos", "kp", "kd"):
+            if len(getattr(self, name)) != self.action_dim:
+                raise ValueError(f"{name}: expected {self.action_dim} values (action_dim), "
+                                 f"got {len(getattr(self, name))}")
+        if len(set(self.joint_names)) != len(self.joint_names):
+            raise ValueError(f"joint_names: expected distinct names, got {list(self.joint_names)}")
+        shortest = 2.0 / self.policy_rate_hz
+        if not shortest <= self.cycle_time <= MAX_CYCLE_TIME_S:
+            raise ValueError(f"cycle_time: expected a gait cycle of {shortest:g} s (two policy steps) to "
+                             f"{MAX_CYCLE_TIME_S:g} s, got {self.cycle_time:g}")
+        if self.action_scale * self.action_clip > MAX_TARGET_OFFSET_RAD:
+            raise ValueError(f"action_scale x action_clip: expected at most {MAX_TARGET_OFFSET_RAD:.3g} rad "
+                             f"from the default pose, got {self.action_scale * self.action_clip:g}")
+        return self
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+
+_METADATA = TypeAdapter(PolicyMetadata)
+
+
+def parse_metadata(text: str, where: str | Path) -> PolicyMetadata:
+    """The record, or PolicyFileError `where: bad policy metadata: field: what was expected`."""
+    if len(text) > MAX_RECORD_CHARS:
+        raise PolicyFileError(f"{where}: bad policy metadata: {len(text)} characters, expected at most "
+                              f"{MAX_RECORD_CHARS}")
+    try:
+        return _METADATA.validate_json(text)
+    except ValidationError as exc:
+        if _format_of(text) in OLD_FORMATS:
+            raise PolicyFileError(f"{where}: policy metadata in the old format {_format_of(text)!r}, which has "
+                                  f"no network digest; if you trust this file, re-stamp it: hiwalk-export "
+                                  f"--restamp {where}") from None
+        raise PolicyFileError(f"{where}: bad policy metadata: {describe(exc, text)}") from None
+
+
+def _format_of(text: str) -> Any:
+    try:
+        data = json.loads(text)
+    except (ValueError, RecursionError):
+        return None
+    return data.get("format") if isinstance(data, dict) else None
+
+
+def describe(error: ValidationError, text: str) -> str:
+    """pydantic's first error in the project's words: `field: expected ..., got ...`."""
+    first = error.errors(include_url=False)[0]
+    kind, message = first["type"], first["msg"]
+    if kind == "json_invalid":
+        return f"not valid JSON ({message.removeprefix('Invalid JSON: ')})"
+    loc = first["loc"]
+    path = _field_path(json.loads(text), loc)
+    if kind == "missing":
+        return f"{path}.{loc[-1]}: missing required field" if path else f"{loc[-1]}: missing required field"
+    if kind in ("extra_forbidden", "unexpected_keyword_argument"):
+        return f"{path}: unknown field"
+    if kind == "value_error":  # our own checks say the field and what they expected
+        return message.removeprefix("Value error, ")
+    got = repr(first["input"])
+    got = got if len(got) <= 40 else got[:37] + "..."
+    context = first.get("ctx", {})
+    if kind == "string_pattern_mismatch":
+        return f"{path}: expected a string matching {context['pattern']}, got {got}"
+    if kind == "too_long":
+        return f"{path}: expected at most {context['max_length']} items, got {context['actual_length']}"
+    if kind == "too_short":
+        return f"{path}: expected at least {context['min_length']} items, got {context['actual_length']}"
+    if message.startswith("Input should be "):
+        return f"{path or '<record>'}: expected {message.removeprefix('Input should be ')}, got {got}"
+    return f"{path or '<record>'}: {message}, got {got}"
+
+
+def _field_path(data: Any, loc: tuple[int | str, ...]) -> str:
+    """`commands.lin_vel_x[1]` for a pydantic location, as far as it reaches into the data: the union member
+    names pydantic puts in a location, and a missing field, are not in it."""
+    path = ""
+    for key in loc:
+        if isinstance(data, list) and isinstance(key, int) and 0 <= key < len(data):
+            data, path = data[key], f"{path}[{key}]"
+        elif isinstance(data, dict) and str(key) in data:
+            data, path = data[str(key)], f"{path}.{key}" if path else str(key)
+    return path
+
+
+def network_digest(model: onnx.ModelProto) -> str:
+    """SHA-256 of the model serialised without its hiwalk record: graph, weights, opsets, everything else."""
+    bare = onnx.ModelProto()
+    bare.CopyFrom(model)
+    kept = [entry for entry in bare.metadata_props if entry.key != METADATA_KEY]
+    del bare.metadata_props[:]
+    bare.metadata_props.extend(kept)
+    return hashlib.sha256(bare.SerializeToString(deterministic=True)).hexdigest()
+
+
+@dataclasses.dataclass(frozen=True)
+class PolicyFile:
+    """A policy file read once: its bytes (what onnxruntime loads), its record, its verified digest."""
+
+    path: Path
+    data: bytes
+    metadata: PolicyMetadata
+
+
+def read_policy_file(path: str | Path) -> PolicyFile:
+    """Read, parse and verify: the record is valid and the network is the one it was stamped for."""
+    path = Path(path)
+    model, data = _read_model(path)
+    metadata = parse_metadata(_record_of(model, path), path)
+    digest = network_digest(model)
+    if digest != metadata.network_sha256:
+        raise PolicyFileError(f"{path}: the network's digest {digest[:16]}... differs from the one its "
+                              f"metadata was stamped with ({metadata.network_sha256[:16]}...): the file was "
+                              "changed or corrupted after export")
+    return PolicyFile(path, data, metadata)
+
+
+def _read_model(path: Path) -> tuple[onnx.ModelProto, bytes]:
+    if not path.is_file():
+        raise PolicyFileError(f"{path}: no such file (expected an ONNX policy exported by hiwalk)")
+    if path.stat().st_size > MAX_POLICY_BYTES:
+        raise PolicyFileError(f"{path}: {path.stat().st_size} bytes, expected an ONNX policy of at most "
+                              f"{MAX_POLICY_BYTES} bytes")
+    data = path.read_bytes()
+    try:
+        return onnx.load_model_from_string(data), data
+    except DecodeError as exc:
+        raise PolicyFileError(f"{path}: not a loadable ONNX model ({exc})") from None
+
+
+def _record_of(model: onnx.ModelProto, path: Path) -> str:
+    records = [entry.value for entry in model.metadata_props if entry.key == METADATA_KEY]
+    if not records:
+        raise PolicyFileError(f"{path}: an ONNX model without {METADATA_KEY!r} metadata, not a hiwalk policy "
+                              "(export it with hiwalk-export)")
+    if len(records) > 1:
+        raise PolicyFileError(f"{path}: {len(records)} {METADATA_KEY!r} metadata records, expected one")
+    return records[0]
+
+
+def stamp(model: onnx.ModelProto, record: dict[str, Any], where: str | Path) -> PolicyMetadata:
+    """Put the record, with this model's digest, in `model` (replacing any hiwalk record it has)."""
+    kept = [entry for entry in model.metadata_props if entry.key != METADATA_KEY]
+    del model.metadata_props[:]
+    model.metadata_props.extend(kept)
+    text = json.dumps({**record, "network_sha256": network_digest(model), "format": FORMAT})
+    metadata = parse_metadata(text, where)
+    entry = model.metadata_props.add()
+    entry.key, entry.value = METADATA_KEY, metadata.to_json()
+    return metadata
+
+
+def restamp(source: str | Path, target: str | Path) -> PolicyMetadata:
+    """An old-format policy in the current format, with its digest, the network untouched; written to
+    `target` atomically (it may be `source`). Stamping vouches for the network: only for files you trust."""
+    source, target = Path(source), Path(target)
+    model, _ = _read_model(source)
+    text = _record_of(model, source)
+    found = _format_of(text)
+    if found == FORMAT:
+        read_policy_file(source)  # a current file is only ever copied as it is, and only if it verifies
+    elif found not in OLD_FORMATS:
+        raise PolicyFileError(f"{source}: policy metadata format {found!r}, expected one of "
+                              f"{', '.join((*OLD_FORMATS, FORMAT))}")
+    record = json.loads(text)
+    record.pop("network_sha256", None)
+    metadata = stamp(model, record, source)
+    partial = target.with_name(f".{target.name}.partial")
+    try:
+        onnx.save(model, str(partial))
+        partial.replace(target)
+    finally:
+        partial.unlink(missing_ok=True)
+    return metadata
