@@ -55,14 +55,14 @@ def test_resume_continues_after_the_latest_checkpoint(tmp_path):
     run_dir = tmp_path / "run"
     cfg = tiny("lean", "gru")
     train(cfg, ROBOT, run_dir, null_env_for)
-    weights = torch.load(run_dir / "model_1.pt", weights_only=False)["actor_state_dict"]
+    weights = torch.load(run_dir / "model_1.pt", weights_only=True)["actor_state_dict"]
     longer = apply_overrides(cfg, ["runner.max_iterations=4"])
     runner = train(longer, ROBOT, run_dir, null_env_for, resume=True)
     assert [it for it, _ in checkpoints(run_dir)] == [0, 1, 2, 3]
     assert logged_iterations(run_dir) == [0, 1, 2, 3]
     assert runner.logger.iterations_logged == 2
     assert OnnxPolicy(run_dir / POLICY_FILE).metadata.iteration == 3
-    resumed = torch.load(run_dir / "model_2.pt", weights_only=False)
+    resumed = torch.load(run_dir / "model_2.pt", weights_only=True)
     assert resumed["iter"] == 2 and resumed["infos"]["env_steps"] == 3 * 8 * 4
     assert any(not torch.equal(weights[k], resumed["actor_state_dict"][k]) for k in weights)
 
