@@ -172,13 +172,17 @@ def check_compatible(metadata: PolicyMetadata, robot: Robot, where: str | Path =
 def check_deployable(metadata: PolicyMetadata, robot: Robot, where: str | Path = "policy",
                      pinned: str | None = None) -> None:
     """check_compatible, and what this robot allows: trained command ranges inside robot.yaml's
-    command_limits; the network digest among robot.yaml's policy_digests and equal to `pinned`, where given."""
+    command_limits and including zero (stop); the network digest among robot.yaml's policy_digests and equal
+    to `pinned`, where given."""
     problems = _mismatches(metadata, robot)
     for axis in COMMAND_AXES:
         (low, high), (least, most) = metadata.commands[axis], robot.command_limits[axis]
         if low < least or high > most:
             problems.append(f"commands.{axis}: trained on [{low:g}, {high:g}], outside robot.yaml "
                             f"command_limits.{axis} [{least:g}, {most:g}]")
+        elif not low <= 0.0 <= high:  # the clamp would turn the operator's stop into motion
+            problems.append(f"commands.{axis}: trained on [{low:g}, {high:g}], which leaves out 0: a stop "
+                            "command would be clamped to motion")
     digest = metadata.network_sha256
     if robot.policy_digests is not None and digest not in robot.policy_digests:
         problems.append(f"network sha256 {digest} is not among robot.yaml policy_digests "

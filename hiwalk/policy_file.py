@@ -136,11 +136,12 @@ def parse_metadata(text: str, where: str | Path) -> PolicyMetadata:
     try:
         return _METADATA.validate_json(text)
     except ValidationError as exc:
-        if _format_of(text) in OLD_FORMATS:
-            raise PolicyFileError(f"{where}: policy metadata in the old format {_format_of(text)!r}, which has "
-                                  f"no network digest; if you trust this file, re-stamp it: hiwalk-export "
-                                  f"--restamp {where}") from None
-        raise PolicyFileError(f"{where}: bad policy metadata: {describe(exc, text)}") from None
+        found = _format_of(text)
+        if found in OLD_FORMATS:
+            raise PolicyFileError(f"{where}: policy metadata in the old format {found!r}, which has no network "
+                                  f"digest; if you trust this file, re-stamp it: hiwalk-export --restamp "
+                                  f"{where}") from None
+        raise PolicyFileError(f"{where}: bad policy metadata: {_describe(exc, text)}") from None
 
 
 def _format_of(text: str) -> Any:
@@ -151,7 +152,7 @@ def _format_of(text: str) -> Any:
     return data.get("format") if isinstance(data, dict) else None
 
 
-def describe(error: ValidationError, text: str) -> str:
+def _describe(error: ValidationError, text: str) -> str:
     """pydantic's first error in the project's words: `field: expected ..., got ...`."""
     first = error.errors(include_url=False)[0]
     kind, message = first["type"], first["msg"]
@@ -163,8 +164,9 @@ def describe(error: ValidationError, text: str) -> str:
         return f"{path}.{loc[-1]}: missing required field" if path else f"{loc[-1]}: missing required field"
     if kind in ("extra_forbidden", "unexpected_keyword_argument"):
         return f"{path}: unknown field"
-    if kind == "value_error":  # our own checks say the field and what they expected
-        return message.removeprefix("Value error, ")
+    if kind == "value_error":  # our own checks; the record-wide ones name their fields themselves
+        reason = message.removeprefix("Value error, ")
+        return f"{path}: {reason}" if path else reason
     got = repr(first["input"])
     got = got if len(got) <= 40 else got[:37] + "..."
     context = first.get("ctx", {})

@@ -188,6 +188,9 @@ def test_trained_command_ranges_must_lie_inside_the_robots_command_limits(lstm_f
     check_compatible(widened, ROBOT)  # the description alone does not decide what the robot may be asked
     assert "commands.lin_vel_x: trained on [-5, 5], outside robot.yaml command_limits.lin_vel_x [-0.5, 0.8]" \
         in _refusal(widened)
+    forward_only = dataclasses.replace(metadata, commands={**metadata.commands, "lin_vel_x": [0.1, 0.6]})
+    assert "commands.lin_vel_x: trained on [0.1, 0.6], which leaves out 0: a stop command would be clamped" \
+        in _refusal(forward_only)
     with pytest.raises(ValueError, match="low < high"):
         dataclasses.replace(metadata, commands={**metadata.commands, "lin_vel_x": [0.6, -0.3]})
 

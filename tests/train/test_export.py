@@ -9,7 +9,8 @@ from tensordict import TensorDict
 
 from hiwalk.export import PARITY_TOLERANCE, ExportParityError, check_parity, export_policy
 from hiwalk.observation import ObservationSpec
-from hiwalk.policy import METADATA_KEY, OnnxPolicy, PolicyMismatchError, check_compatible, read_metadata
+from hiwalk.policy import OnnxPolicy, PolicyMismatchError, check_compatible, read_metadata
+from hiwalk.policy_file import FORMAT, METADATA_KEY, network_digest
 from hiwalk.robot import load_robot
 from hiwalk.train.config import apply_overrides, preset
 from hiwalk.train.null_env import null_env_for
@@ -101,6 +102,7 @@ def test_metadata_binds_the_file_to_robot_and_training_config(tmp_path):
     assert metadata.commands["lin_vel_x"] == list(cfg.commands.lin_vel_x)
     model = onnx.load(str(tmp_path / "p.onnx"))
     assert [p.key for p in model.metadata_props] == [METADATA_KEY]
+    assert metadata.format == FORMAT and metadata.network_sha256 == network_digest(model)  # the network written
     check_compatible(metadata, ROBOT)
 
 
