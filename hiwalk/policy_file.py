@@ -32,7 +32,7 @@ MAX_POLICY_BYTES = 1 << 28  # 256 MB; the shipped policy is 0.65 MB
 # The gait clock: sampled at least twice per cycle (else its phase aliases), and a cycle slower than this is
 # standing still, not a gait.
 MAX_CYCLE_TIME_S = 10.0
-MAX_TARGET_OFFSET_RAD = 2 * math.pi  # action_scale x action_clip: no joint turns further than once round
+MAX_ACTION_SCALE_RAD = 2 * math.pi  # one unit of action moving a joint more than a full turn is no policy
 
 
 class PolicyFileError(ValueError):
@@ -91,7 +91,7 @@ class PolicyMetadata:
     observation: ObservationRecord
     obs_dim: Size
     action_dim: Size
-    action_scale: Positive
+    action_scale: Annotated[float, Field(gt=0, le=MAX_ACTION_SCALE_RAD, allow_inf_nan=False)]  # rad per unit
     action_clip: Positive
     default_joint_pos: tuple[Finite, ...]  # action order
     kp: tuple[Positive, ...]
@@ -116,9 +116,6 @@ class PolicyMetadata:
         if not shortest <= self.cycle_time <= MAX_CYCLE_TIME_S:
             raise ValueError(f"cycle_time: expected a gait cycle of {shortest:g} s (two policy steps) to "
                              f"{MAX_CYCLE_TIME_S:g} s, got {self.cycle_time:g}")
-        if self.action_scale * self.action_clip > MAX_TARGET_OFFSET_RAD:
-            raise ValueError(f"action_scale x action_clip: expected at most {MAX_TARGET_OFFSET_RAD:.3g} rad "
-                             f"from the default pose, got {self.action_scale * self.action_clip:g}")
         return self
 
     def to_json(self) -> str:

@@ -64,7 +64,7 @@ def _set(path: str, value):
     (_set("kd", [0.0] * 14), r"kd\[0\]: expected greater than 0, got 0\.0"),
     (_set("kp.3", -60.0), r"kp\[3\]: expected greater than 0, got -60\.0"),
     (_set("cycle_time", 1e-9), r"cycle_time: expected a gait cycle of 0\.04 s \(two policy steps\) to 10 s"),
-    (_set("action_scale", 5.0), r"action_scale x action_clip: expected at most 6\.28 rad"),
+    (_set("action_scale", 7.0), r"action_scale: expected less than or equal to 6\.28"),
     (_set("commands.lin_vel_x", [0.6, -0.3]),
      r"commands\.lin_vel_x: expected \[low, high\] with low < high, got \[0\.6, -0\.3\]"),
     (_set("commands.ang_vel_z", [-0.6, 0.6, 1.0]), r"commands\.ang_vel_z: expected at most 2 items, got 3"),
