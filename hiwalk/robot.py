@@ -486,7 +486,7 @@ def _read_command_limits(limits: _Reader) -> dict[str, tuple[float, float]]:
 
 
 def _read_policy_digests(top: _Reader) -> tuple[str, ...] | None:
-    if not isinstance(top.data, dict) or "policy_digests" not in top.data:
+    if "policy_digests" not in top.data:  # optional: no pin
         return None
     digests = top.strings("policy_digests")
     if not digests:
