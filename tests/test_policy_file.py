@@ -11,6 +11,8 @@ import numpy as np
 import onnx
 import onnxruntime as ort
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from hiwalk.deploy.cli import DEFAULT_POLICY
 from hiwalk.policy import OnnxPolicy
@@ -99,6 +101,33 @@ def test_deep_nesting_is_one_line_not_a_recursion_error(record):
     _refused(nested, r"bad policy metadata: not valid JSON \(recursion limit exceeded")
 
 
+JSON = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+                    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+                    max_leaves=12)
+
+
+def _paths(node, prefix=()):
+    yield prefix
+    children = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+    for key, child in children:
+        yield from _paths(child, (*prefix, key))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data(), value=JSON)
+def test_any_value_anywhere_in_the_record_is_accepted_or_one_line(record, data, value):
+    path = data.draw(st.sampled_from([p for p in _paths(record) if p]))
+    bad = json.loads(json.dumps(record))
+    node = bad
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value
+    try:
+        parse_metadata(json.dumps(bad), "p.onnx")
+    except PolicyFileError as exc:
+        assert str(exc).startswith("p.onnx: ") and "\n" not in str(exc)
+
+
 def test_the_record_is_validated_when_made_in_code_too(record):
     metadata = parse_metadata(json.dumps(record), "p.onnx")
     with pytest.raises(ValueError, match="kd"):
@@ -120,6 +149,26 @@ def test_flipped_bytes_in_the_middle_of_the_shipped_policy_are_refused(tmp_path)
                                               r"its metadata was stamped with") as caught:
         OnnxPolicy(corrupted)
     assert "\n" not in str(caught.value)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_a_changed_byte_anywhere_never_loads_a_changed_network(tmp_path, data):
+    """Header, record and tail of the file (where structure lives), or anywhere: refused in one line, or the
+    network that loads is the one stamped (a change inside the record that keeps it valid, e.g. iteration)."""
+    original = DEFAULT_POLICY.read_bytes()
+    stamped = read_policy_file(DEFAULT_POLICY).metadata.network_sha256
+    key = original.find(METADATA_KEY.encode())
+    region = data.draw(st.sampled_from([(0, 3000), (key - 50, key + 2500), (len(original) - 3000, len(original)),
+                                        (0, len(original))]))
+    changed = bytearray(original)
+    changed[data.draw(st.integers(*region).filter(lambda i: 0 <= i < len(original)))] = data.draw(
+        st.integers(0, 255))
+    (tmp_path / "p.onnx").write_bytes(bytes(changed))
+    try:
+        assert OnnxPolicy(tmp_path / "p.onnx").metadata.network_sha256 == stamped
+    except PolicyFileError as exc:
+        assert "\n" not in str(exc)
 
 
 def test_the_digest_covers_the_graph_not_only_the_weights(tmp_path):
