@@ -29,7 +29,8 @@ OBS_INPUT = "obs"
 ACTIONS_OUTPUT = "actions"
 FLOAT_TENSOR = "tensor(float)"
 MAX_STATE_SIZE = 65_536  # layers x hidden of one recurrent state
-# robot.yaml and the record agree when they round to the same float32 the network was trained with
+# The exporter copies robot.yaml's values, so they agree exactly; the tolerance forgives a round trip through
+# float32 (6e-8 relative) and nothing a hand could type in.
 TOLERANCE = {"rel_tol": 1e-6, "abs_tol": 1e-9}
 _ORT_LOAD_ERRORS = (ort_errors.InvalidProtobuf, ort_errors.InvalidGraph, ort_errors.Fail,
                     ort_errors.InvalidArgument, ort_errors.NotImplemented, ort_errors.RuntimeException)
