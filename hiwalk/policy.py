@@ -30,7 +30,7 @@ ACTIONS_OUTPUT = "actions"
 FLOAT_TENSOR = "tensor(float)"
 MAX_STATE_SIZE = 65_536  # layers x hidden of one recurrent state
 # The exporter copies robot.yaml's values, so they agree exactly; the tolerance forgives a round trip through
-# float32 (6e-8 relative) and nothing a hand could type in.
+# float32 (6e-8 relative), nothing that changes what a gain or a pose does.
 TOLERANCE = {"rel_tol": 1e-6, "abs_tol": 1e-9}
 _ORT_LOAD_ERRORS = (ort_errors.InvalidProtobuf, ort_errors.InvalidGraph, ort_errors.Fail,
                     ort_errors.InvalidArgument, ort_errors.NotImplemented, ort_errors.RuntimeException)
