@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hiwalk.robot import RobotConfigError
+from hiwalk.robot_error import RobotConfigError
 
 if TYPE_CHECKING:
     from hiwalk.robot import Robot

@@ -17,13 +17,12 @@ from typing import Any
 import numpy as np
 import yaml
 
-DEFAULT_ROBOT_DIR = Path(__file__).resolve().parent.parent / "robot_configs" / "hi"
+from hiwalk.robot_error import RobotConfigError
+from hiwalk.shipped import ROBOT_CONFIGS
+
+DEFAULT_ROBOT_DIR = ROBOT_CONFIGS / "hi"
 ROLES = ("policy", "held")
 IMU_SOURCES = ("yesense", "can")
-
-
-class RobotConfigError(ValueError):
-    """A robot description that cannot be used; the message names the file and the field."""
 
 
 @dataclass(frozen=True)

@@ -57,8 +57,9 @@ from hiwalk.mock.robot import MockFaults, MockRobot
 from hiwalk.observation import ObservationSpec, ObservationSpecError
 from hiwalk.policy import OnnxPolicy, PolicyFileError, PolicyMismatchError, check_compatible
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
+from hiwalk.shipped import POLICIES
 
-DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "policies" / "hi_lstm.onnx"
+DEFAULT_POLICY = POLICIES / "hi_lstm.onnx"
 EXIT_CODES = {"finished": 0, "error": 1, "usage": 2, "refused": 3, "hardware": 4, "safety": 5,
               "interrupt": 130, "terminate": 143}
 _END_CODES = {EndReason.FINISHED: "finished", EndReason.SAFETY: "safety", EndReason.INTERRUPT: "interrupt",
