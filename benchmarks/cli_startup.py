@@ -3,16 +3,18 @@
     .venv/bin/python benchmarks/cli_startup.py [--runs 5]
 
 Each script is the installed executable (the environment's bin folder, as a user types it), run --runs times in
-a fresh process; the table gives the median and the range of the wall time, and the heavy libraries (torch,
-tensordict, rsl_rl, mujoco, matplotlib) that one more run with Python's import profiler saw loaded. The target
-is under 1 s each: heavy imports belong after argument parsing. Wall time counts the interpreter's own start
-(about 20 ms) and grows when other work shares the CPU.
+a fresh process; the table gives the median and the range of the wall time, the median CPU time (user + system)
+of the process, and the heavy libraries (torch, tensordict, rsl_rl, mujoco, matplotlib) that one more run with
+Python's import profiler saw loaded. The target is under 1 s each: heavy imports belong after argument parsing.
+Both times count the interpreter's own start; wall time also grows when other work shares the CPU, which CPU
+time does not (much): on a loaded machine read the CPU column.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -33,10 +35,14 @@ def console_scripts() -> dict[str, Path]:
             if ep.group == "console_scripts"}
 
 
-def help_time(executable: Path) -> float:
+def help_time(executable: Path) -> tuple[float, float]:
+    """Wall and CPU seconds of one `executable --help`."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run([str(executable), "--help"], check=True, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
 
 
 def heavy_imports(executable: Path) -> list[str]:
@@ -57,14 +63,16 @@ def main(argv: list[str] | None = None) -> int:
     scripts = console_scripts()
     if not scripts:
         parser.exit(1, "cli_startup.py: hiwalk is not installed in this environment (no console scripts)\n")
-    print(f"{'script':<16} {'median s':>9} {'min s':>7} {'max s':>7}  heavy imports   ({args.runs} runs each)")
+    print(f"{'script':<16} {'wall s':>7} {'min':>6} {'max':>6} {'cpu s':>6}  heavy imports   "
+          f"({args.runs} runs each, medians)")
     medians = {}
     for name, executable in scripts.items():
-        times = [help_time(executable) for _ in range(args.runs)]
-        medians[name] = statistics.median(times)
+        walls, cpus = zip(*(help_time(executable) for _ in range(args.runs)), strict=True)
+        medians[name] = statistics.median(walls)
         heavy = ", ".join(heavy_imports(executable)) or "none"
         flag = "" if medians[name] < TARGET_S else f"  over {TARGET_S:g} s"
-        print(f"{name:<16} {medians[name]:>9.2f} {min(times):>7.2f} {max(times):>7.2f}  {heavy}{flag}")
+        print(f"{name:<16} {medians[name]:>7.2f} {min(walls):>6.2f} {max(walls):>6.2f} "
+              f"{statistics.median(cpus):>6.2f}  {heavy}{flag}")
     slowest = max(medians, key=medians.__getitem__)
     print(f"slowest median: {medians[slowest]:.2f} s ({slowest}); load average {os.getloadavg()[0]:.2f} "
           f"on {os.cpu_count()} cores")

@@ -24,7 +24,7 @@ import time
 import traceback
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,14 +50,18 @@ from hiwalk.deploy.telemetry import (
     new_run_folder,
     write_meta,
 )
+from hiwalk.extras import missing_extra
 from hiwalk.hal.bus import INTERFACES, UDP_REPLY_TIMEOUT_S, MotorBus, expand_channels
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
-from hiwalk.mock.robot import MockFaults, MockRobot
+from hiwalk.model_check import check_mjcf, check_urdf
 from hiwalk.observation import ObservationSpec, ObservationSpecError
 from hiwalk.policy import OnnxPolicy, PolicyFileError, PolicyMismatchError, check_compatible
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
 from hiwalk.shipped import POLICIES
+
+if TYPE_CHECKING:  # the mock loads MuJoCo: imported with --mock only, never on the robot
+    from hiwalk.mock.robot import MockFaults, MockRobot
 
 DEFAULT_POLICY = POLICIES / "hi_lstm.onnx"
 EXIT_CODES = {"finished": 0, "error": 1, "usage": 2, "refused": 3, "hardware": 4, "safety": 5,
@@ -92,7 +96,7 @@ class SessionOptions:
     runs: Path = DEFAULT_RUNS_DIR
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
-    mock_faults: MockFaults = field(default_factory=MockFaults)
+    mock_faults: MockFaults | None = None  # None: none injected
     mock_initial: str = "standing"
     seed: int = 0
 
@@ -121,8 +125,14 @@ class Session:
 
     def __init__(self, options: SessionOptions) -> None:
         self.options = options
+        if options.mock and (missing := missing_extra("mock")):
+            raise SessionError("usage", f"--mock {missing}")
         try:
-            self.robot = load_robot(options.robot)
+            # The robot's computer runs Pinocchio on hi.urdf; hi.xml is checked where MuJoCo runs it.
+            self.robot = load_robot(options.robot, check_models=False)
+            check_urdf(self.robot)
+            if options.mock:
+                check_mjcf(self.robot)
         except RobotConfigError as exc:
             raise SessionError("refused", str(exc)) from None
         try:
@@ -181,6 +191,8 @@ class Session:
         write_meta(self.folder, self._meta)
         period = 1.0 / robot.policy_rate_hz
         if options.mock:
+            from hiwalk.mock.robot import MockRobot
+
             self.mock = MockRobot(robot, interface=self.interface, channels=self.channels,
                                   faults=options.mock_faults, seed=options.seed, initial=options.mock_initial)
         if options.lockstep:

@@ -12,16 +12,16 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only; no display needed
-
-import matplotlib.pyplot as plt
 import numpy as np
 
 from hiwalk.deploy.telemetry import read_cycles, read_events, read_meta
 from hiwalk.observation import quat_to_rpy
+from hiwalk.plotting import pyplot
+
+if TYPE_CHECKING:
+    import matplotlib.pyplot as plt
 
 STATE_COLOURS = {"passive": "#dddddd", "ramp": "#fde2b3", "stand": "#cfe8cf", "walk": "#cfe0f5",
                  "damp": "#f5c6c6"}
@@ -43,6 +43,7 @@ def _shade_states(axis: plt.Axes, time: np.ndarray, states: np.ndarray, names: l
 
 
 def _joint_grid(count: int) -> tuple[plt.Figure, np.ndarray]:
+    plt = pyplot()
     columns = 4
     rows = -(-count // columns)
     figure, axes = plt.subplots(rows, columns, figsize=(4 * columns, 2.4 * rows), sharex=True, squeeze=False)
@@ -66,6 +67,7 @@ def plot_run(folder: str | Path) -> list[Path]:
     joints = meta["joint_names"]
     policy = [joints.index(name) for name in meta["policy_joint_names"]]
     written = []
+    plt = pyplot()
 
     def save(figure: plt.Figure, name: str) -> None:
         figure.tight_layout()

@@ -16,13 +16,8 @@ import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import NoReturn, TypeVar
+from typing import TYPE_CHECKING, NoReturn, TypeVar
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only; no display needed
-
-import matplotlib.pyplot as plt
 import numpy as np
 
 from hiwalk.eval.suite import (
@@ -34,8 +29,13 @@ from hiwalk.eval.suite import (
     evaluate,
     evaluate_run,
 )
+from hiwalk.extras import missing_extra
+from hiwalk.plotting import pyplot
 from hiwalk.policy import PolicyFileError, PolicyMismatchError
 from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot
+
+if TYPE_CHECKING:
+    import matplotlib.pyplot as plt
 
 USER_ERRORS = (EvalError, PolicyFileError, PolicyMismatchError, RobotConfigError)
 REPORT_FILE = "eval.json"
@@ -106,6 +106,7 @@ def write_plots(report: EvalReport, directory: Path) -> list[Path]:
     floors.png (each metric against its floor); a plot without data is left out."""
     directory.mkdir(parents=True, exist_ok=True)
     traces, written = report.traces, []
+    plt = pyplot()
 
     def save(figure: plt.Figure, name: str) -> None:
         figure.tight_layout()
@@ -196,6 +197,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if (args.policy is None) == (args.run is None):
         p.error("give either POLICY (an .onnx file) or --run RUN_FOLDER")
+    if args.policy is not None and (missing := missing_extra("train")):  # a run folder needs numpy only
+        p.exit(2, f"hiwalk-eval: error: {missing}\n")
     try:
         if args.run is not None:
             report = evaluate_run(args.run)

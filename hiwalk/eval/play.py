@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from hiwalk.eval.cli import USER_ERRORS, OneLineParser, format_table, positive_seconds, write_plots
 from hiwalk.eval.suite import (
@@ -42,10 +41,12 @@ from hiwalk.eval.suite import (
     tracking_metrics,
     tracking_traces,
 )
+from hiwalk.extras import missing_extra
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, load_robot
 from hiwalk.train.cli import export_main
 
-# Nothing above imports MuJoCo: it picks its GL backend when first imported, and main() chooses one first.
+# Nothing above imports MuJoCo (it picks its GL backend when first imported, and main() chooses one first) or
+# torch (--help and a usage error stay quick).
 if TYPE_CHECKING:
     import mujoco
 
@@ -209,6 +210,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.video is not None and args.video.suffix not in (".gif", ".mp4"):
         p.error(f"--video {args.video}: expected a .gif or .mp4 file name")
+    if missing := missing_extra("train"):
+        p.exit(2, f"hiwalk-play: error: {missing}\n")
     backend = choose_gl_backend() if args.video is not None else None
     if args.video is not None and backend is None:
         print(f"hiwalk-play: no OpenGL backend renders here (tried MUJOCO_GL={', '.join(GL_BACKENDS)}): "
@@ -242,6 +245,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def play(policy_path: Path, segments: list[Segment], seconds: float | None, robot: Robot) -> PlayRun:
     """Run the sequence on one robot."""
+    import torch
+
     policy = load_policy(policy_path, robot, batch_size=1)
     metadata = policy.metadata
     check_ranges(segments, metadata.commands)

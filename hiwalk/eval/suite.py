@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 import yaml
 
 from hiwalk.deploy.telemetry import read_cycles, read_events, read_meta
@@ -264,6 +263,8 @@ class _Probe:
 def rollout(env: HiWalkEnv, policy: OnnxPolicy, steps: int,
             before_step: Callable[[int, np.ndarray], None] | None = None, keep_qpos: bool = False) -> Rollout:
     """Run every robot of `env` for `steps` policy steps; `before_step(k, alive)` may push or set commands."""
+    import torch  # with the environment, as MuJoCo is: hiwalk-eval's --help and a run folder's score skip it
+
     probe = _Probe(env, env.cfg.gait)
     n = env.num_envs
     alive = np.ones(n, dtype=bool)
@@ -428,6 +429,8 @@ class _Trials:
                 return
             pushed[:] = alive
             ids = np.flatnonzero(alive)
+            import torch
+
             kick = torch.zeros(ids.size, env.backend.model.nv, dtype=torch.float64)
             kick[:, 0] = torch.from_numpy(self.cfg.push_speed * np.cos(angles[ids]))
             kick[:, 1] = torch.from_numpy(self.cfg.push_speed * np.sin(angles[ids]))

@@ -7,9 +7,10 @@ import signal
 import sys
 import threading
 
+from hiwalk.extras import missing_extra
 from hiwalk.hal.bus import INTERFACES, expand_channels, socketcan_missing
 from hiwalk.hal.errors import HalError
-from hiwalk.mock.robot import INITIAL_POSES, MockRobot
+from hiwalk.mock.poses import INITIAL_POSES
 from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot
 
 
@@ -28,6 +29,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--imu-rate", type=float, default=500.0, help="IMU frames per second")
     parser.add_argument("--seconds", type=float, default=None, help="stop after this long (default: Ctrl-C)")
     args = parser.parse_args(argv)
+    if missing := missing_extra("mock"):
+        print(f"hiwalk-mock: {missing}", file=sys.stderr)
+        return 2
+    from hiwalk.mock.robot import MockRobot  # MuJoCo loads here, after the arguments
 
     try:
         if args.interface == "socketcan":

@@ -60,10 +60,9 @@ from hiwalk.hal.protocol import (
 )
 from hiwalk.hal.transmission import Transmission
 from hiwalk.mock.firmware import MotorFirmware
+from hiwalk.mock.poses import HANGING_HEIGHT, INITIAL_POSES
 from hiwalk.robot import Robot
 
-INITIAL_POSES = ("standing", "hanging")
-HANGING_HEIGHT = 1.0  # m, pelvis height of the hanging robot: the feet clear the floor
 HARDWARE_VERSION = Version(1, 0, 0)
 _MAX_DELAYED_REPLIES = 4096
 _MAX_LAG_S = 0.1  # run_realtime gives up catching up beyond this and lets the simulation fall behind

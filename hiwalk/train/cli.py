@@ -21,29 +21,22 @@ import subprocess
 import sys
 from pathlib import Path
 from types import FrameType
+from typing import TYPE_CHECKING
 
-import torch
-from rsl_rl.env import VecEnv
-
-from hiwalk.export import ExportParityError, export_policy
-from hiwalk.policy import PolicyFileError, PolicyMetadata
+from hiwalk.extras import missing_extra
+from hiwalk.policy import PolicyFileError
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
-from hiwalk.train.config import PRESETS, ConfigError, TrainConfig, apply_overrides, preset
-from hiwalk.train.models import ARCHS, ModelSetupError
-from hiwalk.train.null_env import null_env_for
-from hiwalk.train.runner import (
-    CONFIG_FILE,
-    POLICY_FILE,
-    HiWalkRunner,
-    build_train_cfg,
-    check_run_dir,
-    checkpoints,
-    load_config,
-    train,
-)
+from hiwalk.train.config import ARCHS, PRESETS, ConfigError, TrainConfig, apply_overrides, preset
+
+# torch, rsl-rl and MuJoCo load in the functions that use them, after the arguments: --help and a usage error
+# take a fraction of a second, and a machine without them hears which extra to install.
+if TYPE_CHECKING:
+    from rsl_rl.env import VecEnv
+
+    from hiwalk.policy import PolicyMetadata
 
 LOG_FILE = "train.log"
-_USER_ERRORS = (ConfigError, RobotConfigError, ModelSetupError, PolicyFileError)
+_USER_ERRORS = (ConfigError, RobotConfigError, PolicyFileError)
 
 
 def _train_parser() -> argparse.ArgumentParser:
@@ -71,6 +64,10 @@ def _train_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = _train_parser()
     args = parser.parse_args(argv)
+    if missing := missing_extra("train"):
+        parser.exit(2, f"hiwalk-train: error: {missing}\n")
+    from hiwalk.train.runner import POLICY_FILE, train
+
     try:
         robot = load_robot(args.robot)
         cfg, run_dir = _resolve_run(args)
@@ -95,6 +92,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _resolve_run(args: argparse.Namespace) -> tuple[TrainConfig, Path]:
     """The config and run directory, checked before anything is written or spawned."""
+    from hiwalk.train.runner import CONFIG_FILE, build_train_cfg, check_run_dir, load_config
+
     if args.max_iterations is not None and args.max_iterations < 1:
         raise ConfigError(f"--max-iterations: expected an integer >= 1, got {args.max_iterations}")
     if args.resume:
@@ -139,6 +138,8 @@ def set_torch_threads(threads: int) -> None:
     # Physics and network take turns, so on an idle machine each could use every core; but on a shared one
     # OpenMP threads that wait for a descheduled sibling cost 3-10x (measured on 2 cores under load), so the
     # default leaves a core's worth of slack.
+    import torch
+
     torch.set_num_threads(threads if threads > 0 else max(1, len(os.sched_getaffinity(0)) // 2))
 
 
@@ -159,6 +160,10 @@ def export_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--output", type=Path, help="the .onnx file (default: beside the checkpoint)")
     parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
     args = parser.parse_args(argv)
+    if missing := missing_extra("train"):
+        parser.exit(2, f"hiwalk-export: error: {missing}\n")
+    from hiwalk.export import ExportParityError
+
     try:
         robot = load_robot(args.robot)
         checkpoint = _pick_checkpoint(args.run, args.checkpoint)
@@ -173,6 +178,10 @@ def export_main(argv: list[str] | None = None) -> int:
 
 def export_checkpoint(run_dir: Path, checkpoint: Path, output: Path, robot: Robot) -> PolicyMetadata:
     """One checkpoint of a run to a parity-checked ONNX file; refused if trained on another description."""
+    from hiwalk.export import export_policy
+    from hiwalk.train.null_env import null_env_for
+    from hiwalk.train.runner import HiWalkRunner, load_config
+
     cfg = load_config(run_dir)
     # The networks need observation shapes only: build them on the zero-cost environment. rsl-rl prints the
     # networks as it builds them, which tells an export nothing.
@@ -188,6 +197,8 @@ def export_checkpoint(run_dir: Path, checkpoint: Path, output: Path, robot: Robo
 
 
 def _pick_checkpoint(run_dir: Path, name: str | None) -> Path:
+    from hiwalk.train.runner import checkpoints
+
     found = checkpoints(run_dir)
     if name is None:
         if not found:

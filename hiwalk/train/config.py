@@ -25,6 +25,7 @@ from hiwalk.robot import Robot
 from hiwalk.train.rewards_config import RewardsConfig, RewardsConfigError
 
 Check = Callable[[Any], "str | None"]
+ARCHS = ("lstm", "gru", "mlp", "cnn1d")  # the network families hiwalk.train.models builds
 
 
 class ConfigError(ValueError):
@@ -242,7 +243,7 @@ class ModelConfig(_Table):
 
     SECTION = "model"
 
-    arch: str = _field("lstm", choice("lstm", "gru", "mlp", "cnn1d"))
+    arch: str = _field("lstm", choice(*ARCHS))
     rnn_hidden_dim: int = _field(128, integer(1))
     actor_hidden_dims: tuple[int, ...] = _field((256, 128), positive_integers)
     critic_hidden_dims: tuple[int, ...] = _field((256, 256, 128), positive_integers)

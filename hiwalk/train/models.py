@@ -23,12 +23,13 @@ from rsl_rl.utils import resolve_nn_activation
 from tensordict import TensorDict
 from torch import nn
 
-ARCHS = ("lstm", "gru", "mlp", "cnn1d")
+from hiwalk.train.config import ARCHS, ConfigError
+
 CNN1D_CLASS = "hiwalk.train.models:CNN1DModel"
 
 
-class ModelSetupError(ValueError):
-    """An architecture that cannot be built for the observation layout; the message names the setting."""
+class ModelSetupError(ConfigError):
+    """An architecture that cannot be built for the observation layout: a setting error, named in the message."""
 
 
 class CNN1DModel(MLPModel):
