@@ -19,16 +19,14 @@ import numpy as np
 import yaml
 
 from hiwalk.hal.protocol import COMMAND_TIMEOUT_MS, FIRMWARE_TABLES
+from hiwalk.robot_error import RobotConfigError
+from hiwalk.shipped import ROBOT_CONFIGS
 
-DEFAULT_ROBOT_DIR = Path(__file__).resolve().parent.parent / "robot_configs" / "hi"
+DEFAULT_ROBOT_DIR = ROBOT_CONFIGS / "hi"
 ROLES = ("policy", "held")
 IMU_SOURCES = ("yesense", "can")
 COMMAND_AXES = ("lin_vel_x", "lin_vel_y", "ang_vel_z")  # vx, vy (m/s), wz (rad/s): a velocity command's order
 _DIGEST = re.compile(r"[0-9a-f]{64}")
-
-
-class RobotConfigError(ValueError):
-    """A robot description that cannot be used; the message names the file and the field."""
 
 
 @dataclass(frozen=True)

@@ -64,10 +64,9 @@ from hiwalk.hal.protocol import (
 )
 from hiwalk.hal.transmission import Transmission
 from hiwalk.mock.firmware import FirmwareIdentity, MotorFirmware
+from hiwalk.mock.poses import HANGING_HEIGHT, INITIAL_POSES
 from hiwalk.robot import Robot
 
-INITIAL_POSES = ("standing", "hanging")
-HANGING_HEIGHT = 1.0  # m, pelvis height of the hanging robot: the feet clear the floor
 _MAX_DELAYED_REPLIES = 4096
 _MAX_LAG_S = 0.1  # run_realtime gives up catching up beyond this and lets the simulation fall behind
 _TIME_EPS = 1e-9  # data.time sums physics_dt steps: compare due times with this slack

@@ -38,6 +38,7 @@ from rsl_rl.utils.logger import Logger
 from hiwalk.export import export_policy
 from hiwalk.robot import Robot
 from hiwalk.train.config import ConfigError, TrainConfig
+from hiwalk.train.errors import CheckpointError
 from hiwalk.train.models import model_cfgs
 
 CONFIG_FILE = "config.yaml"
@@ -49,10 +50,6 @@ COLLECTION_TIME, LEARNING_TIME = "Perf/collection_time", "Perf/learning_time"
 
 Metrics = dict[str, dict[int, float]]  # tag -> iteration -> value
 _UNPICKLER_REASON = re.compile(r"WeightsUnpickler error: (.*?)(?:\. |\n|$)")
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that is refused or cannot be read; the message names the file and is one line."""
 
 
 def load_checkpoint(path: str | Path, map_location: str | None = None) -> dict[str, Any]:
