@@ -28,8 +28,9 @@ class PhysicsBackend(ABC):
     device: torch.device
 
     @abstractmethod
-    def reset(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
-        """Restart the given simulations from (qpos, qvel), controls zero, derived fields recomputed."""
+    def reset(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor, ctrl: torch.Tensor) -> None:
+        """Restart the given simulations from (qpos, qvel) holding the controls `ctrl` (len(env_ids), nu), as if
+        held since long before (a delayed actuator's history holds them too); derived fields recomputed."""
 
     @abstractmethod
     def set_ctrl(self, ctrl: torch.Tensor) -> None:
@@ -79,6 +80,8 @@ class MujocoBatchBackend(PhysicsBackend):
         self._ctrl = self._batch.bind("ctrl")
         self._fields = {name: self._batch.bind(name) for name in fields}
         self._fields.update(qpos=self._qpos, qvel=self._qvel)
+        self._history = self._batch.bind("history") if model.nhistory else None
+        self._history_values = _control_history_values(model)
 
     @property
     def num_threads(self) -> int:
@@ -90,13 +93,17 @@ class MujocoBatchBackend(PhysicsBackend):
     def _tensor(self, array: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32)).to(self.device)
 
-    def reset(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+    def reset(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor, ctrl: torch.Tensor) -> None:
         ids = self._ids(env_ids)
         if not ids.size:
             return
         self._batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._qpos[ids] = qpos.detach().cpu().double().numpy()
         self._qvel[ids] = qvel.detach().cpu().double().numpy()
+        held = ctrl.detach().cpu().double().numpy()
+        self._ctrl[ids] = held
+        if self._history is not None:
+            self._history[ids[:, None, None], self._history_values] = held[:, :, None]
         self._batch.forward(ids)
 
     def set_ctrl(self, ctrl: torch.Tensor) -> None:
@@ -130,3 +137,19 @@ class MujocoBatchBackend(PhysicsBackend):
         ids = self._ids(env_ids)
         if ids.size:
             self._batch.set_const(ids)
+
+
+def _control_history_values(model: mujoco.MjModel) -> np.ndarray:
+    """(nu, samples): where each delayed actuator keeps its past controls in MjData.history, found by letting
+    mj_initCtrlHistory write a marker into a scratch MjData (empty without delayed actuators)."""
+    samples = int(model.actuator_history[:, 0].max()) if model.nu and model.nhistory else 0
+    slots = np.zeros((model.nu, samples), dtype=np.int64)
+    if not samples:
+        return slots
+    data = mujoco.MjData(model)
+    for actuator in range(model.nu):
+        before = data.history.copy()
+        count = int(model.actuator_history[actuator, 0])
+        mujoco.mj_initCtrlHistory(model, data, actuator, None, np.full((count, 1), np.nan))
+        slots[actuator] = np.flatnonzero(np.isnan(data.history) & ~np.isnan(before))
+    return slots

@@ -176,9 +176,9 @@ class GaitConfig(_Table):
 class CommandConfig(_Table):
     SECTION = "commands"
 
-    lin_vel_x: tuple[float, float] = _field((-0.3, 0.6), interval())   # m/s, base frame
+    lin_vel_x: tuple[float, float] = _field((-0.4, 0.8), interval())   # m/s, base frame
     lin_vel_y: tuple[float, float] = _field((-0.3, 0.3), interval())   # m/s
-    ang_vel_z: tuple[float, float] = _field((-0.6, 0.6), interval())   # rad/s
+    ang_vel_z: tuple[float, float] = _field((-0.8, 0.8), interval())   # rad/s
     resample_interval_s: float = _field(8.0, number(positive=True))
     standing_fraction: float = _field(0.1, number(lo=0.0, hi=1.0))      # share of zero (standing) commands
 
@@ -187,8 +187,9 @@ class CommandConfig(_Table):
 class RandomizationConfig(_Table):
     """Per-environment ranges, sampled uniformly at every reset; pushes also on their interval.
 
-    A range [x, x] fixes the value; `enabled: false` gives every environment the nominal robot, no pushes, no
-    latency, no initial-state noise and no observation noise (for evaluation).
+    A range [x, x] fixes the value; `enabled: false` gives every environment the nominal robot (hi.xml as it is:
+    constant torque limits, no torsional friction), no pushes, no latency, no initial-state noise and no
+    observation noise (for evaluation). Where each default range comes from: docs/training.md.
     """
 
     SECTION = "randomization"
@@ -202,10 +203,14 @@ class RandomizationConfig(_Table):
     kd_scale: tuple[float, float] = _field((0.85, 1.15), interval(0.0))
     motor_strength: tuple[float, float] = _field((0.85, 1.15), interval(0.01))    # torque limit scale
     joint_damping_scale: tuple[float, float] = _field((0.8, 1.2), interval(0.0))
-    joint_armature_scale: tuple[float, float] = _field((0.8, 1.2), interval(0.0))
+    joint_armature_scale: tuple[float, float] = _field((0.5, 1.5), interval(0.0))  # each motor model
     joint_frictionloss: tuple[float, float] = _field((0.0, 0.05), interval(0.0))  # Nm, every joint
     encoder_bias: tuple[float, float] = _field((-0.02, 0.02), interval())         # rad, each joint
-    action_latency_steps: tuple[int, int] = _field((0, 1), integer_interval(0))   # policy steps
+    action_latency_physics_steps: tuple[int, int] = _field((0, 4), integer_interval(0))  # 0-20 ms at 5 ms
+    no_load_speed_scale: tuple[float, float] = _field((0.8, 1.2), interval(0.01))  # each motor model
+    contact_timeconst: tuple[float, float] = _field((0.01, 0.04), interval(0.001))  # s, solref[0], every geom
+    contact_dampratio: tuple[float, float] = _field((1.0, 2.0), interval(0.01))     # solref[1], every geom
+    torsional_friction: tuple[float, float] = _field((0.005, 0.2), interval(0.0))  # m, the feet (condim 4)
     push_interval_s: float = _field(4.0, number(positive=True))
     push_lin_vel: float = _field(0.5, number(lo=0.0))        # m/s, max xy kick of the base
     push_ang_vel: float = _field(0.4, number(lo=0.0))        # rad/s, max kick about each base axis

@@ -1,10 +1,11 @@
 """HiWalkEnv: the rsl-rl VecEnv over many randomised simulations of the Hi.
 
-One policy step: clip the actions, turn them into joint targets around the default pose, delay them per
-environment, subtract the encoder bias (the motors see biased positions), run `decimation` physics steps with the
-PD in MuJoCo's actuators, measure, reward, end fallen and timed-out episodes, reset them with new randomisation,
-and observe. Every step is vectorised over environments; physics, gait, commands, randomisation, rewards and
-observations each live in their own module.
+One policy step: clip the actions, turn them into joint targets around the default pose, subtract the encoder
+bias (the motors see biased positions), run `decimation` physics steps with the PD in MuJoCo's actuators (each
+environment's targets delayed by its drawn latency in MuJoCo's actuator delay, its torque limits following its
+motors' speed before every physics step), measure, reward, end fallen and timed-out episodes, reset them with new
+randomisation, and observe. Every step is vectorised over environments; physics, gait, commands, randomisation,
+rewards and observations each live in their own module.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from hiwalk.train.commands import CommandSampler
 from hiwalk.train.config import ConfigError, TrainConfig, control_timing
 from hiwalk.train.fused import fused
 from hiwalk.train.gait import GaitReference
-from hiwalk.train.randomization import ActionDelay, DomainRandomizer
+from hiwalk.train.randomization import DomainRandomizer, simulation_model
 from hiwalk.train.rewards import RewardManager, RewardState
 
 T = TypeVar("T")
@@ -118,8 +119,7 @@ class HiWalkEnv(VecEnv):
         generator = torch.Generator(device=self.device).manual_seed(seed)
         self._generator = generator
 
-        model = mujoco.MjModel.from_xml_path(str(robot.mjcf_path))
-        model.opt.timestep = timing.physics_timestep
+        model = simulation_model(robot, cfg.randomization, timing.physics_timestep)
         self.backend: PhysicsBackend = MujocoBatchBackend(model, self.num_envs, cfg.env.num_threads, self.device,
                                                           DERIVED_FIELDS)
         self._index = _ModelIndex(model, robot, self.device)
@@ -140,7 +140,6 @@ class HiWalkEnv(VecEnv):
                             velocity_limits=constant(robot.array("velocity_limit", joints)),
                             effort_limits=constant(robot.array("effort_limit", joints)))
         self._arm_index, self._thigh_index = self.gait.arm_index, self.gait.leg_index[:, 0]
-        self._delay = ActionDelay(self.num_envs, self.randomizer.max_latency, self._default_model)
         self._noise = constant(spec.noise_vector()) if cfg.randomization.enabled else None
         slots = dict(zip([name for name, _ in ACTOR_TERMS], _slices(ACTOR_TERMS), strict=True))
         self._joint_pos_slot = slots["joint_pos"]
@@ -175,9 +174,13 @@ class HiWalkEnv(VecEnv):
         self.actions = actions.to(self.device, torch.float32).clamp(-clip, clip)
         target = self._default_model.expand(self.num_envs, -1).clone()
         target.index_add_(1, self._policy_to_model, self.cfg.env.action_scale * self.actions)
-        delayed = self._delay(target, self.randomizer.latency)
-        self.backend.set_ctrl((delayed - self.randomizer.encoder_bias)[:, self._index.actuator_joint])
-        self.backend.step(self.decimation)
+        self.backend.set_ctrl((target - self.randomizer.encoder_bias)[:, self._index.actuator_joint])
+        if self.randomizer.limits_torque:
+            for _ in range(self.decimation):
+                self.randomizer.limit_torques()
+                self.backend.step(1)
+        else:
+            self.backend.step(self.decimation)
         self.episode_length_buf += 1
         self.commands.step()
 
@@ -211,12 +214,12 @@ class HiWalkEnv(VecEnv):
             log["/env/fall_fraction"] = float(fallen[env_ids].float().mean())
         self.randomizer.randomize(env_ids)
         qpos, qvel = self.randomizer.initial_state(env_ids)
-        self.backend.reset(env_ids, qpos, qvel)
+        held = (self._default_model - self.randomizer.encoder_bias[env_ids])[:, self._index.actuator_joint]
+        self.backend.reset(env_ids, qpos, qvel, held)
         self.commands.resample(env_ids)
         self.episode_length_buf[env_ids] = 0
         for buffer in (self.actions, self._last_actions, self._last_last_actions, self._feet_air_time):
             buffer[env_ids] = 0.0
-        self._delay.reset(env_ids, self._default_model)
         return log
 
     def _measure(self) -> _Snapshot:

@@ -2,11 +2,16 @@
 
 Physical parameters are drawn per environment at every reset and written into that simulation's own model
 fields through the backend (no MjModel per environment); mj_setConst follows where MuJoCo derives constants from
-them. Pushes kick the base velocity on a per-environment timer. The draws stay available for the critic.
+them. Two things the real Hi does and hi.xml does not are switched on in the model itself (`simulation_model`):
+torsional friction at the feet (condim 4) and a control history, so that MuJoCo's actuator delay holds each
+target back a drawn number of physics steps. The motors' torque falls with their speed toward the no-load speed:
+`limit_torques` narrows each actuator's force range to that envelope before every physics step. Pushes kick the
+base velocity on a per-environment timer. The draws stay available for the critic.
 """
 
 from __future__ import annotations
 
+import mujoco
 import torch
 
 from hiwalk.robot import Robot
@@ -14,6 +19,29 @@ from hiwalk.train.backend import PhysicsBackend
 from hiwalk.train.config import ConfigError, RandomizationConfig
 
 FREE_JOINT_DOFS = 6
+TORSIONAL_CONDIM = 4   # MuJoCo's contact dimension with torsional friction
+
+
+def foot_geoms(model: mujoco.MjModel, robot: Robot) -> list[int]:
+    feet = {model.body(name).id for name in robot.links.feet}
+    return [g for g in range(model.ngeom) if model.geom_bodyid[g] in feet
+            and (model.geom_contype[g] or model.geom_conaffinity[g])]
+
+
+def simulation_model(robot: Robot, cfg: RandomizationConfig, physics_timestep: float) -> mujoco.MjModel:
+    """hi.xml at `physics_timestep`; when randomising, with torsional friction at the feet and room in each
+    actuator's control history for the longest drawn latency (MuJoCo compiles that buffer's size in)."""
+    if not cfg.enabled:
+        model = mujoco.MjModel.from_xml_path(str(robot.mjcf_path))
+    else:
+        spec = mujoco.MjSpec.from_file(str(robot.mjcf_path))
+        samples = cfg.action_latency_physics_steps[1] + 1 if cfg.action_latency_physics_steps[1] else 0
+        for actuator in spec.actuators:
+            actuator.nsample = samples
+        model = spec.compile()
+        model.geom_condim[foot_geoms(model, robot)] = TORSIONAL_CONDIM
+    model.opt.timestep = physics_timestep
+    return model
 
 
 class DomainRandomizer:
@@ -29,6 +57,8 @@ class DomainRandomizer:
         self._base = model.body(robot.links.base).id
         self._collision_geoms = torch.tensor(
             [g for g in range(model.ngeom) if model.geom_contype[g] or model.geom_conaffinity[g]], device=device)
+        self._foot_geoms = torch.tensor(foot_geoms(model, robot), device=device)
+        self._timestep = float(model.opt.timestep)
         self._joint_dofs = torch.tensor([model.jnt_dofadr[model.joint(j).id] for j in robot.joint_names],
                                         device=device)
         self._joint_qpos = torch.tensor([model.jnt_qposadr[model.joint(j).id] for j in robot.joint_names],
@@ -38,7 +68,9 @@ class DomainRandomizer:
         self._default_qpos = torch.tensor(model.key("default").qpos, dtype=torch.float64, device=device)
         self._nominal = {name: backend.model_field(name)[0].double() for name in (
             "geom_friction", "body_mass", "body_inertia", "body_ipos", "actuator_gainprm", "actuator_biasprm",
-            "actuator_forcerange", "dof_damping", "dof_armature", "dof_frictionloss")}
+            "actuator_forcerange", "dof_damping", "dof_armature", "dof_frictionloss", "geom_solref")}
+        self._motors = _MotorTable(model, robot, device)
+        self._everyone = torch.arange(n, device=device)
         lightest_base = self._nominal["body_mass"][self._base] * cfg.link_mass_scale[0] + cfg.added_base_mass[0]
         if cfg.enabled and lightest_base <= 0:
             raise ConfigError(f"randomization.added_base_mass: {cfg.added_base_mass[0]} kg would leave the base "
@@ -55,17 +87,24 @@ class DomainRandomizer:
         self.added_mass = torch.zeros(n, device=device)
         self.com_offset = torch.zeros(n, 3, device=device)
         self.kp_scale, self.kd_scale, self.motor_strength = ones(), ones(), ones()
-        self.joint_damping_scale, self.joint_armature_scale = ones(), ones()
+        self.joint_damping_scale = ones()
+        self.joint_armature_scale = ones(self._motors.count)     # one draw per motor model
+        self.no_load_speed_scale = ones(self._motors.count)      # one draw per motor model
         self.joint_frictionloss = torch.zeros(n, device=device)
         self.encoder_bias = torch.zeros(n, len(robot.joint_names), device=device)
-        self.latency = torch.zeros(n, dtype=torch.long, device=device)
+        self.latency = torch.zeros(n, dtype=torch.long, device=device)   # physics steps
+        nominal_solref = self._nominal["geom_solref"][self._collision_geoms[0]]
+        self.contact_solref = nominal_solref.float().expand(n, 2).clone()    # (timeconst, dampratio)
+        torsion = self._nominal["geom_friction"][self._foot_geoms[0], 1] if len(self._foot_geoms) else 0.0
+        self.torsional_friction = ones() * float(torsion)
         self.push_lin_vel = torch.zeros(n, 2, device=device)
         self.push_ang_vel = torch.zeros(n, 3, device=device)
         self._steps_to_push = torch.full((n,), self._push_interval, dtype=torch.long, device=device)
 
     @property
-    def max_latency(self) -> int:
-        return self.cfg.action_latency_steps[1] if self.enabled else 0
+    def limits_torque(self) -> bool:
+        """Whether the torque limits follow the motors' speed (`limit_torques` before every physics step)."""
+        return self.enabled
 
     def _uniform(self, bounds: tuple[float, float], *shape: int) -> torch.Tensor:
         low, high = bounds
@@ -84,11 +123,15 @@ class DomainRandomizer:
         self.kd_scale[env_ids] = self._uniform(cfg.kd_scale, k)
         self.motor_strength[env_ids] = self._uniform(cfg.motor_strength, k)
         self.joint_damping_scale[env_ids] = self._uniform(cfg.joint_damping_scale, k)
-        self.joint_armature_scale[env_ids] = self._uniform(cfg.joint_armature_scale, k)
+        self.joint_armature_scale[env_ids] = self._uniform(cfg.joint_armature_scale, k, self._motors.count)
+        self.no_load_speed_scale[env_ids] = self._uniform(cfg.no_load_speed_scale, k, self._motors.count)
         self.joint_frictionloss[env_ids] = self._uniform(cfg.joint_frictionloss, k)
         self.encoder_bias[env_ids] = self._uniform(cfg.encoder_bias, k, self.encoder_bias.shape[1])
-        low, high = cfg.action_latency_steps
+        low, high = cfg.action_latency_physics_steps
         self.latency[env_ids] = torch.randint(low, high + 1, (k,), device=self._device, generator=self._generator)
+        self.contact_solref[env_ids, 0] = self._uniform(cfg.contact_timeconst, k)
+        self.contact_solref[env_ids, 1] = self._uniform(cfg.contact_dampratio, k)
+        self.torsional_friction[env_ids] = self._uniform(cfg.torsional_friction, k)
         self.push_lin_vel[env_ids] = 0.0
         self.push_ang_vel[env_ids] = 0.0
         # the first push comes at a random time, so that environments are not pushed in lockstep
@@ -104,7 +147,15 @@ class DomainRandomizer:
 
         friction = per_env("geom_friction")
         friction[:, self._collision_geoms, 0] = self.friction[env_ids, None].double()
+        friction[:, self._foot_geoms, 1] = self.torsional_friction[env_ids, None].double()
         set_field("geom_friction", env_ids, friction)
+        # every colliding geom gets the same solref, so MuJoCo's mix of a contact's two geoms is that value
+        solref = per_env("geom_solref")
+        solref[:, self._collision_geoms] = self.contact_solref[env_ids, None].double()
+        set_field("geom_solref", env_ids, solref)
+        if self.cfg.action_latency_physics_steps[1]:
+            delay = (self.latency[env_ids].double() * self._timestep)[:, None]
+            set_field("actuator_delay", env_ids, delay.expand(k, self._motors.actuator_model.numel()))
 
         mass_scale = self.link_mass_scale[env_ids].double()
         mass_scale[:, 0] = 1.0  # the world body
@@ -130,15 +181,32 @@ class DomainRandomizer:
         set_field("actuator_forcerange", env_ids, nominal["actuator_forcerange"] * strength)
 
         dofs = self._joint_dofs
-        for name, value in (("dof_damping", self.joint_damping_scale), ("dof_armature", self.joint_armature_scale)):
-            field = per_env(name)
-            field[:, dofs] *= value[env_ids, None].double()
-            set_field(name, env_ids, field)
+        damping = per_env("dof_damping")
+        damping[:, dofs] *= self.joint_damping_scale[env_ids, None].double()
+        set_field("dof_damping", env_ids, damping)
+        armature = per_env("dof_armature")
+        armature[:, dofs] *= self.joint_armature_scale[env_ids][:, self._motors.joint_model].double()
+        set_field("dof_armature", env_ids, armature)
         frictionloss = per_env("dof_frictionloss")
         frictionloss[:, dofs] = self.joint_frictionloss[env_ids, None].double()
         set_field("dof_frictionloss", env_ids, frictionloss)
         # masses, inertias, CoM and armature feed mj_setConst's derived quantities
         self._backend.update_constants(env_ids)
+
+    def limit_torques(self) -> None:
+        """Narrow every simulation's actuator force ranges to its motors' torque-speed envelope at the current
+        joint speeds: driving along its motion a motor gives at most peak * (1 - |speed| / no-load speed), and
+        never more than the joint's limit; braking it gives the joint's whole limit."""
+        motors = self._motors
+        speed = self._backend.read("qvel")[:, motors.actuator_dof]
+        strength = self.motor_strength[:, None]
+        no_load = motors.no_load_speed * self.no_load_speed_scale[:, motors.actuator_model]
+        envelope = (motors.peak_torque * strength * (1.0 - speed.abs() / no_load)).clamp(min=0.0)
+        limit = motors.joint_limit * strength
+        driving = torch.minimum(limit, envelope)
+        upper = torch.where(speed > 0, driving, limit)
+        lower = -torch.where(speed < 0, driving, limit)
+        self._backend.set_model_field("actuator_forcerange", self._everyone, torch.stack([lower, upper], dim=-1))
 
     def initial_state(self, env_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(qpos, qvel) to start these environments from: the default keyframe, perturbed when enabled."""
@@ -191,23 +259,26 @@ class DomainRandomizer:
         }
 
 
-class ActionDelay:
-    """Joint targets reach the motors a per-environment number of policy steps late (0: at once)."""
+class _MotorTable:
+    """Per actuator (model order), the motor behind it: its model's peak torque and no-load speed (robot.yaml's
+    torque and velocity limits of the motor model), the joint's own torque limit (the nominal force range), and
+    which motor model it is (the draws per motor model index by it)."""
 
-    def __init__(self, num_envs: int, max_delay: int, initial: torch.Tensor) -> None:
-        self._history = initial.expand(max_delay + 1, num_envs, -1).clone()
-        self._head = 0
+    def __init__(self, model: mujoco.MjModel, robot: Robot, device: torch.device) -> None:
+        names = sorted(robot.motor_models)
+        self.count = len(names)
+        joints = {joint.name: joint for joint in robot.joints}
+        actuated = [model.joint(model.actuator_trnid[a, 0]).name for a in range(model.nu)]
+        motor = [joints[name].motor.model for name in actuated]
 
-    def reset(self, env_ids: torch.Tensor, target: torch.Tensor) -> None:
-        """Make the history of these environments hold `target` (e.g. the default pose)."""
-        self._history[:, env_ids] = target
+        def tensor(values: list[float]) -> torch.Tensor:
+            return torch.tensor(values, dtype=torch.float32, device=device)
 
-    def __call__(self, target: torch.Tensor, delay: torch.Tensor) -> torch.Tensor:
-        """Record this step's targets (N, dim) and return those of `delay` (N,) steps ago."""
-        length = self._history.shape[0]
-        if length == 1:
-            return target
-        self._head = (self._head + 1) % length
-        self._history[self._head] = target
-        slots = ((self._head - delay) % length).view(1, -1, 1).expand(1, -1, target.shape[1])
-        return self._history.gather(0, slots)[0]
+        self.actuator_model = torch.tensor([names.index(m.name) for m in motor], device=device)
+        self.actuator_dof = torch.tensor([int(model.jnt_dofadr[model.joint(name).id]) for name in actuated],
+                                         device=device)
+        self.joint_model = torch.tensor([names.index(joints[name].motor.model.name) for name in robot.joint_names],
+                                        device=device)
+        self.peak_torque = tensor([m.torque_limit for m in motor])
+        self.no_load_speed = tensor([m.velocity_limit for m in motor])
+        self.joint_limit = tensor([float(model.actuator_forcerange[a, 1]) for a in range(model.nu)])

@@ -117,7 +117,8 @@ def test_a_fallen_env_is_reset_alone() -> None:
         env.step(torch.zeros(3, 14))
     lying = torch.as_tensor(env.backend.model.key("default").qpos, dtype=torch.float64)[None].clone()
     lying[0, 2] = 0.12
-    env.backend.reset(torch.tensor([0]), lying, torch.zeros(1, env.backend.model.nv, dtype=torch.float64))
+    env.backend.reset(torch.tensor([0]), lying, torch.zeros(1, env.backend.model.nv, dtype=torch.float64),
+                      torch.zeros(1, env.backend.model.nu))
     _, _, dones, extras = env.step(torch.zeros(3, 14))
     assert dones.tolist() == [1, 0, 0] and dones.dtype == torch.long
     assert not extras["time_outs"].any()

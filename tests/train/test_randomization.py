@@ -24,7 +24,9 @@ NEUTRAL: dict[str, Any] = dict(
     friction=(1.0, 1.0), link_mass_scale=(1.0, 1.0), added_base_mass=(0.0, 0.0), base_com_offset=(0.0, 0.0),
     kp_scale=(1.0, 1.0), kd_scale=(1.0, 1.0), motor_strength=(1.0, 1.0), joint_damping_scale=(1.0, 1.0),
     joint_armature_scale=(1.0, 1.0), joint_frictionloss=(0.0, 0.0), encoder_bias=(0.0, 0.0),
-    action_latency_steps=(0, 0), push_lin_vel=0.0, push_ang_vel=0.0, init_joint_pos=0.0, init_joint_vel=0.0,
+    action_latency_physics_steps=(0, 0), no_load_speed_scale=(1.0, 1.0), contact_timeconst=(0.02, 0.02),
+    contact_dampratio=(1.0, 1.0), torsional_friction=(0.005, 0.005), push_lin_vel=0.0, push_ang_vel=0.0,
+    init_joint_pos=0.0, init_joint_vel=0.0,
     init_base_lin_vel=0.0, init_base_ang_vel=0.0, init_base_yaw=0.0,
 )
 
@@ -83,7 +85,7 @@ def test_draws_are_per_env_and_within_range(knob: str) -> None:
     env = make_env(8, randomization={CONFIG_NAME.get(knob, knob): (low, high)})
     values = getattr(env.randomizer, knob)
     assert torch.all((values >= low) & (values <= high))
-    assert values.unique().numel() == 8
+    assert values.unique().numel() == values.numel()   # per env (and per motor model where drawn so)
 
 
 def test_draws_reach_the_model_fields_of_each_simulation() -> None:
@@ -103,14 +105,18 @@ def test_draws_reach_the_model_fields_of_each_simulation() -> None:
     torch.testing.assert_close(field("actuator_forcerange")[:, :, 1], effort, **close)
     damping = torch.tensor([j.motor.model.damping for j in ROBOT.joints]) * r.joint_damping_scale[:, None]
     torch.testing.assert_close(field("dof_damping")[:, dofs], damping, **close)
-    armature = torch.tensor([j.motor.model.armature for j in ROBOT.joints]) * r.joint_armature_scale[:, None]
+    # one armature draw per motor model: every joint behind a model gets that model's draw
+    models = sorted(ROBOT.motor_models)
+    joint_model = [models.index(j.motor.model.name) for j in ROBOT.joints]
+    armature = torch.tensor([j.motor.model.armature for j in ROBOT.joints]) * r.joint_armature_scale[:, joint_model]
     torch.testing.assert_close(field("dof_armature")[:, dofs], armature, **close)
+    assert len(set(joint_model)) == 3 and r.joint_armature_scale.shape == (4, 3)
     torch.testing.assert_close(field("dof_frictionloss")[:, dofs], r.joint_frictionloss[:, None].expand(-1, 23),
                                **close)
 
 
 def test_low_friction_slides_further() -> None:
-    env = make_env(4, randomization={"friction": (0.05, 1.5)})
+    env = make_env(4, randomization={"friction": (0.05, 0.5)})
     kick = torch.zeros(4, env.backend.model.nv, dtype=torch.float64)
     kick[:, 1] = 1.0   # sideways, every environment alike
     env.backend.add_qvel(torch.arange(4), kick)
@@ -160,7 +166,11 @@ def test_motor_and_joint_knobs_change_how_fast_a_joint_follows_its_target(knob: 
         env.step(actions)
     moved = joint_positions(env)[:, ARM] - start
     assert torch.all(moved > 0.005)
-    assert spearman_sign(getattr(env.randomizer, knob), moved) == sign
+    drawn = getattr(env.randomizer, knob)
+    if knob == "joint_armature_scale":   # drawn per motor model: the shoulder's
+        drawn = drawn[:, sorted(ROBOT.motor_models).index(ROBOT.joints[ROBOT.joint_names.index(
+            "l_shoulder_pitch")].motor.model.name)]
+    assert spearman_sign(drawn, moved) == sign
 
 
 def test_encoder_bias_offsets_what_the_policy_sees_and_where_the_motors_hold() -> None:
@@ -182,19 +192,94 @@ def test_encoder_bias_offsets_what_the_policy_sees_and_where_the_motors_hold() -
     torch.testing.assert_close(held, -waist_bias, atol=0.01, rtol=0.0)
 
 
-def test_action_latency_delays_the_motors_by_whole_policy_steps() -> None:
-    env = make_env(12, randomization={"action_latency_steps": (0, 3)})
+def test_action_latency_delays_the_motors_by_whole_physics_steps() -> None:
+    env = make_env(15, randomization={"action_latency_physics_steps": (0, 4)})
     latency = env.randomizer.latency
-    assert set(latency.tolist()) == {0, 1, 2, 3}
-    start = joint_positions(env)[:, ARM].clone()
-    actions = torch.zeros(12, 14)
+    assert set(latency.tolist()) == {0, 1, 2, 3, 4}
+    arm = env.backend.model.actuator("l_shoulder_pitch").id
+    held = env.backend.read("actuator_force")[:, arm].clone()
+    actions = torch.zeros(15, 14)
     actions[:, ARM] = 10.0
-    first_motion = torch.full((12,), -1)
+    first_change = torch.full((15,), -1)
+    env.step(actions)   # sets the targets, then runs 4 physics steps; the fifth below
+    # actuator_force is the last physics step's: replay the targets' arrival step by step on a twin batch
+    twin = make_env(15, randomization={"action_latency_physics_steps": (0, 4)})
+    twin.randomizer.latency[:] = latency
+    twin.randomizer._write_model(torch.arange(15))
+    target = torch.as_tensor(ROBOT.array("default_position"), dtype=torch.float32).expand(15, -1).clone()
+    target[:, ROBOT.joint_names.index("l_shoulder_pitch")] += 2.5
+    twin.backend.set_ctrl(target[:, twin._index.actuator_joint])
     for step in range(6):
-        env.step(actions)
-        moving = (joint_positions(env)[:, ARM] - start).abs() > 0.01
-        first_motion[moving & (first_motion < 0)] = step
-    assert torch.equal(first_motion, latency)
+        twin.backend.step(1)
+        changed = (twin.backend.read("actuator_force")[:, arm] - held).abs() > 1.0
+        first_change[changed & (first_change < 0)] = step
+    assert torch.equal(first_change, latency)
+    # in the env, the later the target arrives within the policy step, the less the arm has moved by its end
+    moved = (joint_positions(env)[:, ARM] - ROBOT.joints[ROBOT.joint_names.index("l_shoulder_pitch")]
+             .default_position).abs()
+    by_latency = torch.stack([moved[latency == k].mean() for k in range(5)])
+    assert torch.all(by_latency[1:] < by_latency[:-1])
+
+
+def test_a_stiffer_contact_lowers_floor_penetration() -> None:
+    env = make_env(5, randomization={"contact_timeconst": (0.01, 0.05)})
+    for _ in range(50):
+        env.step(torch.zeros(5, 14))
+    sole_height = env.backend.read("site_xpos", env._index.sites[:2])[:, :, 2].mean(1)
+    assert torch.all(sole_height < 0.0)   # the soles sit in the floor: soft contact
+    timeconst = env.randomizer.contact_solref[:, 0]
+    assert spearman_sign(timeconst, -sole_height) == +1
+    solref = env.backend.model_field("geom_solref")
+    torch.testing.assert_close(solref[:, env.backend.model.geom("floor").id], env.randomizer.contact_solref)
+
+
+def test_torsional_friction_resists_the_feet_turning_on_the_floor() -> None:
+    env = make_env(4, randomization={"torsional_friction": (0.0, 0.3)})
+    feet = [env.backend.model.geom(g).id for g in range(env.backend.model.ngeom)
+            if env.backend.model.geom_bodyid[g] in {env.backend.model.body(b).id for b in ROBOT.links.feet}]
+    assert all(env.backend.model.geom_condim[g] == 4 for g in feet)
+    for _ in range(10):
+        env.step(torch.zeros(4, 14))
+    start_yaw = 2 * torch.atan2(env.backend.read("qpos")[:, 6], env.backend.read("qpos")[:, 3])
+    spin = torch.zeros(4, env.backend.model.nv, dtype=torch.float64)
+    spin[:, 5] = 3.0   # rad/s about the vertical
+    env.backend.add_qvel(torch.arange(4), spin)
+    for _ in range(10):
+        env.step(torch.zeros(4, 14))
+    turned = (2 * torch.atan2(env.backend.read("qpos")[:, 6], env.backend.read("qpos")[:, 3]) - start_yaw).abs()
+    assert spearman_sign(env.randomizer.torsional_friction, turned) == -1
+
+
+def test_the_torque_speed_envelope_caps_torque_at_speed() -> None:
+    """The shoulder's 4538 motor: 17 Nm peak, 44 rad/s no-load. Spinning forward at 22 rad/s with its target far
+    ahead, it may give 17 (1 - 22/44) = 8.5 Nm along the motion; braking it keeps its whole 17 Nm."""
+    env = make_env(3, randomization={"no_load_speed_scale": (1.0, 1.0)})
+    model = env.backend.model
+    arm = model.actuator("l_shoulder_pitch").id
+    joint = ROBOT.joints[ROBOT.joint_names.index("l_shoulder_pitch")]
+    assert (joint.motor.model.torque_limit, joint.motor.model.velocity_limit, joint.effort_limit) == (17, 44, 17)
+    dof = int(model.jnt_dofadr[model.joint("l_shoulder_pitch").id])
+    kick = torch.zeros(3, model.nv, dtype=torch.float64)
+    kick[:, dof] = torch.tensor([22.0, -22.0, 0.0], dtype=torch.float64)
+    env.backend.add_qvel(torch.arange(3), kick)
+    target = torch.as_tensor(ROBOT.array("default_position"), dtype=torch.float32).expand(3, -1).clone()
+    target[:, ROBOT.joint_names.index("l_shoulder_pitch")] += 2.5   # far ahead of the forward spin
+    env.backend.set_ctrl(target[:, env._index.actuator_joint])
+    speed = env.backend.read("qvel")[:, dof]
+    env.randomizer.limit_torques()
+    env.backend.step(1)
+    force = env.backend.read("actuator_force")[:, arm]
+    envelope = 17.0 * (1.0 - speed[0] / 44.0)
+    torch.testing.assert_close(force[0], envelope, atol=1e-3, rtol=0.0)     # driving at speed: capped
+    torch.testing.assert_close(force[1], torch.tensor(17.0), atol=1e-3, rtol=0.0)  # braking: the whole limit
+    torch.testing.assert_close(force[2], torch.tensor(17.0), atol=1e-3, rtol=0.0)  # at rest: the whole limit
+    # the same spin on the nominal robot (randomisation off) gets the constant limit
+    nominal = make_env(1, randomization={"enabled": False})
+    nominal.backend.add_qvel(torch.arange(1), kick[:1])
+    nominal.backend.set_ctrl(target[:1, nominal._index.actuator_joint])
+    nominal.step(torch.full((1, 14), 0.0).index_fill_(1, torch.tensor([ARM]), 10.0))
+    torch.testing.assert_close(nominal.backend.model_field("actuator_forcerange"),
+                               torch.as_tensor(model.actuator_forcerange, dtype=torch.float32)[None])
 
 
 def test_pushes_kick_the_base_on_their_interval() -> None:
@@ -250,10 +335,13 @@ def test_disabled_randomization_is_the_nominal_robot() -> None:
     env = make_env(3, randomization={"enabled": False, "friction": (0.1, 2.0), "kp_scale": (0.1, 3.0)},
                    observation=ObservationSpec(layout="lean"))
     model = env.backend.model
-    for name in ("geom_friction", "actuator_gainprm", "body_mass"):
+    obs, *_ = env.step(torch.zeros(3, 14))
+    for name in ("geom_friction", "actuator_gainprm", "body_mass", "geom_solref", "actuator_forcerange",
+                 "dof_armature"):
         torch.testing.assert_close(env.backend.model_field(name), torch.as_tensor(getattr(model, name)).float()
                                    .expand(3, *getattr(model, name).shape))
-    obs, *_ = env.step(torch.zeros(3, 14))
+    # hi.xml as it is: no torsional friction (condim 3), no control history (no delay)
+    assert set(model.geom_condim.tolist()) == {3} and model.nhistory == 0
     torch.testing.assert_close(obs["policy"], obs["critic"][:, :53])
 
 
