@@ -34,8 +34,9 @@ from hiwalk.train.null_env import null_env_for
 from hiwalk.train.runner import HiWalkRunner
 
 FLOOR = 0.8
-RANDOMISED_FIELDS = ("geom_friction", "body_mass", "body_inertia", "body_ipos", "actuator_gainprm",
-                     "actuator_biasprm", "actuator_forcerange", "dof_damping", "dof_armature", "dof_frictionloss")
+RANDOMISED_FIELDS = ("geom_friction", "geom_solref", "body_mass", "body_inertia", "body_ipos", "actuator_gainprm",
+                     "actuator_biasprm", "actuator_forcerange", "actuator_delay", "dof_damping", "dof_armature",
+                     "dof_frictionloss")
 
 
 # ------------------------------------------------------------------ ENVIRONMENT (owner: env)

@@ -36,6 +36,19 @@ def tracking_error(actual: np.ndarray, commanded: np.ndarray, dt: float, settle_
     return float(error[mask].mean())
 
 
+def cycle_mean(signal: np.ndarray, window: int) -> np.ndarray:
+    """(T, N) -> (T, N): the mean over the last `window` samples (fewer at the start).
+
+    A command asks for a velocity of the walk, not of each instant of a step: the pelvis sways in yaw and
+    surges in x within every step, so tracking compares the command with the velocity over one gait cycle.
+    """
+    total = np.cumsum(signal, axis=0)
+    shifted = np.zeros_like(total)
+    shifted[window:] = total[:-window]
+    count = np.minimum(np.arange(1, signal.shape[0] + 1), window)[:, None]
+    return (total - shifted) / count
+
+
 def correlation(a: np.ndarray, b: np.ndarray) -> float:
     """Pearson correlation r = cov(a, b) / (std(a) std(b)); 0 when either signal does not move."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
@@ -78,3 +91,72 @@ def gait_symmetry_index(hip_pitch: np.ndarray, foot_contact: np.ndarray) -> floa
     amplitude = symmetry_index(swing_amplitude_deg(hip_pitch[:, 0]), swing_amplitude_deg(hip_pitch[:, 1]))
     stance = symmetry_index(stance_share(foot_contact[:, 0]), stance_share(foot_contact[:, 1]))
     return max(amplitude, stance)
+
+
+# ---------------------------------------------------------------- standing still and starting again
+
+def lift_offs(contact: np.ndarray) -> np.ndarray:
+    """(T, feet) bool -> (T,) bool: a foot left the ground at this sample (in contact at the one before)."""
+    contact = np.asarray(contact, dtype=bool)
+    lifted = np.zeros(contact.shape[0], dtype=bool)
+    lifted[1:] = (contact[:-1] & ~contact[1:]).any(axis=-1)
+    return lifted
+
+
+def stop_time(contact: np.ndarray, dt: float) -> float:
+    """Seconds from the first sample (the stop command) to the last lift-off of either foot: how long the robot
+    went on stepping; 0 when no foot left the ground. Samples one step apart, (T, feet) bool."""
+    lifted = np.flatnonzero(lift_offs(contact))
+    return float(lifted[-1] * dt) if lifted.size else 0.0
+
+
+def double_support_share(contact: np.ndarray) -> float:
+    """Share of samples with every foot on the ground, (T, feet) bool."""
+    return float(np.asarray(contact, dtype=bool).all(axis=-1).mean())
+
+
+def drift_speed(position_xy: np.ndarray, dt: float) -> float:
+    """Mean horizontal speed of a standing base: |p_end - p_start| / duration, (T, 2) in m."""
+    position_xy = np.asarray(position_xy, dtype=float)
+    return float(np.linalg.norm(position_xy[-1] - position_xy[0]) / (dt * (len(position_xy) - 1)))
+
+
+def start_time(velocity: np.ndarray, commanded: float, dt: float) -> float:
+    """Seconds from the first sample (a new command) until the (gait-cycle mean) velocity has reached half the
+    command, in its direction; NaN when it never does. `velocity` (T,)."""
+    reached = np.flatnonzero(np.asarray(velocity, dtype=float) * np.sign(commanded) >= 0.5 * abs(commanded))
+    return float(reached[0] * dt) if reached.size else float("nan")
+
+
+# ---------------------------------------------------------------- how the walk treats the feet and motors
+
+def foot_clearance(height: np.ndarray, contact: np.ndarray) -> float:
+    """Mean over every swing (a stretch out of contact that starts and ends within the record) of the foot's
+    highest point above the floor in it, in m; NaN without a whole swing. (T,) each, one foot."""
+    height, contact = np.asarray(height, dtype=float), np.asarray(contact, dtype=bool)
+    edges = np.diff(contact.astype(np.int8))
+    starts, ends = np.flatnonzero(edges == -1) + 1, np.flatnonzero(edges == 1) + 1
+    ends = ends[ends > starts[0]] if starts.size else ends[:0]
+    peaks = [height[s:e].max() for s, e in zip(starts, ends, strict=False)]
+    return float(np.mean(peaks)) if peaks else float("nan")
+
+
+def foot_slip(position_xy: np.ndarray, contact: np.ndarray, dt: float) -> float:
+    """Mean horizontal speed of a foot over the steps it is on the ground at both ends of, in m/s; NaN when
+    it never is. `position_xy` (T, 2), `contact` (T,)."""
+    position_xy, contact = np.asarray(position_xy, dtype=float), np.asarray(contact, dtype=bool)
+    planted = contact[1:] & contact[:-1]
+    if not planted.any():
+        return float("nan")
+    speed = np.linalg.norm(np.diff(position_xy, axis=0), axis=-1) / dt
+    return float(speed[planted].mean())
+
+
+def mechanical_power(torque: np.ndarray, joint_speed: np.ndarray) -> np.ndarray:
+    """(T, joints) each -> (T,): sum over the joints of |tau * omega| in W (a motor spends energy braking too)."""
+    return np.abs(np.asarray(torque, dtype=float) * np.asarray(joint_speed, dtype=float)).sum(axis=-1)
+
+
+def cost_of_transport(power_w: float, mass_kg: float, speed_m_s: float) -> float:
+    """Dimensionless P / (m g v); NaN when the robot does not move."""
+    return float(power_w / (mass_kg * 9.81 * abs(speed_m_s))) if abs(speed_m_s) > 1e-6 else float("nan")

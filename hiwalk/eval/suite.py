@@ -1,10 +1,14 @@
 """The evaluation suite: an exported policy in batched simulation, scored by `hiwalk.eval.metrics`.
 
-Three trials, each one batch of `episodes` environments run once through one OnnxPolicy:
+Five trials, each one batch of environments run once through one OnnxPolicy:
 
-    random commands   training command ranges and resampling, training pushes off -> fall_rate, tracking errors
-    push              random commands, a push of `push_speed` m/s after 3 s            -> push_survival
-    coordination      command (walk_speed, 0, 0)                                       -> arm-leg coordination
+    random     training command ranges and resampling, training pushes off   -> fall_rate, tracking errors
+    push       walking at walk_speed, one push per robot at a random gait phase, at each speed of the push
+               curve (push_speed among them)                                   -> push_survival, push curve
+    coordination  command (walk_speed, 0, 0)                  -> arm-leg coordination; feet, torques, power
+    grid       steady commands over the trained ranges (each axis alone, forward + turn, forward + sideways),
+               grid_episodes robots per point                 -> the worst tracking error per axis
+    standing   walk, a zero command, walk again               -> stopping, standing still, starting
 
 An episode is one environment from its start to its first fall or the end of the trial: the environment resets
 a fallen robot itself (as in training), and what it does after that is not recorded. The environment is
@@ -27,8 +31,10 @@ import torch
 import yaml
 
 from hiwalk.deploy.telemetry import read_cycles, read_events, read_meta
+from hiwalk.eval.command_space import effort_metrics, grid_points, grid_tracking, standing_metrics
 from hiwalk.eval.metrics import (
     arm_leg_correlation,
+    cycle_mean,
     fall_rate,
     gait_symmetry_index,
     swing_amplitude_deg,
@@ -44,10 +50,15 @@ if TYPE_CHECKING:
     from hiwalk.train.env import HiWalkEnv
 
 RANDOMIZATION_LEVELS = ("train", "off")
+TRIALS = ("random", "push", "coordination", "grid", "standing")
 TRACKING_SETTLE_S = 1.0
 GAIT_SETTLE_S = 2.0
-PUSH_AT_S = 3.0
+PUSH_AT_S = 3.0                      # the push comes at a random gait phase in the cycle after this
 PUSH_WINDOW_S = 3.0
+PUSH_CURVE = (0.5, 0.75, 1.0, 1.25, 1.5)   # m/s
+STAND_WALK_S = 3.0                   # standing trial: walk, stand (zero command), walk again
+STAND_S = 4.0
+STOP_WITHIN_S = 1.0                  # a stop or a start is due within this; standing is scored after it
 RUN_CONFIG_FILE = "config.yaml"  # a training run's config, beside the policy when it was exported there
 
 # (low, high) bounds a metric must stay within; None: unbounded on that side.
@@ -62,6 +73,14 @@ FLOORS: dict[str, tuple[float | None, float | None]] = {
     "swing_amplitude_deg_right": (10.0, 35.0),
     "gait_symmetry_index": (None, 10.0),        # percent: 10 % = 0.10 of the left/right mean
     "hip_swing_symmetry_index": (None, 10.0),   # deploy runs: no foot contact measured, hip swing only
+    "grid_vx_error": (None, 0.05),              # m/s, the worst grid point
+    "grid_vy_error": (None, 0.05),              # m/s
+    "grid_yaw_rate_error": (None, 0.1),         # rad/s
+    "stop_s": (None, STOP_WITHIN_S),            # s from the zero command to the last step
+    "stand_double_support": (0.95, None),       # share of the standing time with both feet down
+    "stand_drift_speed": (None, 0.05),          # m/s of the base while standing
+    "stand_arm_swing_deg": (None, 5.0),         # the arms at rest: shoulder pitch P98 - P2
+    "start_s": (None, STOP_WITHIN_S),           # s from a new command to half its speed
 }
 
 
@@ -71,12 +90,15 @@ class EvalError(ValueError):
 
 @dataclass
 class EvalConfig:
-    episodes: int = 100
-    episode_s: float = 20.0
+    episodes: int = 100                  # robots per trial (the push trial: per push speed)
+    episode_s: float = 20.0              # the random-command and coordination trials
     seed: int = 1000                     # held-out seeds: training uses 0..
     randomization: str = "train"         # "train" (the training ranges) | "off" (nominal model)
-    push_speed: float = 0.5              # m/s, the push trial
-    walk_speed: float = 0.4              # m/s, the coordination trial
+    push_speed: float = 1.0              # m/s, the push that push_survival scores
+    walk_speed: float = 0.4              # m/s, the push, coordination and standing trials
+    grid_episodes: int = 20              # robots per grid point
+    grid_s: float = 10.0                 # each grid command held this long, scored after GAIT_SETTLE_S
+    trials: tuple[str, ...] = TRIALS
 
     def validate(self) -> None:
         def number(value: Any) -> bool:
@@ -90,6 +112,11 @@ class EvalConfig:
              f"one of {', '.join(RANDOMIZATION_LEVELS)}"),
             ("push_speed", number(self.push_speed) and self.push_speed >= 0, "a speed >= 0 (m/s)"),
             ("walk_speed", number(self.walk_speed), "a speed (m/s)"),
+            ("grid_episodes", type(self.grid_episodes) is int and self.grid_episodes >= 1, "an integer >= 1"),
+            ("grid_s", number(self.grid_s) and self.grid_s > GAIT_SETTLE_S,
+             f"a number of seconds > {GAIT_SETTLE_S:g} (the settling time)"),
+            ("trials", bool(self.trials) and set(self.trials) <= set(TRIALS),
+             f"some of {', '.join(TRIALS)}"),
         )
         for name, ok, expected in checks:
             if not ok:
@@ -216,6 +243,7 @@ class Rollout:
     """Per policy step (axis 0) and robot (axis 1), the state after the step.
 
     `valid` is false from a robot's first fall on (the environment has reset it: not its episode any more).
+    The fields after `qpos` are recorded when a trial scores them.
     """
 
     dt: float
@@ -228,6 +256,12 @@ class Rollout:
     hip_pitch: np.ndarray         # (T, N, 2) rad, (left, right)
     foot_contact: np.ndarray      # (T, N, 2) bool, (left, right)
     qpos: np.ndarray | None       # (T, N, nq) when asked for (video)
+    vy: np.ndarray | None = None            # (T, N) m/s, base frame (leftward)
+    base_xy: np.ndarray | None = None       # (T, N, 2) m, world
+    foot_height: np.ndarray | None = None   # (T, N, 2) m, the sole sites above the floor
+    foot_xy: np.ndarray | None = None       # (T, N, 2, 2) m, the sole sites in the world
+    torque: np.ndarray | None = None        # (T, N, nu) Nm, each actuator
+    joint_speed: np.ndarray | None = None   # (T, N, nu) rad/s, each actuator's joint
 
     @property
     def time(self) -> np.ndarray:
@@ -235,36 +269,47 @@ class Rollout:
 
 
 class _Probe:
-    """Reads what the metrics need from the environment's simulations, for every robot at once."""
+    """Reads what the metrics need from the environment's simulations, for every robot at once; `effort` adds
+    the feet's positions and every actuator's torque and speed."""
 
-    def __init__(self, env: HiWalkEnv, gait: GaitConfig) -> None:
+    def __init__(self, env: HiWalkEnv, gait: GaitConfig, effort: bool = False) -> None:
         model, robot = env.backend.model, env.robot
 
         def qpos_address(joint: str) -> int:
             return int(model.jnt_qposadr[model.joint(joint).id])
 
-        self.env = env
+        self.env, self.effort = env, effort
         self.shoulders = [qpos_address(j) for j in gait.arms]
         self.hips = [qpos_address(gait.left_leg[0]), qpos_address(gait.right_leg[0])]
         self.feet = [model.body(b).id for b in robot.links.feet]
+        self.soles = [next(s for s in range(model.nsite) if model.site_bodyid[s] == foot) for foot in self.feet]
+        self.actuator_dofs = [int(model.jnt_dofadr[model.actuator_trnid[a, 0]]) for a in range(model.nu)]
 
     def read(self) -> dict[str, np.ndarray]:
         read = self.env.backend.read
         qpos, qvel = read("qpos").numpy(), read("qvel").numpy()
         w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
-        # the base x axis in the world (first column of the rotation matrix): forward velocity = its dot product
+        # the base x and y axes in the world (columns of the rotation matrix): base-frame velocities
         forward = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], axis=1)
+        leftward = np.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], axis=1)
         contact_force = read("cfrc_ext", self.feet).numpy()[:, :, 5]
-        return {"qpos": qpos, "vx": (forward * qvel[:, 0:3]).sum(1), "yaw_rate": qvel[:, 5],
-                "command": self.env.commands.command.numpy().copy(),
-                "shoulder_pitch": qpos[:, self.shoulders], "hip_pitch": qpos[:, self.hips],
-                "foot_contact": contact_force > self.env.cfg.env.contact_force}
+        values = {"qpos": qpos, "vx": (forward * qvel[:, 0:3]).sum(1), "vy": (leftward * qvel[:, 0:3]).sum(1),
+                  "yaw_rate": qvel[:, 5], "base_xy": qpos[:, 0:2],
+                  "command": self.env.commands.command.numpy().copy(),
+                  "shoulder_pitch": qpos[:, self.shoulders], "hip_pitch": qpos[:, self.hips],
+                  "foot_contact": contact_force > self.env.cfg.env.contact_force}
+        if self.effort:
+            soles = read("site_xpos", self.soles).numpy()
+            values.update(foot_height=soles[..., 2], foot_xy=soles[..., 0:2],
+                          torque=read("actuator_force").numpy(), joint_speed=qvel[:, self.actuator_dofs])
+        return values
 
 
 def rollout(env: HiWalkEnv, policy: OnnxPolicy, steps: int,
-            before_step: Callable[[int, np.ndarray], None] | None = None, keep_qpos: bool = False) -> Rollout:
+            before_step: Callable[[int, np.ndarray], None] | None = None, keep_qpos: bool = False,
+            effort: bool = False) -> Rollout:
     """Run every robot of `env` for `steps` policy steps; `before_step(k, alive)` may push or set commands."""
-    probe = _Probe(env, env.cfg.gait)
+    probe = _Probe(env, env.cfg.gait, effort)
     n = env.num_envs
     alive = np.ones(n, dtype=bool)
     records: dict[str, list[np.ndarray]] = {}
@@ -287,6 +332,15 @@ def rollout(env: HiWalkEnv, policy: OnnxPolicy, steps: int,
         obs = observations["policy"].numpy()
     stacked = {name: np.stack(values) for name, values in records.items()}
     return Rollout(dt=env.policy_dt, valid=valid, fell=~alive, qpos=stacked.pop("qpos", None), **stacked)
+
+
+def hold_commands(env: HiWalkEnv, command: Callable[[int], np.ndarray]) -> Callable[[int, np.ndarray], None]:
+    """A `before_step` that gives every robot `command(k)` (N, 3) at step k, standing where it is zero."""
+    def before_step(k: int, alive: np.ndarray) -> None:
+        values = torch.as_tensor(command(k), dtype=env.commands.command.dtype)
+        env.commands.command[:] = values
+        env.commands.standing[:] = (values == 0).all(dim=1)
+    return before_step
 
 
 def make_env(cfg: TrainConfig, robot: Robot, seed: int) -> HiWalkEnv:
@@ -320,19 +374,6 @@ def _mean_error(actual: np.ndarray, commanded: np.ndarray, dt: float, mask: np.n
     if not mask.any():
         return math.nan
     return tracking_error(actual, commanded, dt, settle_s=0.0, valid=mask)
-
-
-def cycle_mean(signal: np.ndarray, window: int) -> np.ndarray:
-    """(T, N) -> (T, N): the mean over the last `window` samples (fewer at the start).
-
-    A command asks for a velocity of the walk, not of each instant of a step: the pelvis sways in yaw and
-    surges in x within every step, so tracking compares the command with the velocity over one gait cycle.
-    """
-    total = np.cumsum(signal, axis=0)
-    shifted = np.zeros_like(total)
-    shifted[window:] = total[:-window]
-    count = np.minimum(np.arange(1, signal.shape[0] + 1), window)[:, None]
-    return (total - shifted) / count
 
 
 def tracking_metrics(data: Rollout, cycle_time: float) -> dict[str, float]:
@@ -394,97 +435,156 @@ def tracking_traces(data: Rollout, robot: int) -> tuple[np.ndarray, dict[str, tu
 
 @dataclass
 class _Trials:
-    """What the three trials share: the policy (one batch of robots), its metadata, the robot, randomisation."""
+    """What the trials share: the policy file, its metadata, the robot, the settings and randomisation. Each
+    trial runs one batch through a policy of its own batch size and returns its metrics and details."""
 
-    policy: OnnxPolicy
+    policy_path: Path
+    metadata: PolicyMetadata
     robot: Robot
     cfg: EvalConfig
     randomization: dict[str, Any]
-
-    @property
-    def metadata(self) -> PolicyMetadata:
-        return self.policy.metadata
+    traces: Traces
 
     @property
     def dt(self) -> float:
         return 1.0 / self.metadata.policy_rate_hz
 
-    def env(self, seconds: float, seed_offset: int, commands: dict[str, Any] | None = None) -> HiWalkEnv:
-        cfg = env_config(self.metadata, self.cfg.episodes, seconds, self.randomization, commands)
-        return make_env(cfg, self.robot, self.cfg.seed + seed_offset)
+    def run(self, robots: int, seconds: float, seed_offset: int, commands: dict[str, Any] | None = None,
+            command: Callable[[HiWalkEnv], Callable[[int, np.ndarray], None]] | None = None,
+            effort: bool = False) -> tuple[HiWalkEnv, Rollout]:
+        """`robots` robots for `seconds`; `command(env)` makes the trial's `before_step`."""
+        cfg = env_config(self.metadata, robots, seconds, self.randomization, commands)
+        env = make_env(cfg, self.robot, self.cfg.seed + seed_offset)
+        policy = load_policy(self.policy_path, self.robot, robots)
+        before_step = command(env) if command is not None else None
+        return env, rollout(env, policy, _steps(seconds, self.dt), before_step=before_step, effort=effort)
 
-    def random_commands(self) -> Rollout:
-        return rollout(self.env(self.cfg.episode_s, 0), self.policy, _steps(self.cfg.episode_s, self.dt))
+    def held(self, seconds: float) -> dict[str, Any]:
+        """Command settings under which the trial alone sets every command: no draws, no standing share."""
+        return {**self.metadata.commands, "lin_vel_x": [0.0, 0.0], "lin_vel_y": [0.0, 0.0],
+                "ang_vel_z": [0.0, 0.0], "standing_fraction": 0.0, "resample_interval_s": 2.0 * seconds}
 
-    def push(self) -> tuple[np.ndarray, Rollout]:
-        """(pushed: the robots standing when the push came, the rollout)."""
-        env = self.env(PUSH_AT_S + PUSH_WINDOW_S, 1)
-        push_step = _steps(PUSH_AT_S, self.dt)
-        angles = np.random.default_rng(self.cfg.seed).uniform(0.0, 2.0 * np.pi, self.cfg.episodes)
-        pushed = np.zeros(self.cfg.episodes, dtype=bool)
-
-        def push(k: int, alive: np.ndarray) -> None:
-            if k != push_step:
-                return
-            pushed[:] = alive
-            ids = np.flatnonzero(alive)
-            kick = torch.zeros(ids.size, env.backend.model.nv, dtype=torch.float64)
-            kick[:, 0] = torch.from_numpy(self.cfg.push_speed * np.cos(angles[ids]))
-            kick[:, 1] = torch.from_numpy(self.cfg.push_speed * np.sin(angles[ids]))
-            env.backend.add_qvel(torch.from_numpy(ids), kick)
-
-        return pushed, rollout(env, self.policy, _steps(PUSH_AT_S + PUSH_WINDOW_S, self.dt), before_step=push)
-
-    def coordination(self) -> Rollout:
-        walk = {**self.metadata.commands, "lin_vel_x": [self.cfg.walk_speed] * 2, "lin_vel_y": [0.0, 0.0],
+    def walking(self) -> dict[str, Any]:
+        return {**self.metadata.commands, "lin_vel_x": [self.cfg.walk_speed] * 2, "lin_vel_y": [0.0, 0.0],
                 "ang_vel_z": [0.0, 0.0], "standing_fraction": 0.0}
-        env = self.env(self.cfg.episode_s, 2, commands=walk)
-        return rollout(env, self.policy, _steps(self.cfg.episode_s, self.dt))
+
+    def random_commands(self) -> tuple[dict[str, float], dict[str, Any]]:
+        _, data = self.run(self.cfg.episodes, self.cfg.episode_s, 0)
+        shown = int(np.argmax(data.valid.sum(0)))  # the robot that walked longest
+        self.traces.tracking_time, self.traces.tracking = tracking_traces(data, shown)
+        metrics = {"fall_rate": fall_rate(data.fell), **tracking_metrics(data, self.metadata.cycle_time)}
+        return metrics, {"episodes": self.cfg.episodes, "seconds": data.time[-1], "falls": int(data.fell.sum())}
+
+    def push(self) -> tuple[dict[str, float], dict[str, Any]]:
+        """Walking at walk_speed, each robot pushed once, in a random horizontal direction at a random time in
+        the gait cycle after PUSH_AT_S, `episodes` robots at each speed of the push curve."""
+        speeds = sorted({*PUSH_CURVE, self.cfg.push_speed})
+        n, cycle_steps = self.cfg.episodes * len(speeds), _steps(self.metadata.cycle_time, self.dt)
+        rng = np.random.default_rng(self.cfg.seed)
+        speed = np.repeat(speeds, self.cfg.episodes)
+        angle = rng.uniform(0.0, 2.0 * np.pi, n)
+        push_step = _steps(PUSH_AT_S, self.dt) + rng.integers(0, cycle_steps, n)
+        pushed = np.zeros(n, dtype=bool)
+
+        def pusher(env: HiWalkEnv) -> Callable[[int, np.ndarray], None]:
+            def push(k: int, alive: np.ndarray) -> None:
+                ids = np.flatnonzero((push_step == k) & alive)
+                if not ids.size:
+                    return
+                pushed[ids] = True
+                kick = torch.zeros(ids.size, env.backend.model.nv, dtype=torch.float64)
+                kick[:, 0] = torch.from_numpy(speed[ids] * np.cos(angle[ids]))
+                kick[:, 1] = torch.from_numpy(speed[ids] * np.sin(angle[ids]))
+                env.backend.add_qvel(torch.from_numpy(ids), kick)
+            return push
+
+        seconds = PUSH_AT_S + self.metadata.cycle_time + PUSH_WINDOW_S
+        _, data = self.run(n, seconds, 1, commands=self.walking(), command=pusher)
+        survived = pushed & ~data.fell
+        curve = {f"{v:g}": float(survived[speed == v].sum() / pushed[speed == v].sum())
+                 if pushed[speed == v].any() else math.nan for v in speeds}
+        details = {"seconds": data.time[-1], "command": [self.cfg.walk_speed, 0.0, 0.0], "push_at_s": PUSH_AT_S,
+                   "speeds": speeds, "robots_per_speed": self.cfg.episodes, "curve": curve,
+                   "pushed": int(pushed.sum()), "survived": int(survived.sum()),
+                   "falls_before_push": int(n - pushed.sum())}
+        return {"push_survival": curve[f"{self.cfg.push_speed:g}"]}, details
+
+    def coordination(self) -> tuple[dict[str, float], dict[str, Any]]:
+        env, data = self.run(self.cfg.episodes, self.cfg.episode_s, 2, commands=self.walking(), effort=True)
+        dt = self.dt
+        walkers = np.flatnonzero(~data.fell)
+        rows = np.arange(_steps(GAIT_SETTLE_S, dt), data.valid.shape[0])
+        gait = gait_metrics_over(data, rows, walkers, min_samples=_steps(self.metadata.cycle_time, dt))
+        model = env.backend.model
+        actuated = [model.joint(model.actuator_trnid[a, 0]).name for a in range(model.nu)]
+        joints = {joint.name: joint for joint in self.robot.joints}
+        limits = {"effort": np.array([joints[j].effort_limit for j in actuated]),
+                  "velocity": np.array([joints[j].velocity_limit for j in actuated])}
+        masses = env.backend.model_field("body_mass").numpy().sum(axis=1)
+        effort, effort_details = effort_metrics(data, rows, walkers, limits, masses, actuated)
+        if walkers.size:
+            self.traces.gait_time = data.time[rows]
+            self.traces.shoulder_pitch = data.shoulder_pitch[rows, walkers[0]]
+            self.traces.hip_pitch = data.hip_pitch[rows, walkers[0]]
+        details = {"command": [self.cfg.walk_speed, 0.0, 0.0], "seconds": data.time[-1],
+                   "walkers": int(walkers.size), "falls": int(data.fell.sum()), "settle_s": GAIT_SETTLE_S,
+                   **effort_details}
+        return {**gait, **effort}, details
+
+    def grid(self) -> tuple[dict[str, float], dict[str, Any]]:
+        points = grid_points(self.metadata.commands)
+        per_point = self.cfg.grid_episodes
+        commands = np.repeat(points, per_point, axis=0)
+        _, data = self.run(len(commands), self.cfg.grid_s, 3, commands=self.held(self.cfg.grid_s),
+                           command=lambda env: hold_commands(env, lambda k: commands))
+        metrics, rows = grid_tracking(data, points, _steps(GAIT_SETTLE_S, self.dt))
+        return metrics, {"seconds": data.time[-1], "settle_s": GAIT_SETTLE_S, "robots_per_point": per_point,
+                         "points": rows}
+
+    def standing(self) -> tuple[dict[str, float], dict[str, Any]]:
+        n, dt = self.cfg.episodes, self.dt
+        stop_step, restart_step = _steps(STAND_WALK_S, dt), _steps(STAND_WALK_S + STAND_S, dt)
+        walk = np.tile([self.cfg.walk_speed, 0.0, 0.0], (n, 1))
+
+        def command(k: int) -> np.ndarray:
+            return walk * (not stop_step <= k < restart_step)
+
+        seconds = 2 * STAND_WALK_S + STAND_S
+        _, data = self.run(n, seconds, 4, commands=self.held(seconds),
+                           command=lambda env: hold_commands(env, command))
+        metrics, details = standing_metrics(data, stop_step, restart_step, self.cfg.walk_speed,
+                                            _steps(STOP_WITHIN_S, dt), _steps(self.metadata.cycle_time, dt))
+        return metrics, {"seconds": data.time[-1], "walk_s": STAND_WALK_S, "stand_s": STAND_S,
+                         "scored_after_s": STOP_WITHIN_S, "falls": int(data.fell.sum()), **details}
 
 
 def evaluate(policy_path: Path, cfg: EvalConfig, robot: Robot | None = None) -> EvalReport:
-    """Run the three trials. Raises EvalError, PolicyFileError or PolicyMismatchError (one line each)."""
+    """Run the trials `cfg.trials`. Raises EvalError, PolicyFileError or PolicyMismatchError (one line each)."""
     cfg.validate()
     policy_path = Path(policy_path)
     robot = robot or load_robot()
-    policy = load_policy(policy_path, robot, cfg.episodes)
-    metadata = policy.metadata
+    metadata = load_policy(policy_path, robot, 1).metadata
     walk_range = metadata.commands.get("lin_vel_x", [cfg.walk_speed, cfg.walk_speed])
     if not walk_range[0] <= cfg.walk_speed <= walk_range[1]:
         raise EvalError(f"walk_speed: {cfg.walk_speed:g} m/s is outside the policy's trained forward range "
                         f"[{walk_range[0]:g}, {walk_range[1]:g}]")
     randomization, randomization_source = randomization_settings(cfg.randomization, policy_path)
-    trials = _Trials(policy, robot, cfg, randomization)
-    dt = trials.dt
-
-    random = trials.random_commands()
-    pushed, push_run = trials.push()
-    survived = pushed & ~push_run.fell
-    walk_run = trials.coordination()
-    walkers = np.flatnonzero(~walk_run.fell)
-    rows = np.arange(_steps(GAIT_SETTLE_S, dt), walk_run.valid.shape[0])
-    gait = gait_metrics_over(walk_run, rows, walkers, min_samples=_steps(metadata.cycle_time, dt))
-
-    metrics = {"fall_rate": fall_rate(random.fell), **tracking_metrics(random, metadata.cycle_time),
-               "push_survival": float(survived.sum() / pushed.sum()) if pushed.any() else math.nan, **gait}
     traces = Traces(gait_cycle_s=metadata.cycle_time)
-    shown = int(np.argmax(random.valid.sum(0)))  # the robot that walked longest
-    traces.tracking_time, traces.tracking = tracking_traces(random, shown)
-    if walkers.size:
-        traces.gait_time = walk_run.time[rows]
-        traces.shoulder_pitch = walk_run.shoulder_pitch[rows, walkers[0]]
-        traces.hip_pitch = walk_run.hip_pitch[rows, walkers[0]]
-    details = {
+    trials = _Trials(policy_path, metadata, robot, cfg, randomization, traces)
+    runs = {"random": ("random_commands", trials.random_commands), "push": ("push", trials.push),
+            "coordination": ("coordination", trials.coordination), "grid": ("grid", trials.grid),
+            "standing": ("standing", trials.standing)}
+    metrics: dict[str, float] = {}
+    details: dict[str, Any] = {
         "robot": robot.name, "description_hash": robot.description_hash, "policy_arch": metadata.arch,
         "policy_iteration": metadata.iteration, "policy_rate_hz": metadata.policy_rate_hz,
         "randomization": randomization_source, "commands": metadata.commands,
-        "random_commands": {"episodes": cfg.episodes, "seconds": random.time[-1], "falls": int(random.fell.sum())},
-        "push": {"seconds": push_run.time[-1], "push_at_s": PUSH_AT_S, "pushed": int(pushed.sum()),
-                 "survived": int(survived.sum()), "falls_before_push": int(cfg.episodes - pushed.sum())},
-        "coordination": {"command": [cfg.walk_speed, 0.0, 0.0], "seconds": walk_run.time[-1],
-                         "walkers": int(walkers.size), "falls": int(walk_run.fell.sum()),
-                         "settle_s": GAIT_SETTLE_S},
     }
+    for trial in TRIALS:
+        if trial in cfg.trials:
+            name, run = runs[trial]
+            trial_metrics, details[name] = run()
+            metrics.update(trial_metrics)
     return EvalReport(str(policy_path), metrics, details, cfg, traces)
 
 
