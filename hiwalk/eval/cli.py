@@ -1,11 +1,12 @@
 """hiwalk-eval: score an exported policy in batched simulation, or a deploy run folder, against the floors.
 
-    hiwalk-eval POLICY [--episodes N] [--seconds S] [--seed K] [--randomization train|off] [--output DIR]
+    hiwalk-eval POLICY [--episodes N] [--seconds S] [--grid-episodes N] [--grid-seconds S] [--seed K]
+                [--randomization train|off] [--trials random push coordination grid standing] [--output DIR]
     hiwalk-eval --run RUN_FOLDER [--output DIR]
 
-Prints a table (metric, value, floor, pass) and writes DIR/eval.json and PNG plots (default DIR: beside the
-policy, <policy stem>_eval/; for a run, RUN_FOLDER/eval/). Exit 0 when the evaluation ran, whatever it found;
-2 on bad input (one line naming the file or option).
+Prints a table (metric, value, floor, pass), the command grid and the push curve, and writes DIR/eval.json and
+PNG plots (default DIR: beside the policy, <policy stem>_eval/; for a run, RUN_FOLDER/eval/). Exit 0 when the
+evaluation ran, whatever it found; 2 on bad input (one line naming the file or option).
 """
 
 from __future__ import annotations
@@ -27,7 +28,9 @@ import numpy as np
 
 from hiwalk.eval.suite import (
     FLOORS,
+    GAIT_SETTLE_S,
     RANDOMIZATION_LEVELS,
+    TRIALS,
     EvalConfig,
     EvalError,
     EvalReport,
@@ -71,6 +74,8 @@ def _argument(convert: Callable[[str], T], accept: Callable[[T], bool], expected
 positive_int = _argument(int, lambda v: v >= 1, "an integer >= 1")
 non_negative_int = _argument(int, lambda v: v >= 0, "an integer >= 0")
 positive_seconds = _argument(float, lambda v: math.isfinite(v) and v > 0, "a number of seconds > 0")
+grid_seconds = _argument(float, lambda v: math.isfinite(v) and v > GAIT_SETTLE_S,
+                         f"a number of seconds > {GAIT_SETTLE_S:g} (the settling time)")
 speed = _argument(float, math.isfinite, "a speed in m/s", rejected="a finite speed in m/s")
 
 
@@ -94,6 +99,35 @@ def format_table(report: EvalReport) -> str:
     return "\n".join([*lines, verdict])
 
 
+def format_grid(report: EvalReport) -> str:
+    """The command grid as a text table: commanded and achieved vx, vy, yaw rate, falls, and the points whose
+    errors fail a floor marked; empty when the grid did not run."""
+    grid = report.details.get("grid")
+    if not grid:
+        return ""
+    floors = [FLOORS[f"grid_{axis}_error"][1] for axis in ("vx", "vy", "yaw_rate")]
+    lines = [f"command grid: {grid['robots_per_point']} robots per point, {grid['seconds']:g} s each, scored "
+             f"after {grid['settle_s']:g} s; commanded -> achieved (floors {floors[0]:g} m/s, {floors[2]:g} rad/s)",
+             f"{'vx':>6} {'vy':>6} {'wz':>6}   {'vx':>7} {'vy':>7} {'wz':>7}  falls"]
+    for row in grid["points"]:
+        achieved = ["    n/a" if a is None else f"{a:7.3f}" for a in row["achieved"]]
+        failed = [e is None or e > floor for e, floor in zip(row["error"], floors, strict=True)]
+        marks = ", ".join(axis for axis, bad in zip(("vx", "vy", "wz"), failed, strict=True) if bad)
+        lines.append(f"{row['command'][0]:6.2f} {row['command'][1]:6.2f} {row['command'][2]:6.2f}   "
+                     f"{' '.join(achieved)}  {row['falls']:>2}/{row['robots']}" + (f"  FAIL {marks}" if marks else ""))
+    return "\n".join(lines)
+
+
+def format_push_curve(report: EvalReport) -> str:
+    push = report.details.get("push")
+    if not push or "curve" not in push:
+        return ""
+    cells = "  ".join(f"{speed} m/s: {'n/a' if value is None or not np.isfinite(value) else f'{value:.0%}'}"
+                      for speed, value in push["curve"].items())
+    return f"push curve (survival, {push['robots_per_speed']} robots per speed, walking {push['command'][0]:g} m/s): " \
+        + cells
+
+
 def write_report(report: EvalReport, directory: Path) -> Path:
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / REPORT_FILE
@@ -103,7 +137,8 @@ def write_report(report: EvalReport, directory: Path) -> Path:
 
 def write_plots(report: EvalReport, directory: Path) -> list[Path]:
     """arm_leg.png (shoulder vs opposite hip over a few gait cycles), tracking.png (velocity vs command),
-    floors.png (each metric against its floor); a plot without data is left out."""
+    grid.png (commanded vs achieved over the command grid), push_curve.png (survival vs push speed), floors.png
+    (each metric against its floor); a plot without data is left out."""
     directory.mkdir(parents=True, exist_ok=True)
     traces, written = report.traces, []
 
@@ -140,6 +175,39 @@ def write_plots(report: EvalReport, directory: Path) -> list[Path]:
         axes[-1, 0].set_xlabel("time (s)")
         axes[0, 0].set_title("velocity tracking of one robot (gaps: after a fall, or not walking)", fontsize=10)
         save(figure, "tracking.png")
+
+    grid = report.details.get("grid")
+    if grid:
+        commanded = np.array([row["command"] for row in grid["points"]])
+        achieved = np.array([[np.nan if a is None else a for a in row["achieved"]] for row in grid["points"]])
+        figure, axes = plt.subplots(1, 3, figsize=(12, 4))
+        for axis, index, name, unit in zip(axes, range(3), ("vx", "vy", "yaw rate"), ("m/s", "m/s", "rad/s"),
+                                           strict=True):
+            floor = FLOORS[f"grid_{('vx', 'vy', 'yaw_rate')[index]}_error"][1]
+            span = np.array([min(commanded[:, index].min(), -0.1), max(commanded[:, index].max(), 0.1)])
+            axis.fill_between(span, span - floor, span + floor, color=FLOOR_COLOUR, label=f"+-{floor:g} {unit}")
+            axis.plot(span, span, color="grey", lw=0.8)
+            errors = np.abs(achieved[:, index] - commanded[:, index])
+            colours = [PASS_COLOUR if e <= floor else FAIL_COLOUR for e in np.nan_to_num(errors, nan=np.inf)]
+            axis.scatter(commanded[:, index], achieved[:, index], c=colours, s=18, zorder=3)
+            axis.set_xlabel(f"commanded {name} ({unit})")
+            axis.set_ylabel(f"achieved {name} ({unit})")
+            axis.legend(fontsize=8, loc="upper left")
+        axes[1].set_title("command grid: each point the mean over its robots after settling", fontsize=10)
+        save(figure, "grid.png")
+
+    push = report.details.get("push")
+    if push and "curve" in push:
+        speeds = [float(v) for v in push["curve"]]
+        survival = [np.nan if v is None else v for v in push["curve"].values()]
+        figure, axis = plt.subplots(figsize=(6, 3.5))
+        axis.axhspan(FLOORS["push_survival"][0], 1.02, color=FLOOR_COLOUR)
+        axis.plot(speeds, survival, marker="o")
+        axis.set_ylim(-0.02, 1.02)
+        axis.set_xlabel("push speed (m/s), random direction and gait phase")
+        axis.set_ylabel("survival")
+        axis.set_title(f"push curve, walking at {push['command'][0]:g} m/s", fontsize=10)
+        save(figure, "push_curve.png")
 
     rows = report.floors()
     if rows:
@@ -183,9 +251,17 @@ def parser() -> OneLineParser:
     p.add_argument("--randomization", choices=RANDOMIZATION_LEVELS, default=defaults.randomization,
                    help="train: the training ranges; off: the nominal robot (default train)")
     p.add_argument("--push-speed", type=speed, default=defaults.push_speed,
-                   help=f"push trial: m/s added to the base (default {defaults.push_speed:g})")
+                   help=f"the push push_survival scores, m/s added to the base (default {defaults.push_speed:g}); "
+                        "the push curve adds 0.5 to 1.5")
     p.add_argument("--walk-speed", type=speed, default=defaults.walk_speed,
-                   help=f"coordination trial: forward command in m/s (default {defaults.walk_speed:g})")
+                   help=f"push, coordination and standing trials: forward command in m/s (default "
+                        f"{defaults.walk_speed:g})")
+    p.add_argument("--grid-episodes", type=positive_int, default=defaults.grid_episodes,
+                   help=f"command grid: robots per point (default {defaults.grid_episodes})")
+    p.add_argument("--grid-seconds", type=grid_seconds, default=defaults.grid_s,
+                   help=f"command grid: how long each command is held (default {defaults.grid_s:g})")
+    p.add_argument("--trials", nargs="+", choices=TRIALS, default=list(TRIALS), metavar="TRIAL",
+                   help=f"the trials to run (default all: {' '.join(TRIALS)})")
     p.add_argument("--output", type=Path, metavar="DIR", help="where eval.json and the plots go")
     p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
     return p
@@ -203,7 +279,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             cfg = EvalConfig(episodes=args.episodes, episode_s=args.seconds, seed=args.seed,
                              randomization=args.randomization, push_speed=args.push_speed,
-                             walk_speed=args.walk_speed)
+                             walk_speed=args.walk_speed, grid_episodes=args.grid_episodes,
+                             grid_s=args.grid_seconds, trials=tuple(t for t in TRIALS if t in args.trials))
             report = evaluate(args.policy, cfg, load_robot(args.robot))
             output = args.output or args.policy.with_name(f"{args.policy.stem}_eval")
     except USER_ERRORS as exc:
@@ -212,7 +289,8 @@ def main(argv: list[str] | None = None) -> int:
         written = [write_report(report, output), *write_plots(report, output)]
     except OSError as exc:
         p.exit(2, f"hiwalk-eval: error: --output {output}: cannot write there ({exc.strerror or exc})\n")
-    print(format_table(report))
+    print("\n\n".join(text for text in (format_table(report), format_grid(report), format_push_curve(report))
+                      if text))
     print("\n".join(str(path) for path in written))
     return 0
 

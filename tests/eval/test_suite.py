@@ -33,12 +33,17 @@ from hiwalk.policy import PolicyMismatchError
 
 from ..deploy.conftest import ROBOT, doctored_policy, policy_path, quick_options  # noqa: F401 (a fixture)
 
-SIM_METRICS = {"fall_rate", "vx_tracking_error", "yaw_rate_tracking_error", "push_survival",
-               "arm_leg_correlation_left", "arm_leg_correlation_right", "swing_amplitude_deg_left",
-               "swing_amplitude_deg_right", "gait_symmetry_index"}
+SIM_FLOORS = {"fall_rate", "vx_tracking_error", "yaw_rate_tracking_error", "push_survival",
+              "arm_leg_correlation_left", "arm_leg_correlation_right", "swing_amplitude_deg_left",
+              "swing_amplitude_deg_right", "gait_symmetry_index", "grid_vx_error", "grid_vy_error",
+              "grid_yaw_rate_error", "stop_s", "stand_double_support", "stand_drift_speed", "stand_arm_swing_deg",
+              "start_s"}
+REPORTED = {"foot_clearance_m", "foot_slip_m_s", "peak_torque_ratio", "peak_joint_speed_ratio", "mechanical_power_w",
+            "cost_of_transport", "grid_fall_rate"}   # without floors
+SIM_METRICS = SIM_FLOORS | REPORTED
 RUN_METRICS = {"fall_rate", "yaw_rate_tracking_error", "arm_leg_correlation_left", "arm_leg_correlation_right",
                "swing_amplitude_deg_left", "swing_amplitude_deg_right", "hip_swing_symmetry_index"}
-TINY = EvalConfig(episodes=4, episode_s=3.0)
+TINY = EvalConfig(episodes=4, episode_s=3.0, grid_episodes=1, grid_s=2.5)
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +60,7 @@ def flailing_policy(policy_path, tmp_path_factory):  # noqa: F811
 
 def test_the_report_has_every_metric_with_its_floor_and_is_json(report):
     assert set(report.metrics) == SIM_METRICS
-    assert {name for name, *_ in report.floors()} == SIM_METRICS
+    assert {name for name, *_ in report.floors()} == SIM_FLOORS
     for name, value, _, passed in report.floors():
         low, high = FLOORS[name]
         assert passed == (np.isfinite(value) and (low is None or value >= low) and (high is None or value <= high))
@@ -63,19 +68,25 @@ def test_the_report_has_every_metric_with_its_floor_and_is_json(report):
     assert data["config"]["episodes"] == TINY.episodes
     assert set(data["metrics"]) == SIM_METRICS
     push = data["details"]["push"]
-    assert push["pushed"] + push["falls_before_push"] == TINY.episodes
+    assert push["speeds"] == [0.5, 0.75, 1.0, 1.25, 1.5]
+    assert push["pushed"] + push["falls_before_push"] == TINY.episodes * len(push["speeds"])
+    assert data["metrics"]["push_survival"] == push["curve"]["1"]
+    grid = data["details"]["grid"]
+    assert len(grid["points"]) == 21 and grid["robots_per_point"] == 1
 
 
 def test_an_untrained_policy_fails_the_floors(report):
     assert not report.passed
-    # it holds the default pose: the arms hardly swing, and a 0.5 m/s push throws it over
+    # it holds the default pose: the arms hardly swing, a 1 m/s push throws it over, it walks nowhere
     assert report.metrics["swing_amplitude_deg_left"] < FLOORS["swing_amplitude_deg_left"][0]
     assert report.metrics["push_survival"] < FLOORS["push_survival"][0]
+    assert report.metrics["grid_vx_error"] > FLOORS["grid_vx_error"][1]
 
 
 def test_without_a_push_every_robot_survives_the_push_trial(policy_path):  # noqa: F811
-    calm = evaluate(policy_path, replace(TINY, push_speed=0.0, episode_s=1.0, randomization="off"), ROBOT)
-    assert calm.metrics["push_survival"] == 1.0
+    calm = evaluate(policy_path, replace(TINY, push_speed=0.0, randomization="off", trials=("push",)), ROBOT)
+    assert calm.metrics == {"push_survival": 1.0}
+    assert calm.details["push"]["curve"]["0"] == 1.0
 
 
 def test_a_fall_ends_the_episode_and_counts_once(flailing_policy):
@@ -89,7 +100,7 @@ def test_a_fall_ends_the_episode_and_counts_once(flailing_policy):
     first_invalid = np.argmin(data.valid, axis=0)
     for robot, end in enumerate(first_invalid):  # valid until the first fall, never after
         assert data.valid[:end, robot].all() and not data.valid[end:, robot].any()
-    report = evaluate(flailing_policy, replace(TINY, randomization="off"), ROBOT)
+    report = evaluate(flailing_policy, replace(TINY, randomization="off", trials=("random",)), ROBOT)
     assert report.metrics["fall_rate"] == 1.0
     assert report.details["random_commands"]["falls"] == TINY.episodes
 
@@ -136,17 +147,20 @@ def test_a_policy_for_another_robot_description_is_refused_in_one_line(policy_pa
 def test_the_command_writes_eval_json_and_plots_beside_the_policy(policy_path, tmp_path, capsys):  # noqa: F811
     policy = tmp_path / "walker.onnx"
     shutil.copy(policy_path, policy)
-    assert cli.main([str(policy), "--episodes", "2", "--seconds", "2.5", "--randomization", "off"]) == 0
+    assert cli.main([str(policy), "--episodes", "2", "--seconds", "2.5", "--grid-episodes", "1", "--grid-seconds",
+                     "2.5", "--randomization", "off"]) == 0
     out = tmp_path / "walker_eval"
     data = json.loads((out / "eval.json").read_text())
     assert set(data["metrics"]) == SIM_METRICS and data["config"]["randomization"] == "off"
     assert data["passed"] is False
-    for name in ("arm_leg.png", "tracking.png", "floors.png"):
+    for name in ("arm_leg.png", "tracking.png", "grid.png", "push_curve.png", "floors.png"):
         assert (out / name).stat().st_size > 1000
     table = capsys.readouterr().out
     for name in SIM_METRICS:
         assert name in table
     assert "FAIL" in table
+    assert "command grid: 1 robots per point" in table and "push curve (survival" in table
+    assert table.count("FAIL v") >= 1    # grid points that miss a floor are marked
 
 
 @pytest.mark.parametrize(("args", "message"), [
@@ -154,6 +168,9 @@ def test_the_command_writes_eval_json_and_plots_beside_the_policy(policy_path, t
     (["--seconds", "-1"], "--seconds: expected a number of seconds > 0"),
     (["--randomization", "full"], "--randomization: invalid choice"),
     (["--walk-speed", "5"], "walk_speed: 5 m/s is outside the policy's trained forward range"),
+    (["--grid-seconds", "1.5"], "--grid-seconds: expected a number of seconds > 2 (the settling time)"),
+    (["--grid-episodes", "0"], "--grid-episodes: expected an integer >= 1"),
+    (["--trials", "dance"], "--trials: invalid choice"),
     (["--run", "RUN"], "give either POLICY"),
 ])
 def test_bad_arguments_are_one_line_errors(policy_path, tmp_path, capsys, args, message):  # noqa: F811
