@@ -256,8 +256,8 @@ def parser() -> OneLineParser:
     p.add_argument("--walk-speed", type=speed, default=defaults.walk_speed,
                    help=f"push, coordination and standing trials: forward command in m/s (default "
                         f"{defaults.walk_speed:g})")
-    p.add_argument("--grid-episodes", type=positive_int, default=defaults.grid_episodes,
-                   help=f"command grid: robots per point (default {defaults.grid_episodes})")
+    p.add_argument("--grid-episodes", type=positive_int, default=None,
+                   help="command grid: robots per point (default: a fifth of --episodes, at least 1)")
     p.add_argument("--grid-seconds", type=grid_seconds, default=defaults.grid_s,
                    help=f"command grid: how long each command is held (default {defaults.grid_s:g})")
     p.add_argument("--trials", nargs="+", choices=TRIALS, default=list(TRIALS), metavar="TRIAL",

@@ -96,7 +96,7 @@ class EvalConfig:
     randomization: str = "train"         # "train" (the training ranges) | "off" (nominal model)
     push_speed: float = 1.0              # m/s, the push that push_survival scores
     walk_speed: float = 0.4              # m/s, the push, coordination and standing trials
-    grid_episodes: int = 20              # robots per grid point
+    grid_episodes: int | None = None     # robots per grid point; None: episodes // 5, at least 1
     grid_s: float = 10.0                 # each grid command held this long, scored after GAIT_SETTLE_S
     trials: tuple[str, ...] = TRIALS
 
@@ -112,7 +112,8 @@ class EvalConfig:
              f"one of {', '.join(RANDOMIZATION_LEVELS)}"),
             ("push_speed", number(self.push_speed) and self.push_speed >= 0, "a speed >= 0 (m/s)"),
             ("walk_speed", number(self.walk_speed), "a speed (m/s)"),
-            ("grid_episodes", type(self.grid_episodes) is int and self.grid_episodes >= 1, "an integer >= 1"),
+            ("grid_episodes", self.grid_episodes is None or (type(self.grid_episodes) is int
+                                                             and self.grid_episodes >= 1), "an integer >= 1"),
             ("grid_s", number(self.grid_s) and self.grid_s > GAIT_SETTLE_S,
              f"a number of seconds > {GAIT_SETTLE_S:g} (the settling time)"),
             ("trials", bool(self.trials) and set(self.trials) <= set(TRIALS),
@@ -121,6 +122,10 @@ class EvalConfig:
         for name, ok, expected in checks:
             if not ok:
                 raise EvalError(f"{name}: expected {expected}, got {getattr(self, name)!r}")
+
+    @property
+    def robots_per_grid_point(self) -> int:
+        return self.grid_episodes if self.grid_episodes is not None else max(1, self.episodes // 5)
 
 
 @dataclass
@@ -533,7 +538,7 @@ class _Trials:
 
     def grid(self) -> tuple[dict[str, float], dict[str, Any]]:
         points = grid_points(self.metadata.commands)
-        per_point = self.cfg.grid_episodes
+        per_point = self.cfg.robots_per_grid_point
         commands = np.repeat(points, per_point, axis=0)
         _, data = self.run(len(commands), self.cfg.grid_s, 3, commands=self.held(self.cfg.grid_s),
                            command=lambda env: hold_commands(env, lambda k: commands))

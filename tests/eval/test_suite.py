@@ -80,7 +80,8 @@ def test_an_untrained_policy_fails_the_floors(report):
     # it holds the default pose: the arms hardly swing, a 1 m/s push throws it over, it walks nowhere
     assert report.metrics["swing_amplitude_deg_left"] < FLOORS["swing_amplitude_deg_left"][0]
     assert report.metrics["push_survival"] < FLOORS["push_survival"][0]
-    assert report.metrics["grid_vx_error"] > FLOORS["grid_vx_error"][1]
+    verdicts = {name: passed for name, _, _, passed in report.floors()}
+    assert not verdicts["grid_vx_error"] and not verdicts["grid_vy_error"]
 
 
 def test_without_a_push_every_robot_survives_the_push_trial(policy_path):  # noqa: F811
