@@ -40,6 +40,9 @@ COLUMNS: tuple[tuple[str, str, tuple[str, ...], str], ...] = (
     ("corr L / R", "corr", ("arm_leg_correlation_left", "arm_leg_correlation_right"), "{:.2f}"),
     ("swing L / R (deg)", "swing", ("swing_amplitude_deg_left", "swing_amplitude_deg_right"), "{:.1f}"),
     ("symmetry (%)", "symmetry", ("gait_symmetry_index",), "{:.1f}"),
+    ("grid err vx / vy / yaw", "grid", ("grid_vx_error", "grid_vy_error", "grid_yaw_rate_error"), "{:.3f}"),
+    ("stop / start (s)", "stand", ("stop_s", "start_s"), "{:.1f}"),
+    ("both feet down", "stand", ("stand_double_support",), "{:.0%}"),
 )
 SHORT_NAMES = {metric: short for _, short, metrics, _ in COLUMNS for metric in metrics}
 
