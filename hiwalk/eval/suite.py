@@ -2,13 +2,13 @@
 
 Five trials, each one batch of environments run once through one OnnxPolicy:
 
-    random     training command ranges and resampling, training pushes off   -> fall_rate, tracking errors
-    push       walking at walk_speed, one push per robot at a random gait phase, at each speed of the push
-               curve (push_speed among them)                                   -> push_survival, push curve
-    coordination  command (walk_speed, 0, 0)                  -> arm-leg coordination; feet, torques, power
-    grid       steady commands over the trained ranges (each axis alone, forward + turn, forward + sideways),
-               grid_episodes robots per point                 -> the worst tracking error per axis
-    standing   walk, a zero command, walk again               -> stopping, standing still, starting
+    random        training command ranges and resampling, training pushes off  -> fall_rate, tracking errors
+    push          walking at walk_speed, one push per robot at a random gait phase, `episodes` robots at each
+                  speed of the push curve (push_speed among them)                -> push_survival, push curve
+    coordination  command (walk_speed, 0, 0)                 -> arm-leg coordination; feet, torques, power
+    grid          a steady command per robot over the trained ranges (each axis alone, forward + turn,
+                  forward + sideways), grid_episodes robots per point -> the worst tracking error per axis
+    standing      walk, a zero command, walk again           -> stopping, standing still, starting again
 
 An episode is one environment from its start to its first fall or the end of the trial: the environment resets
 a fallen robot itself (as in training), and what it does after that is not recorded. The environment is
