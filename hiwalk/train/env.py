@@ -2,9 +2,9 @@
 
 One policy step: clip the actions, turn them into joint targets around the default pose, subtract the encoder
 bias (the motors see biased positions), run `decimation` physics steps with the PD in MuJoCo's actuators (each
-environment's targets delayed by its drawn latency in MuJoCo's actuator delay, its torque limits following its
-motors' speed before every physics step), measure, reward, end fallen and timed-out episodes, reset them with new
-randomisation, and observe. Every step is vectorised over environments; physics, gait, commands, randomisation,
+environment's targets delayed by its drawn latency in MuJoCo's actuator delay, its torque limits set from its
+motors' speeds at the start of the policy step), measure, reward, end fallen and timed-out episodes, reset them
+with new randomisation, and observe. Every step is vectorised over environments; physics, gait, commands, randomisation,
 rewards and observations each live in their own module.
 """
 
@@ -176,11 +176,8 @@ class HiWalkEnv(VecEnv):
         target.index_add_(1, self._policy_to_model, self.cfg.env.action_scale * self.actions)
         self.backend.set_ctrl((target - self.randomizer.encoder_bias)[:, self._index.actuator_joint])
         if self.randomizer.limits_torque:
-            for _ in range(self.decimation):
-                self.randomizer.limit_torques()
-                self.backend.step(1)
-        else:
-            self.backend.step(self.decimation)
+            self.randomizer.limit_torques()
+        self.backend.step(self.decimation)
         self.episode_length_buf += 1
         self.commands.step()
 

@@ -5,8 +5,10 @@ fields through the backend (no MjModel per environment); mj_setConst follows whe
 them. Two things the real Hi does and hi.xml does not are switched on in the model itself (`simulation_model`):
 torsional friction at the feet (condim 4) and a control history, so that MuJoCo's actuator delay holds each
 target back a drawn number of physics steps. The motors' torque falls with their speed toward the no-load speed:
-`limit_torques` narrows each actuator's force range to that envelope before every physics step. Pushes kick the
-base velocity on a per-environment timer. The draws stay available for the critic.
+`limit_torques` narrows each actuator's force range to that envelope at the start of every policy step (it lags
+the speed by at most one policy step; refreshing it before each physics step cost 35-40 % of the env's
+throughput, docs/training.md). Pushes kick the base velocity on a per-environment timer. The draws stay available
+for the critic.
 """
 
 from __future__ import annotations
@@ -103,7 +105,7 @@ class DomainRandomizer:
 
     @property
     def limits_torque(self) -> bool:
-        """Whether the torque limits follow the motors' speed (`limit_torques` before every physics step)."""
+        """Whether the torque limits follow the motors' speed (`limit_torques` at every policy step)."""
         return self.enabled
 
     def _uniform(self, bounds: tuple[float, float], *shape: int) -> torch.Tensor:

@@ -273,6 +273,13 @@ def test_the_torque_speed_envelope_caps_torque_at_speed() -> None:
     torch.testing.assert_close(force[0], envelope, atol=1e-3, rtol=0.0)     # driving at speed: capped
     torch.testing.assert_close(force[1], torch.tensor(17.0), atol=1e-3, rtol=0.0)  # braking: the whole limit
     torch.testing.assert_close(force[2], torch.tensor(17.0), atol=1e-3, rtol=0.0)  # at rest: the whole limit
+    # a policy step sets the envelope from the speeds it starts with
+    stepped = make_env(1, randomization={"no_load_speed_scale": (1.0, 1.0)})
+    stepped.backend.add_qvel(torch.arange(1), kick[:1])
+    start_speed = float(stepped.backend.read("qvel")[0, dof])
+    stepped.step(torch.zeros(1, 14))
+    upper = stepped.backend.model_field("actuator_forcerange")[0, arm, 1]
+    torch.testing.assert_close(upper, torch.tensor(17.0 * (1.0 - start_speed / 44.0)), atol=1e-3, rtol=0.0)
     # the same spin on the nominal robot (randomisation off) gets the constant limit
     nominal = make_env(1, randomization={"enabled": False})
     nominal.backend.add_qvel(torch.arange(1), kick[:1])
