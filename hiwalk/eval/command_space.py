@@ -1,8 +1,8 @@
 """What the grid, standing and coordination trials score: the whole command space, standing still, the walk's
 feet and motors. Pure functions over a `Rollout` (hiwalk.eval.suite) and the metrics in hiwalk.eval.metrics.
 
-The grid holds steady commands at the edges and middles of the trained ranges: each axis alone (edges, half
-edges, and the middle of a range that does not straddle zero), forward with each edge of the turn and of the
+The grid holds steady commands at the edges and middles of the trained ranges: each axis alone (its edges, half
+edges and middle, each unless zero), forward with each edge of the turn and of the
 sideways range at half the top forward speed, and the top forward speed with half of each. A zero command is
 not a grid point: standing is the standing trial's.
 """
