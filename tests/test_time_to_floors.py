@@ -19,7 +19,9 @@ _spec.loader.exec_module(floors)
 
 PASSING = {"fall_rate": 0.0, "vx_tracking_error": 0.03, "yaw_rate_tracking_error": 0.1, "push_survival": 1.0,
            "arm_leg_correlation_left": 0.9, "arm_leg_correlation_right": 0.9, "swing_amplitude_deg_left": 30.0,
-           "swing_amplitude_deg_right": 30.0, "gait_symmetry_index": 8.0}
+           "swing_amplitude_deg_right": 30.0, "gait_symmetry_index": 8.0, "grid_vx_error": 0.02,
+           "grid_vy_error": 0.03, "grid_yaw_rate_error": 0.05, "stop_s": 0.4, "stand_double_support": 0.98,
+           "stand_drift_speed": 0.01, "stand_arm_swing_deg": 2.0, "start_s": 0.5}
 
 
 def fake_run(folder: Path, iterations: list[int], seconds_per_iteration: float = 6.0) -> Path:
@@ -73,7 +75,8 @@ def test_the_first_passing_checkpoint_and_its_training_time_are_reported(tmp_pat
     first = floors.run(run_dir, [100, 200, 300, 400], scores, Scorer(turns_at=300), False, lines.append)
     assert first == 300
     table = lines[0].splitlines()
-    assert table[2].startswith("| 100 | 10 min | 0% | 0.030 | 0.300 | 100% | 0.90 / 0.90 | 30.0 / 30.0 | 8.0 | yaw |")
+    assert table[2].startswith("| 100 | 10 min | 0% | 0.030 | 0.300 | 100% | 0.90 / 0.90 | 30.0 / 30.0 | 8.0 | "
+                               "0.020 / 0.030 / 0.050 | 0.4 / 0.5 | 98% | yaw |")
     assert table[4].endswith("| none |")
     assert lines[1] == "first to pass every floor: iteration 300, 30.1 min of training"
 

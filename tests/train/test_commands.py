@@ -16,7 +16,7 @@ def test_draws_cover_the_ranges_with_a_share_of_standing() -> None:
     commands = sampler(20000, standing_fraction=0.25)
     commands.resample(torch.arange(20000))
     moving = commands.command[~commands.standing]
-    for axis, (low, high) in enumerate(((-0.3, 0.6), (-0.3, 0.3), (-0.6, 0.6))):
+    for axis, (low, high) in enumerate(((-0.4, 0.8), (-0.3, 0.3), (-0.8, 0.8))):   # the defaults
         assert moving[:, axis].min() >= low and moving[:, axis].max() <= high
         assert moving[:, axis].min() < low + 0.01 and moving[:, axis].max() > high - 0.01
     assert abs(commands.standing.float().mean().item() - 0.25) < 0.02
