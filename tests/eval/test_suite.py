@@ -24,6 +24,7 @@ from hiwalk.eval.suite import (
     env_config,
     evaluate,
     evaluate_run,
+    hold_commands,
     load_policy,
     make_env,
     randomization_settings,
@@ -104,6 +105,24 @@ def test_a_fall_ends_the_episode_and_counts_once(flailing_policy):
     report = evaluate(flailing_policy, replace(TINY, randomization="off", trials=("random",)), ROBOT)
     assert report.metrics["fall_rate"] == 1.0
     assert report.details["random_commands"]["falls"] == TINY.episodes
+
+
+def test_held_commands_reach_every_robot_and_a_zero_one_stands(policy_path):  # noqa: F811
+    policy = load_policy(policy_path, ROBOT, batch_size=3)
+    held = {**policy.metadata.commands, "lin_vel_x": [0.0, 0.0], "lin_vel_y": [0.0, 0.0], "ang_vel_z": [0.0, 0.0],
+            "standing_fraction": 0.0, "resample_interval_s": 2.0}   # as the trials hold them: no redraw
+    env = make_env(env_config(policy.metadata, 3, 1.0, {"enabled": False}, held), ROBOT, seed=0)
+    commands = np.array([[0.3, 0.0, 0.0], [0.0, -0.2, 0.5], [0.0, 0.0, 0.0]])
+    seen = []
+
+    def command(k):
+        seen.append(env.commands.standing.numpy().copy())
+        return commands * (k < 4)
+
+    data = rollout(env, policy, 6, before_step=hold_commands(env, command))
+    np.testing.assert_allclose(data.command[:4], np.broadcast_to(commands, (4, 3, 3)), atol=1e-7)
+    assert not data.command[4:].any()
+    assert env.commands.standing.all() and not seen[1][:2].any() and seen[1][2]
 
 
 class _CountingEnv:
