@@ -25,6 +25,7 @@ TORSIONAL_CONDIM = 4   # MuJoCo's contact dimension with torsional friction
 
 
 def foot_geoms(model: mujoco.MjModel, robot: Robot) -> list[int]:
+    """The colliding geoms of robot.yaml's foot links: where torsional friction acts."""
     feet = {model.body(name).id for name in robot.links.feet}
     return [g for g in range(model.ngeom) if model.geom_bodyid[g] in feet
             and (model.geom_contype[g] or model.geom_conaffinity[g])]
