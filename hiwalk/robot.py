@@ -9,7 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -109,6 +109,9 @@ class Robot:
     motor_models: dict[str, MotorModel]
     parallel_ankles: tuple[ParallelAnkle, ...]
     joints: tuple[Joint, ...]
+    # Where a deploy session brings the robot to rest (joint name -> position); joints not named rest at their
+    # default position. Not part of the description hash: no policy sees it.
+    rest_pose: dict[str, float] = field(default_factory=dict)
 
     @cached_property
     def joint_names(self) -> tuple[str, ...]:
@@ -137,9 +140,13 @@ class Robot:
         """Physics steps per policy step."""
         return round(1.0 / (self.policy_rate_hz * self.physics_timestep))
 
-    def array(self, field: str, joints: tuple[Joint, ...] | None = None) -> np.ndarray:
+    def array(self, name: str, joints: tuple[Joint, ...] | None = None) -> np.ndarray:
         """A per-joint field as a float array, e.g. `robot.array("kp", robot.policy_joints)`."""
-        return np.array([getattr(j, field) for j in (self.joints if joints is None else joints)], dtype=float)
+        return np.array([getattr(j, name) for j in (self.joints if joints is None else joints)], dtype=float)
+
+    def rest_position(self) -> np.ndarray:
+        """The rest pose in model order."""
+        return np.array([self.rest_pose.get(j.name, j.default_position) for j in self.joints])
 
     @cached_property
     def description_hash(self) -> str:
@@ -271,6 +278,7 @@ def load_robot(directory: str | Path = DEFAULT_ROBOT_DIR, *, check_models: bool 
             "motor_models",
             "parallel_ankles",
             "joints",
+            "rest_pose",
         }
     )
 
@@ -334,6 +342,7 @@ def load_robot(directory: str | Path = DEFAULT_ROBOT_DIR, *, check_models: bool 
         motor_models=motor_models,
         parallel_ankles=ankles,
         joints=joints,
+        rest_pose=_read_rest_pose(top, {j.name: j for j in joints}),
     )
     if not robot.kinematics_path.is_file():
         raise top.error(f"file {robot.kinematics_path} does not exist", "kinematics")
@@ -437,6 +446,21 @@ def _read_joints(joints: _Reader, motor_models: dict[str, MotorModel], ports: se
     if indices != list(range(len(indices))):
         raise joints.error(f"policy_index values must be 0..{len(indices) - 1} each once, got {indices}")
     return tuple(result)
+
+
+def _read_rest_pose(top: _Reader, joints: dict[str, Joint]) -> dict[str, float]:
+    if "rest_pose" not in top.data:
+        return {}
+    pose = top.sub("rest_pose")
+    pose.mapping(set(joints))
+    result = {}
+    for name in pose.data:
+        lower, upper = joints[name].position_limits
+        value = pose.number(name)
+        if not lower <= value <= upper:
+            raise pose.error(f"{value} is outside {name}'s position_limits [{lower}, {upper}]", name)
+        result[name] = value
+    return result
 
 
 def _read_ankles(ankles: _Reader, joints: dict[str, Joint]) -> tuple[ParallelAnkle, ...]:

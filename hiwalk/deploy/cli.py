@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from hiwalk.cli_args import OneLineParser, in_range, positive_seconds
 from hiwalk.deploy.clock import ControlClock, LockstepClock, RealTimeClock
 from hiwalk.deploy.commands import CommandError, CommandSource, KeyboardCommand, command_source
 from hiwalk.deploy.loop import (
@@ -63,6 +64,7 @@ EXIT_CODES = {"finished": 0, "error": 1, "usage": 2, "refused": 3, "hardware": 4
               "interrupt": 130, "terminate": 143}
 _END_CODES = {EndReason.FINISHED: "finished", EndReason.SAFETY: "safety", EndReason.INTERRUPT: "interrupt",
               EndReason.TERMINATE: "terminate", EndReason.ERROR: "error"}
+MAX_TILT_LIMIT_RAD = 1.0  # 57 degrees: a trip later than this brakes a robot already on its way to the floor
 IMU_WAIT_S = 0.5  # the first IMU sample must come within this
 MOCK_BEHIND_NOTICE_S = 0.1  # below this the mock kept real time, near enough
 
@@ -88,6 +90,7 @@ class SessionOptions:
     one_to_many: bool = False
     passive_time: float | None = Schedule.passive_s
     stand_time: float | None = Schedule.stand_s
+    rest_time: float | None = Schedule.rest_s
     runs: Path = DEFAULT_RUNS_DIR
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
@@ -206,7 +209,7 @@ class Session:
                                              list(self.channels.values()), robot.can.fd)
         except HalError as exc:
             raise SessionError("hardware", str(exc)) from None
-        schedule = Schedule(passive_s=options.passive_time, stand_s=options.stand_time)
+        schedule = Schedule(passive_s=options.passive_time, stand_s=options.stand_time, rest_s=options.rest_time)
         ranges = {k: v for k, v in self.policy.metadata.commands.items() if k in COMMAND_RANGES}
         driver = PolicyDriver(robot, self.policy, self.spec)
         self.loop = DeployLoop(robot, driver, SafeBus(self.bus), self.imu, self.safety, self.clock,
@@ -299,14 +302,14 @@ def run_session(options: SessionOptions) -> int:
     """The whole command: refuse, or connect and run; always ends with the motors braked once reached."""
     session: Session | None = None
     code, message = "error", None
-    previous: dict[int, Any] = {}
+    signals = SignalRoute()
     try:
         session = Session(options)
         session.open()
         session.connect()
         loop = session.loop
         assert loop is not None
-        previous = _install_signals(loop)
+        signals.to_loop(loop)
         print(f"hiwalk-deploy: {session.robot.name} on {session.interface} "
               f"{', '.join(f'{p}={c}' for p, c in session.channels.items())}"
               f"{' (mock, lockstep)' if options.lockstep else ' (mock, real time)' if options.mock else ''};"
@@ -315,21 +318,25 @@ def run_session(options: SessionOptions) -> int:
             print("keys: " + ", ".join(f"{'space' if k == ' ' else k} {what}"
                                        for k, what in KeyboardCommand.KEYS.items()), file=sys.stdout)
         code = session.run()
-        message = next((t.cause for t in reversed(loop.machine.history) if t.target is State.DAMP), None)
+        message = _ending_message(loop)
     except SessionError as exc:
         code, message = exc.code, str(exc)
+    except SignalInterrupt as exc:
+        code, message = exc.code, f"{exc.name} before the motors were driven: nothing moved"
     except KeyboardInterrupt:
-        code, message = "interrupt", "interrupted before the motors were reached"
+        code, message = "interrupt", "interrupted before the motors were driven: nothing moved"
     except Exception as exc:  # a bug, not bad input: one line here, the traceback in the run's events
         code, message = "error", f"unexpected {type(exc).__name__}: {exc}"
         if session is not None and session.log is not None:
             session.log.event(0.0, "exception", detail=message, traceback=traceback.format_exc())
     finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        if session is not None:
-            session.close(code, message)
-    if code in ("refused", "hardware", "usage", "error") and message:
+        signals.defer()  # closing must finish: a signal from here on is ignored
+        try:
+            if session is not None:
+                session.close(code, message)
+        finally:
+            signals.restore()
+    if code in ("refused", "hardware", "usage", "error", "interrupt", "terminate") and message:
         print(f"hiwalk-deploy: {message}", file=sys.stderr)
     if session is not None and session.loop is not None:
         summary = session.timing()
@@ -343,18 +350,58 @@ def run_session(options: SessionOptions) -> int:
     return EXIT_CODES[code]
 
 
-def _install_signals(loop: DeployLoop) -> dict[int, Any]:
-    """SIGINT / SIGTERM: DAMP and end; SIGUSR1: walk; SIGUSR2: stand (operator transitions from a script)."""
-    actions = {
-        signal.SIGINT: (Event.DAMP, "SIGINT (Ctrl-C)", EndReason.INTERRUPT),
-        signal.SIGTERM: (Event.DAMP, "SIGTERM", EndReason.TERMINATE),
-        signal.SIGUSR1: (Event.WALK, "SIGUSR1", EndReason.FINISHED),
-        signal.SIGUSR2: (Event.STAND, "SIGUSR2", EndReason.FINISHED),
-    }
-    previous = {}
-    for signum, (event, cause, reason) in actions.items():
-        previous[signum] = signal.signal(signum, lambda *_, e=event, c=cause, r=reason: loop.request(e, c, r))
-    return previous
+def _ending_message(loop: DeployLoop) -> str | None:
+    """Why the session ended: the cause of DAMP, after the cause of a normal end that came to rest first."""
+    history = loop.machine.history
+    damp = next((t.cause for t in reversed(history) if t.target is State.DAMP), None)
+    end = next((t.cause for t in history if t.event is Event.END and t.target is not State.DAMP), None)
+    return damp if end is None else f"{end}; came to rest, then {damp}"
+
+
+_SIGNAL_ENDS = {signal.SIGINT: ("SIGINT (Ctrl-C)", EndReason.INTERRUPT),
+                signal.SIGTERM: ("SIGTERM", EndReason.TERMINATE)}
+
+
+class SignalInterrupt(KeyboardInterrupt):
+    """SIGINT or SIGTERM before the loop runs: abandons connecting (nothing has been driven yet)."""
+
+    def __init__(self, signum: int) -> None:
+        self.name = signal.Signals(signum).name
+        self.code = "terminate" if signum == signal.SIGTERM else "interrupt"
+        super().__init__(self.name)
+
+
+class SignalRoute:
+    """Where SIGINT / SIGTERM (and SIGUSR1 / SIGUSR2) go during a session, from the first moment.
+
+    Before the loop runs, SIGINT / SIGTERM abandon the start (SignalInterrupt). Once it runs (`to_loop`), they
+    end the session as the operator would: the first brings the robot to rest, a second releases it (DAMP);
+    SIGUSR1 walks and SIGUSR2 stands. While the session closes (`defer`) they are ignored, so that the run
+    folder is closed whole (the loop has braked the motors by then). `restore` puts the previous handlers back.
+    """
+
+    def __init__(self) -> None:
+        self._previous = {signum: signal.signal(signum, self._abandon) for signum in _SIGNAL_ENDS}
+
+    @staticmethod
+    def _abandon(signum: int, frame: object) -> None:
+        raise SignalInterrupt(signum)
+
+    def to_loop(self, loop: DeployLoop) -> None:
+        requests = {**{signum: (Event.END, *end) for signum, end in _SIGNAL_ENDS.items()},
+                    signal.SIGUSR1: (Event.WALK, "SIGUSR1", EndReason.FINISHED),
+                    signal.SIGUSR2: (Event.STAND, "SIGUSR2", EndReason.FINISHED)}
+        for signum, (event, cause, reason) in requests.items():
+            previous = signal.signal(signum, lambda *_, e=event, c=cause, r=reason: loop.request(e, c, r))
+            self._previous.setdefault(signum, previous)
+
+    def defer(self) -> None:
+        for signum in self._previous:
+            signal.signal(signum, signal.SIG_IGN)
+
+    def restore(self) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
 
 
 class _Manual:
@@ -371,8 +418,8 @@ def _seconds_or_manual(text: str) -> float | _Manual:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected seconds or 'manual', got {text!r}") from None
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f"expected seconds >= 0, got {text!r}")
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds >= 0 or 'manual', got {text!r}")
     return value
 
 
@@ -383,18 +430,8 @@ def _schedule_time(given: float | _Manual | None, default: float | None, keyboar
     return None if given is MANUAL else given  # type: ignore[return-value]
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
-    return value
-
-
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="hiwalk-deploy", description=__doc__.split("\n")[0].split(": ", 1)[1],
+    p = OneLineParser(prog="hiwalk-deploy", description=__doc__.split("\n")[0].split(": ", 1)[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog="\n".join(__doc__.split("\n")[1:]))
     p.add_argument("--policy", type=Path, default=DEFAULT_POLICY,
@@ -416,15 +453,22 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--mock", action="store_true", help="run the MuJoCo mock robot in this process")
     p.add_argument("--lockstep", action="store_true", help="with --mock: simulated time, as fast as possible")
     p.add_argument("--one-to-many", action="store_true", help="one MIT frame per six motors (fewer frames)")
-    p.add_argument("--duration", type=_positive,
-                   help="end the session after this many seconds (walking: zero command first), then DAMP")
+    p.add_argument("--duration", type=positive_seconds,
+                   help="end the session after this many seconds: come to rest (zero command, sit down, "
+                        "hold), then DAMP")
     p.add_argument("--passive-time", type=_seconds_or_manual,
                    help="zero torque this long before the ramp; 'manual': key r "
                         f"(default {Schedule.passive_s:g}; keyboard: manual)")
     p.add_argument("--stand-time", type=_seconds_or_manual,
                    help="stand this long before walking; 'manual': key g or SIGUSR1 "
                         f"(default {Schedule.stand_s:g}; keyboard: manual)")
-    p.add_argument("--max-tilt", type=float, default=SafetyConfig.max_tilt_rad, help="tilt trip (rad)")
+    p.add_argument("--rest-time", type=_seconds_or_manual,
+                   help="at the end, hold the rest pose this long before the motors brake (a braked robot "
+                        "falls: support it first); 'manual': until key x, a second Ctrl-C or SIGTERM "
+                        f"(default {Schedule.rest_s:g}; keyboard: manual)")
+    p.add_argument("--max-tilt", type=in_range(0.0, MAX_TILT_LIMIT_RAD, "radians"), default=SafetyConfig.max_tilt_rad,
+                   help=f"tilt trip (rad, at most {MAX_TILT_LIMIT_RAD:g}: tilted further the robot is falling "
+                        f"whatever is done; default {SafetyConfig.max_tilt_rad:g})")
     p.add_argument("--runs", type=Path, default=DEFAULT_RUNS_DIR, help="where run folders go")
     return p
 
@@ -446,6 +490,7 @@ def main(argv: list[str] | None = None) -> int:
         command=args.command, mock=args.mock, lockstep=args.lockstep, one_to_many=args.one_to_many,
         passive_time=_schedule_time(args.passive_time, defaults.passive_time, keyboard),
         stand_time=_schedule_time(args.stand_time, defaults.stand_time, keyboard),
+        rest_time=_schedule_time(args.rest_time, defaults.rest_time, keyboard),
         runs=args.runs, safety=safety, loop=replace(defaults.loop, duration_s=args.duration),
     )
     return run_session(options)

@@ -1,7 +1,7 @@
 """Where the velocity command (vx, vy in m/s, wz in rad/s, base frame) comes from: fixed, script, keyboard.
 
 A source is asked once per control cycle with the time since walking started; the keyboard source also carries
-the operator's state requests (ramp, walk, stand, damp).
+the operator's state requests (ramp, walk, stand, end), and a script may end the session at a time of its own.
 """
 
 from __future__ import annotations
@@ -38,6 +38,10 @@ class CommandSource(ABC):
         """State requests the operator made since the last call."""
         return []
 
+    def finished(self, walk_time_s: float) -> bool:
+        """The source has nothing more to say at `walk_time_s`: the session ends (comes to rest)."""
+        return False
+
     def close(self) -> None:  # noqa: B027 (most sources hold nothing)
         """Give back what the source holds (the terminal)."""
 
@@ -61,11 +65,12 @@ class FixedCommand(CommandSource):
 class ScriptedCommand(CommandSource):
     """A piecewise-constant sequence: each row's command holds from its time until the next row's time.
 
-    Before the first row's time the command is zero; after the last row the last command holds.
+    Before the first row's time the command is zero; after the last row the last command holds, unless the last
+    row is a time alone ({time: 60} / [60] in YAML, `60` in CSV): the session ends at that time.
     """
 
-    def __init__(self, times: np.ndarray, commands: np.ndarray) -> None:
-        self.times, self.commands = times, commands
+    def __init__(self, times: np.ndarray, commands: np.ndarray, end_s: float | None = None) -> None:
+        self.times, self.commands, self.end_s = times, commands, end_s
 
     @classmethod
     def from_file(cls, path: str | Path) -> ScriptedCommand:
@@ -74,27 +79,41 @@ class ScriptedCommand(CommandSource):
         if not path.is_file():
             raise CommandError(f"{path}: no such command script (expected YAML or CSV: time, vx, vy, wz)")
         csv_file = path.suffix.lower() == ".csv"
-        rows = _csv_rows(path) if csv_file else _yaml_rows(path)
+        try:
+            rows = _csv_rows(path) if csv_file else _yaml_rows(path)
+        except (OSError, UnicodeDecodeError) as exc:
+            raise CommandError(f"{path}: cannot read the command script ({exc})") from None
+        first = 2 if csv_file else 1  # the row number of the first data row (a CSV has its header first)
+        ends = [number for number, row in enumerate(rows) if len(row) == 1]
+        if ends and ends[0] != len(rows) - 1:
+            raise CommandError(f"{path}: row {first + ends[0]}: a time alone ends the script, so it must be the "
+                               "last row")
+        end_s = rows.pop()[0] if ends else None
         if not rows:
-            raise CommandError(f"{path}: no rows (expected rows of time, vx, vy, wz)")
-        table = np.array(rows, dtype=float)
-        times = table[:, 0]
+            raise CommandError(f"{path}: no command rows (expected rows of time, vx, vy, wz)")
+        times = np.array([row[0] for row in rows] + ([end_s] if end_s is not None else []))
         bad = np.flatnonzero(np.diff(times) <= 0)
         if times[0] < 0 or bad.size:
-            first = 2 if csv_file else 1  # the row number of the first data row (a CSV has its header first)
             row = first if times[0] < 0 else first + int(bad[0]) + 1
             raise CommandError(f"{path}: row {row}: times must start >= 0 and increase, got {times.tolist()}")
-        return cls(times, table[:, 1:])
+        table = np.array(rows, dtype=float)
+        return cls(table[:, 0], table[:, 1:], end_s)
 
     def command(self, walk_time_s: float) -> np.ndarray:
         row = int(np.searchsorted(self.times, walk_time_s, side="right")) - 1
         return np.zeros(3) if row < 0 else self.commands[row].copy()
 
+    def finished(self, walk_time_s: float) -> bool:
+        return self.end_s is not None and walk_time_s >= self.end_s
+
 
 def _numbers(items: list, where: str) -> list[float]:
+    """Numbers as YAML writes them (no booleans, no quoted strings), or CSV text."""
+    if any(isinstance(v, bool) or not isinstance(v, (int, float, str)) for v in items):
+        raise CommandError(f"{where}: expected numbers, got {items!r}")
     try:
         values = [float(v) for v in items]
-    except (TypeError, ValueError):
+    except ValueError:
         raise CommandError(f"{where}: expected numbers, got {items!r}") from None
     if not all(math.isfinite(v) for v in values):
         raise CommandError(f"{where}: expected finite numbers, got {items!r}")
@@ -111,8 +130,9 @@ def _csv_rows(path: Path) -> list[list[float]]:
         for number, row in enumerate(reader, start=2):
             if not row:
                 continue
-            if len(row) != len(SCRIPT_COLUMNS):
-                raise CommandError(f"{path}: row {number}: expected 4 values (time, vx, vy, wz), got {row}")
+            if len(row) not in (1, len(SCRIPT_COLUMNS)):
+                raise CommandError(f"{path}: row {number}: expected 4 values (time, vx, vy, wz) or a time alone "
+                                   f"(the end), got {row}")
             rows.append(_numbers(row, f"{path}: row {number}"))
     return rows
 
@@ -128,11 +148,13 @@ def _yaml_rows(path: Path) -> list[list[float]]:
     for number, row in enumerate(data, start=1):
         where = f"{path}: row {number}"
         if isinstance(row, dict):
-            if set(row) != set(SCRIPT_COLUMNS):
-                raise CommandError(f"{where}: expected keys {', '.join(SCRIPT_COLUMNS)}, got {sorted(row)}")
-            row = [row[key] for key in SCRIPT_COLUMNS]
-        if not isinstance(row, list) or len(row) != len(SCRIPT_COLUMNS):
-            raise CommandError(f"{where}: expected {{time, vx, vy, wz}} or [time, vx, vy, wz], got {row!r}")
+            if set(row) not in (set(SCRIPT_COLUMNS), {"time"}):
+                raise CommandError(f"{where}: expected keys {', '.join(SCRIPT_COLUMNS)} (or time alone: the end), "
+                                   f"got {sorted(row, key=str)}")
+            row = [row[key] for key in SCRIPT_COLUMNS if key in row]
+        if not isinstance(row, list) or len(row) not in (1, len(SCRIPT_COLUMNS)):
+            raise CommandError(f"{where}: expected {{time, vx, vy, wz}} or [time, vx, vy, wz] (or a time alone: "
+                               f"the end), got {row!r}")
         rows.append(_numbers(row, where))
     return rows
 
@@ -146,12 +168,13 @@ class KeyboardCommand(CommandSource):
     STEP = 0.1
     KEYS: ClassVar[dict[str, str]] = {
         "w": "vx +0.1", "s": "vx -0.1", "a": "vy +0.1", "d": "vy -0.1", "q": "wz +0.1", "e": "wz -0.1",
-        " ": "zero command", "r": "ramp to the default pose", "g": "walk", "h": "stand", "x": "damp and end",
+        " ": "zero command", "r": "ramp to the default pose", "g": "walk", "h": "stand",
+        "x": "end: come to rest (again: release, the motors brake)",
     }
     _NUDGES: ClassVar[dict[str, tuple[int, int]]] = {
         "w": (0, 1), "s": (0, -1), "a": (1, 1), "d": (1, -1), "q": (2, 1), "e": (2, -1)}
     _EVENTS: ClassVar[dict[str, Event]] = {
-        "r": Event.START, "g": Event.WALK, "h": Event.STAND, "x": Event.DAMP}
+        "r": Event.START, "g": Event.WALK, "h": Event.STAND, "x": Event.END}
 
     def __init__(self, stream=sys.stdin) -> None:
         if not stream.isatty():

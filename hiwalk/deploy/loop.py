@@ -43,6 +43,8 @@ from hiwalk.robot import Robot
 STATES = tuple(State)
 MODES = (Mode.STOP, Mode.BRAKE, Mode.MIT)
 TRIP_CAUSES = (None, *TripCause)  # index 0: no trip
+SIT_BACK_MIN_S = 0.5  # the first part of the sit-down: in double support the policy's targets are near default
+POLICY_STATES = (State.WALK, State.STOP)  # the states the policy drives
 COMMAND_RANGES = ("lin_vel_x", "lin_vel_y", "ang_vel_z")  # CommandConfig fields, in command order
 
 
@@ -50,9 +52,19 @@ COMMAND_RANGES = ("lin_vel_x", "lin_vel_y", "ang_vel_z")  # CommandConfig fields
 class LoopConfig:
     ramp_min_s: float = 2.0  # the ramp to the default pose never takes less
     ramp_speed_rad_s: float = 0.5  # peak joint speed of the ramp: a long way takes longer than ramp_min_s
-    stop_settle_s: float = 1.0  # a session that ends while walking: zero command this long, then DAMP
+    # Ending while walking: the policy with a zero command at least this long (the robot stops travelling; the
+    # policy steps in place), then it hands over at the first cycle of double support, when |sin(2 pi phase)|
+    # of the gait clock is under `double_support` (both feet on the floor, as training's gait reference has it).
+    stop_settle_s: float = 1.0
+    double_support: float = 0.2
+    # Sitting down: back to the default pose (a policy's last target is not a pose to hold), stand there until
+    # the sway of the last steps has died out, then a slow move to the rest pose. Without the stand the robot
+    # fell sitting down straight from the policy's last target (docs/deploy.md, "Ending a session").
+    sit_stand_s: float = 1.0
+    sit_min_s: float = 3.0  # the move to the rest pose never takes less
+    sit_speed_rad_s: float = 0.25  # and no joint moves faster than this on the way
     damp_hold_s: float = 0.2  # brake commands keep going out this long before the loop returns
-    duration_s: float | None = None  # the session ends by itself this long after it started
+    duration_s: float | None = None  # the session ends by itself (comes to rest) this long after it started
     # While walking, run the network once on scratch buffers before the replies are read: after a period's wait
     # its weights are out of the cache, and on the robot the replies' time on the wire hides the warm-up.
     warm_policy: bool = True
@@ -181,14 +193,15 @@ class PolicyDriver:
 
 
 class Ramp:
-    """Minimum-jerk move from `start` to `goal` (model order): at least `ramp_min_s`, and long enough that no
-    joint moves faster than `ramp_speed_rad_s`."""
+    """Minimum-jerk move from `start` to `goal` (model order): at least `min_s`, and long enough that no
+    joint moves faster than `speed_rad_s`."""
 
-    def __init__(self, start: np.ndarray, goal: np.ndarray, began: float, config: LoopConfig) -> None:
+    def __init__(self, start: np.ndarray, goal: np.ndarray, began: float, min_s: float, speed_rad_s: float
+                 ) -> None:
         self.start, self.goal, self.began = start, goal, began
         distance = float(np.max(np.abs(goal - start)))
         # Minimum jerk peaks at 1.875 x the mean speed.
-        self.duration = max(config.ramp_min_s, 1.875 * distance / config.ramp_speed_rad_s)
+        self.duration = max(min_s, 1.875 * distance / speed_rad_s)
 
     def at(self, now: float) -> np.ndarray:
         s = min(max((now - self.began) / self.duration, 0.0), 1.0)
@@ -197,6 +210,23 @@ class Ramp:
 
     def done(self, now: float) -> bool:
         return now - self.began >= self.duration
+
+
+class SitDown:
+    """From `start` back to the default pose (as fast as a ramp may), a stand there, then the slow move to the
+    rest pose; one path in time, like Ramp."""
+
+    def __init__(self, start: np.ndarray, default: np.ndarray, rest: np.ndarray, began: float,
+                 config: LoopConfig) -> None:
+        self.back = Ramp(start, default, began, SIT_BACK_MIN_S, config.ramp_speed_rad_s)
+        self.down = Ramp(default, rest, began + self.back.duration + config.sit_stand_s, config.sit_min_s,
+                         config.sit_speed_rad_s)
+
+    def at(self, now: float) -> np.ndarray:
+        return self.back.at(now) if now < self.down.began else self.down.at(now)
+
+    def done(self, now: float) -> bool:
+        return self.down.done(now)
 
 
 class DeployLoop:
@@ -208,16 +238,17 @@ class DeployLoop:
         self.machine = StateMachine(schedule, clock.now())
         self.times = CycleTimes()
         self.default = robot.array("default_position")
+        self.rest = robot.rest_position()
         self.kp, self.kd = robot.array("kp"), robot.array("kd")
         self.kp[driver.index], self.kd[driver.index] = driver.kp, driver.kd
         ranges = command_ranges or {}
         self._command_low = np.array([ranges.get(k, (-math.inf, math.inf))[0] for k in COMMAND_RANGES])
         self._command_high = np.array([ranges.get(k, (-math.inf, math.inf))[1] for k in COMMAND_RANGES])
         self._pending: list[tuple[Event, str, EndReason]] = []
-        self._ramp: Ramp | None = None
+        self._ramp: Ramp | SitDown | None = None
         self.started_at = math.nan
         self._walk_started_at = math.nan
-        self._stopping_since: float | None = None
+        self._ending_requested = False
         self._targets = self.default.copy()  # the last PD target sent: where a ramp back from WALK starts
         self._flags = np.zeros((2, len(robot.joints)), dtype=bool)
         self._command_clipped = False
@@ -255,7 +286,7 @@ class DeployLoop:
         t1 = time.perf_counter()
         self.clock.wait_for_replies()
         warm = math.nan
-        if self.config.warm_policy and self.machine.state is State.WALK:
+        if self.config.warm_policy and self.machine.state in POLICY_STATES:
             started = time.perf_counter()
             self.driver.warm()
             warm = time.perf_counter() - started
@@ -269,7 +300,7 @@ class DeployLoop:
             self._trip(trip, now)
         self._take_requests(now)
         ramp_done = self._ramp is not None and self._ramp.done(now)
-        self._take(self.machine.automatic(now, ramp_done=ramp_done), now)
+        self._take(self.machine.automatic(now, ramp_done=ramp_done, stopped=self._stopped(now)), now)
         decision = self._compute(now, state, imu)
         t4 = time.perf_counter()
         self.bus.send(decision.command)
@@ -298,17 +329,11 @@ class DeployLoop:
         for event in self.commands.operator_events():
             self._pending.append((event, "operator key", EndReason.FINISHED))
         elapsed = now - self.started_at
-        duration = self.config.duration_s
-        if duration is not None and elapsed >= duration and self._stopping_since is None:
-            self._stopping_since = now
-            if self.machine.state is not State.WALK:
-                self._pending.append((Event.DAMP, f"duration {duration:g} s over", EndReason.FINISHED))
-            else:
-                self.log.event(elapsed, "stopping", detail=f"duration {duration:g} s over: zero command for "
-                                                           f"{self.config.stop_settle_s:g} s")
-        if (self._stopping_since is not None and self.machine.state is State.WALK
-                and now - self._stopping_since >= self.config.stop_settle_s):
-            self._pending.append((Event.DAMP, "stopped after the zero command", EndReason.FINISHED))
+        if not self._ending_requested:
+            end = self._normal_end(now)
+            if end is not None:
+                self._ending_requested = True
+                self._pending.append((Event.END, end, EndReason.FINISHED))
         pending, self._pending = self._pending, []
         for event, cause, end_reason in pending:
             transition = self.machine.request(event, now, cause, end_reason)
@@ -316,22 +341,42 @@ class DeployLoop:
                 self.log.event(elapsed, "request_ignored", event=event, state=self.machine.state, cause=cause)
             self._take(transition, now)
 
+    def _normal_end(self, now: float) -> str | None:
+        """Why the session ends by itself now (the duration, the command script), or None."""
+        duration = self.config.duration_s
+        if duration is not None and now - self.started_at >= duration:
+            return f"duration {duration:g} s over"
+        if self.machine.state is State.WALK and self.commands.finished(now - self._walk_started_at):
+            return "the command script ended"
+        return None
+
+    def _stopped(self, now: float) -> bool:
+        """STOP may hand over: zero command long enough, and both feet on the floor by the gait clock."""
+        if self.machine.state is not State.STOP or self.machine.time_in_state(now) < self.config.stop_settle_s:
+            return False
+        phase = gait_phase(now - self._walk_started_at, self.driver.cycle_time)
+        return abs(math.sin(2.0 * math.pi * phase)) < self.config.double_support
+
     def _take(self, transition: Transition | None, now: float) -> None:
         """Log a transition and do what entering its target state needs."""
         if transition is None:
             return
         self.log.event(now - self.started_at, "transition", source=transition.source,
                        target=transition.target, trigger=transition.event, cause=transition.cause)
+        config = self.config
         if transition.target is State.RAMP:
             # From PASSIVE: from where the robot is; from WALK: from the last target, so nothing jumps.
             start = self._targets if transition.source is State.WALK else self.safety.measured_position()
-            self._ramp = Ramp(start, self.default, now, self.config)
+            self._ramp = Ramp(start, self.default, now, config.ramp_min_s, config.ramp_speed_rad_s)
+        elif transition.target is State.SIT:
+            # From the last target (the policy's in double support, the ramp's, the standing pose).
+            self._ramp = SitDown(self._targets, self.default, self.rest, now, config)
         elif transition.target is State.WALK:
             self.driver.reset()
             self._walk_started_at = now
 
     def _velocity_command(self, now: float) -> np.ndarray:
-        if self._stopping_since is not None:
+        if self.machine.state is State.STOP:
             return np.zeros(3)
         wanted = self.commands.command(now - self._walk_started_at)
         command = np.minimum(np.maximum(wanted, self._command_low), self._command_high)
@@ -348,11 +393,13 @@ class DeployLoop:
         if current is State.DAMP:
             return Decision(self.safety.brake())
         assert imu is not None  # assess() trips to DAMP without one
-        if current is State.RAMP:
+        if current in (State.RAMP, State.SIT):
             assert self._ramp is not None
             return Decision(*self.safety.mit(self._ramp.at(now), self.kp, self.kd))
         if current is State.STAND:
             return Decision(*self.safety.mit(self.default, self.kp, self.kd))
+        if current is State.REST:
+            return Decision(*self.safety.mit(self.rest, self.kp, self.kd))
         velocity = self._velocity_command(now)
         observation = self.driver.observe(now - self._walk_started_at, velocity, state, imu)
         trip = self.safety.check_finite("observation", observation)

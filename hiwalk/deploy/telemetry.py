@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import time
+import zipfile
 from collections.abc import Mapping, Sequence
 from datetime import datetime
 from pathlib import Path
@@ -35,6 +36,10 @@ EVENTS_FILE = "events.jsonl"
 META_FILE = "meta.json"
 CAN_LOG_FILE = "can.log"
 _MAX_DRAIN = 4096  # frames read per port and flush: more than a second of traffic
+
+
+class RunFolderError(ValueError):
+    """A run folder file that cannot be read back; the message is one line naming the file (and line)."""
 
 
 def new_run_folder(root: str | Path = DEFAULT_RUNS_DIR) -> Path:
@@ -71,7 +76,16 @@ def write_meta(folder: Path, meta: Mapping[str, Any]) -> None:
 
 
 def read_meta(folder: Path) -> dict[str, Any]:
-    return json.loads((folder / META_FILE).read_text())
+    path = folder / META_FILE
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RunFolderError(f"{path}: cannot read it ({exc})") from None
+    except json.JSONDecodeError as exc:
+        raise RunFolderError(f"{path}: not valid JSON at line {exc.lineno} ({exc.msg}; cut short?)") from None
+    if not isinstance(meta, dict):
+        raise RunFolderError(f"{path}: expected a JSON object, got {type(meta).__name__}")
+    return meta
 
 
 class EventLog:
@@ -91,7 +105,23 @@ def read_events(folder: Path) -> list[dict[str, Any]]:
     path = folder / EVENTS_FILE
     if not path.exists():
         return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RunFolderError(f"{path}: cannot read it ({exc})") from None
+    events = []
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            event = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise RunFolderError(f"{path}: line {number}: not valid JSON ({exc.msg}; cut short?)") from None
+        if not isinstance(event, dict) or not isinstance(event.get("kind"), str) \
+                or not isinstance(event.get("t"), (int, float)):
+            raise RunFolderError(f"{path}: line {number}: expected an event object with 't' and 'kind'")
+        events.append(event)
+    return events
 
 
 class CycleLog:
@@ -135,12 +165,32 @@ class CycleLog:
 
 
 def read_cycles(folder: Path) -> dict[str, np.ndarray]:
-    """Every chunk of a run, concatenated in cycle order."""
+    """Every chunk of a run, concatenated in cycle order; every field with one row per cycle."""
     files = sorted((folder / CYCLES_DIR).glob("[0-9]*.npz"))
     if not files:
         return {}
-    chunks = [dict(np.load(f)) for f in files]
+    chunks = [_read_chunk(f) for f in files]
+    for file, chunk in zip(files, chunks, strict=True):
+        if set(chunk) != set(chunks[0]):
+            raise RunFolderError(f"{file}: fields {sorted(chunk)} differ from {files[0].name}'s {sorted(chunks[0])}")
+        for name, values in chunk.items():
+            if values.shape[1:] != chunks[0][name].shape[1:]:
+                raise RunFolderError(f"{file}: field {name} has shape {values.shape}, {files[0].name}'s has "
+                                     f"{chunks[0][name].shape}")
     return {name: np.concatenate([c[name] for c in chunks]) for name in chunks[0]}
+
+
+def _read_chunk(file: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(file, allow_pickle=False) as archive:
+            chunk = {name: archive[name] for name in archive.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise RunFolderError(f"{file}: not a readable cycle chunk ({exc}; cut short?)") from None
+    rows = {values.shape[0] if values.ndim else None for values in chunk.values()}
+    if not chunk or len(rows) != 1 or None in rows:
+        raise RunFolderError(f"{file}: expected fields with one row per cycle, got shapes "
+                             f"{ {name: values.shape for name, values in chunk.items()} }")
+    return chunk
 
 
 def _listening_bus(interface: str, channel: str, fd: bool) -> can.BusABC:

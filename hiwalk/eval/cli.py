@@ -14,9 +14,7 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Callable
 from pathlib import Path
-from typing import NoReturn, TypeVar
 
 import matplotlib
 
@@ -25,6 +23,7 @@ matplotlib.use("Agg")  # files only; no display needed
 import matplotlib.pyplot as plt
 import numpy as np
 
+from hiwalk.cli_args import OneLineParser, finite_speed, non_negative_int, positive_int, positive_seconds
 from hiwalk.eval.suite import (
     FLOORS,
     RANDOMIZATION_LEVELS,
@@ -41,37 +40,6 @@ USER_ERRORS = (EvalError, PolicyFileError, PolicyMismatchError, RobotConfigError
 REPORT_FILE = "eval.json"
 GAIT_CYCLES_SHOWN = 4
 PASS_COLOUR, FAIL_COLOUR, FLOOR_COLOUR = "#4c9a4c", "#c84c4c", "#dcefdc"
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse whose usage errors are the one line `prog: error: ...` and exit code 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-T = TypeVar("T", int, float)
-
-
-def _argument(convert: Callable[[str], T], accept: Callable[[T], bool], expected: str,
-              rejected: str | None = None) -> Callable[[str], T]:
-    """An argparse type: `convert(text)`, refused with 'expected <expected>, got ...' when it cannot be read,
-    and with 'expected <rejected or expected>, got ...' when `accept` refuses the value."""
-    def parse(text: str) -> T:
-        try:
-            value = convert(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
-        if not accept(value):
-            raise argparse.ArgumentTypeError(f"expected {rejected or expected}, got {text!r}")
-        return value
-    return parse
-
-
-positive_int = _argument(int, lambda v: v >= 1, "an integer >= 1")
-non_negative_int = _argument(int, lambda v: v >= 0, "an integer >= 0")
-positive_seconds = _argument(float, lambda v: math.isfinite(v) and v > 0, "a number of seconds > 0")
-speed = _argument(float, math.isfinite, "a speed in m/s", rejected="a finite speed in m/s")
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -182,9 +150,9 @@ def parser() -> OneLineParser:
                    help=f"seed of the trials (default {defaults.seed}, held out from training's)")
     p.add_argument("--randomization", choices=RANDOMIZATION_LEVELS, default=defaults.randomization,
                    help="train: the training ranges; off: the nominal robot (default train)")
-    p.add_argument("--push-speed", type=speed, default=defaults.push_speed,
+    p.add_argument("--push-speed", type=finite_speed, default=defaults.push_speed,
                    help=f"push trial: m/s added to the base (default {defaults.push_speed:g})")
-    p.add_argument("--walk-speed", type=speed, default=defaults.walk_speed,
+    p.add_argument("--walk-speed", type=finite_speed, default=defaults.walk_speed,
                    help=f"coordination trial: forward command in m/s (default {defaults.walk_speed:g})")
     p.add_argument("--output", type=Path, metavar="DIR", help="where eval.json and the plots go")
     p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")

@@ -3,42 +3,66 @@
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import threading
 
+from hiwalk.cli_args import OneLineParser, checked, positive_seconds
 from hiwalk.hal.bus import INTERFACES, expand_channels, socketcan_missing
 from hiwalk.hal.errors import HalError
 from hiwalk.mock.robot import INITIAL_POSES, MockRobot
-from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot
+from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
+
+MIN_PHYSICS_DT_S = 1e-4  # finer steps only slow the simulation down
+
+
+def parser() -> OneLineParser:
+    p = OneLineParser(prog="hiwalk-mock", description=__doc__.split(":", 1)[1].strip())
+    p.add_argument("--robot", default=str(DEFAULT_ROBOT_DIR), help="robot description directory")
+    p.add_argument("--can", required=True, metavar="CHANNELS",
+                   help="one channel per robot.yaml port, in order (vcan0,vcan1,vcan2,vcan3), as port=channel "
+                        "pairs, or one numbered name for consecutive ones (vcan0; udp_multicast: a UDP port, 43113)")
+    p.add_argument("--interface", default="socketcan", choices=INTERFACES,
+                   help="python-can interface: socketcan, or udp_multicast where this host has no SocketCAN "
+                        "(virtual only reaches buses inside this process)")
+    p.add_argument("--physics-dt", type=positive_seconds, default=0.001,
+                   help=f"physics step in seconds ({MIN_PHYSICS_DT_S:g} to robot.yaml's control.physics_timestep)")
+    p.add_argument("--initial", default="standing", choices=INITIAL_POSES)
+    p.add_argument("--imu-rate", type=checked(float, lambda v: math.isfinite(v) and v > 0, "a rate in Hz > 0"),
+                   default=500.0, help="IMU frames per second (at most one per physics step)")
+    p.add_argument("--seconds", type=positive_seconds, default=None, help="stop after this long (default: Ctrl-C)")
+    return p
+
+
+def check_timing(p: OneLineParser, args: argparse.Namespace, robot: Robot) -> None:
+    """The physics step and IMU rate the robot description allows; refused before anything opens."""
+    if not MIN_PHYSICS_DT_S <= args.physics_dt <= robot.physics_timestep:
+        p.error(f"argument --physics-dt: expected seconds in [{MIN_PHYSICS_DT_S:g}, {robot.physics_timestep:g}] "
+                f"(robot.yaml control.physics_timestep), got {args.physics_dt:g}")
+    if args.imu_rate * args.physics_dt > 1.0 + 1e-9:
+        p.error(f"argument --imu-rate: expected at most one frame per physics step ({1.0 / args.physics_dt:g} Hz "
+                f"at --physics-dt {args.physics_dt:g}), got {args.imu_rate:g}")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="hiwalk-mock", description=__doc__.split(":", 1)[1].strip())
-    parser.add_argument("--robot", default=str(DEFAULT_ROBOT_DIR), help="robot description directory")
-    parser.add_argument("--can", required=True, metavar="CHANNELS",
-                        help="one channel per robot.yaml port, in order (vcan0,vcan1,vcan2,vcan3), as "
-                             "port=channel pairs, or one numbered name for consecutive ones (vcan0; "
-                             "udp_multicast: a UDP port, 43113)")
-    parser.add_argument("--interface", default="socketcan", choices=INTERFACES,
-                        help="python-can interface: socketcan, or udp_multicast where this host has no "
-                             "SocketCAN (virtual only reaches buses inside this process)")
-    parser.add_argument("--physics-dt", type=float, default=0.001, help="physics step in seconds")
-    parser.add_argument("--initial", default="standing", choices=INITIAL_POSES)
-    parser.add_argument("--imu-rate", type=float, default=500.0, help="IMU frames per second")
-    parser.add_argument("--seconds", type=float, default=None, help="stop after this long (default: Ctrl-C)")
-    args = parser.parse_args(argv)
-
+    p = parser()
+    args = p.parse_args(argv)
+    try:
+        robot = load_robot(args.robot)
+    except RobotConfigError as error:
+        print(f"hiwalk-mock: {error}", file=sys.stderr)
+        return 2
+    check_timing(p, args, robot)
     try:
         if args.interface == "socketcan":
             missing = socketcan_missing(f"--can {args.can}")
             if missing:
                 raise HalError(missing)
-        robot = load_robot(args.robot)
         mock = MockRobot(robot, interface=args.interface, channels=expand_channels(robot, args.can),
                          physics_dt=args.physics_dt, initial=args.initial, imu_rate_hz=args.imu_rate)
         mock.open()
-    except (HalError, RobotConfigError, ValueError) as error:
+    except (HalError, ValueError) as error:
         print(f"hiwalk-mock: {error}", file=sys.stderr)
         return 2
 

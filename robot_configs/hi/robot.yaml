@@ -117,3 +117,8 @@ joints:
   - {name: r_wrist_yaw, role: held, axis: [0, 0, 1], position_limits: [-3.14, 3.14],
      velocity_limit: 10.0, effort_limit: 17.0, default_position: 0.0, kp: 2.0, kd: 0.1,
      motor: {port: can3, id: 5, model: "4538", direction: -1, zero_offset: 0.0}}
+
+# Where a deploy session ends (docs/deploy.md, "Ending a session"): a crouch, reached slowly under PD and held
+# until the operator releases the robot, lower than the default pose so that the robot is easier to support and
+# a release drops it from less height. Joints not named rest at their default position.
+rest_pose: {l_hip_pitch: -0.6, l_knee: 1.2, l_ankle_pitch: -0.6, r_hip_pitch: -0.6, r_knee: 1.2, r_ankle_pitch: -0.6}

@@ -74,7 +74,7 @@ def test_keyboard_nudges_the_command_and_passes_operator_requests():
             os.write(leader, b"wwdq")
             assert np.allclose(keys.command(0.0), [0.2, -0.1, 0.1])
             os.write(leader, b"g x")
-            assert keys.operator_events() == [Event.WALK, Event.DAMP]
+            assert keys.operator_events() == [Event.WALK, Event.END]
             assert np.allclose(keys.command(0.0), [0, 0, 0])  # space: zero command
             assert keys.operator_events() == []
         finally:

@@ -1,0 +1,48 @@
+"""What every hiwalk command line shares: a parser whose usage errors are one line, and checked argument types.
+
+A bad option is refused before anything opens or moves, as `prog: error: argument --flag: expected ..., got ...`
+(exit code 2), never a traceback and never a value silently taken: numbers must be finite and in their range.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+from typing import NoReturn, TypeVar
+
+T = TypeVar("T", int, float)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose usage errors are the one line `prog: error: ...` and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def checked(convert: Callable[[str], T], accept: Callable[[T], bool], expected: str) -> Callable[[str], T]:
+    """An argparse type: `convert(text)`, refused with 'expected <expected>, got ...' when it cannot be read or
+    `accept` refuses the value."""
+    def parse(text: str) -> T:
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+        if not accept(value):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+        return value
+    return parse
+
+
+def in_range(low: float, high: float, unit: str, *, low_open: bool = True) -> Callable[[str], float]:
+    """A finite number in (low, high] (or [low, high] with low_open=False), e.g. seconds or radians."""
+    bracket = "(" if low_open else "["
+    return checked(float, lambda v: math.isfinite(v) and (v > low if low_open else v >= low) and v <= high,
+                   f"{unit} in {bracket}{low:g}, {high:g}]")
+
+
+positive_int = checked(int, lambda v: v >= 1, "an integer >= 1")
+non_negative_int = checked(int, lambda v: v >= 0, "an integer >= 0")
+positive_seconds = checked(float, lambda v: math.isfinite(v) and v > 0, "a finite number of seconds > 0")
+finite_speed = checked(float, math.isfinite, "a finite speed in m/s")
