@@ -9,9 +9,10 @@
 
 from __future__ import annotations
 
-import argparse
+import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -20,7 +21,8 @@ matplotlib.use("Agg")  # files only; no display needed
 import matplotlib.pyplot as plt
 import numpy as np
 
-from hiwalk.deploy.telemetry import read_cycles, read_events, read_meta
+from hiwalk.cli_args import OneLineParser
+from hiwalk.deploy.telemetry import CYCLES_DIR, META_FILE, RunFolderError, read_cycles, read_events, read_meta
 from hiwalk.observation import quat_to_rpy
 
 STATE_COLOURS = {"passive": "#dddddd", "ramp": "#fde2b3", "stand": "#cfe8cf", "walk": "#cfe0f5",
@@ -51,15 +53,51 @@ def _joint_grid(count: int) -> tuple[plt.Figure, np.ndarray]:
     return figure, axes.flat
 
 
+def _names(meta: dict[str, Any], key: str, where: Path) -> list[str]:
+    names = meta.get(key)
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise PlotError(f"{where}: {key}: expected a list of names, got {names!r:.60}")
+    return names
+
+
+def _check_run(folder: Path, meta: dict[str, Any], cycles: dict[str, np.ndarray]) -> None:
+    """What the plots read, checked against meta.json: names, the tilt threshold, each field's shape."""
+    where = folder / META_FILE
+    states, joints = _names(meta, "states", where), _names(meta, "joint_names", where)
+    missing = sorted(set(_names(meta, "policy_joint_names", where)) - set(joints))
+    if missing:
+        raise PlotError(f"{where}: policy_joint_names: {missing[0]!r} is not in joint_names")
+    if "walk" not in states:
+        raise PlotError(f"{where}: states: expected 'walk' among {states}")
+    tilt = meta.get("safety", {}).get("max_tilt_rad") if isinstance(meta.get("safety"), dict) else None
+    if isinstance(tilt, bool) or not isinstance(tilt, (int, float)) or not math.isfinite(tilt):
+        raise PlotError(f"{where}: safety.max_tilt_rad: expected a finite number, got {tilt!r}")
+    rows = len(cycles["time"]) if "time" in cycles else 0
+    shapes = {"time": (), "state": (), "tilt": (), "imu_quaternion": (4,),
+              **{name: (len(joints),) for name in ("position", "target", "torque", "torque_estimate")}}
+    for name, shape in shapes.items():
+        if name not in cycles or cycles[name].shape != (rows, *shape):
+            got = cycles[name].shape if name in cycles else "missing"
+            raise PlotError(f"{folder / CYCLES_DIR}: field {name}: expected shape {(rows, *shape)} "
+                            f"({len(joints)} joints in {META_FILE}), got {got}")
+    state = cycles["state"]
+    if not np.issubdtype(state.dtype, np.integer) or state.min() < 0 or state.max() >= len(states):
+        raise PlotError(f"{folder / CYCLES_DIR}: field state: expected indices into {META_FILE}'s "
+                        f"{len(states)} states, got {state.min()}..{state.max()}")
+
+
 def plot_run(folder: str | Path) -> list[Path]:
     """Write every plot of the run; returns the PNG paths."""
     folder = Path(folder)
-    if not (folder / "meta.json").is_file():
-        raise PlotError(f"{folder}: not a deploy run folder (no meta.json)")
-    meta = read_meta(folder)
-    cycles = read_cycles(folder)
+    if not (folder / META_FILE).is_file():
+        raise PlotError(f"{folder}: not a deploy run folder (no {META_FILE})")
+    try:
+        meta, cycles, events = read_meta(folder), read_cycles(folder), read_events(folder)
+    except RunFolderError as exc:
+        raise PlotError(str(exc)) from None
     if not cycles:
         raise PlotError(f"{folder}: the run recorded no cycles (it ended before the loop started)")
+    _check_run(folder, meta, cycles)
     out = folder / "plots"
     out.mkdir(exist_ok=True)
     time, states, names = cycles["time"], cycles["state"], meta["states"]
@@ -122,7 +160,7 @@ def plot_run(folder: str | Path) -> list[Path]:
     # "request" came with the two-transaction cycle: a run folder from before it has none.
     for name in (n for n in ("work", "request", "send", "receive", "lateness") if n in cycles):
         axis.plot(time, cycles[name] * 1e3, lw=0.8, label=name)
-    for event in read_events(folder):
+    for event in events:
         if event["kind"] == "trip":
             axis.axvline(event["t"], color="r", lw=0.8)
     axis.set_ylabel("ms")
@@ -134,13 +172,16 @@ def plot_run(folder: str | Path) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="hiwalk-plot", description="PNG plots of a deploy run folder.")
+    parser = OneLineParser(prog="hiwalk-plot", description="PNG plots of a deploy run folder.")
     parser.add_argument("run", type=Path, help="a run folder, e.g. runs/deploy/20250101-120000")
     args = parser.parse_args(argv)
     try:
         paths = plot_run(args.run)
     except PlotError as exc:
         print(f"hiwalk-plot: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"hiwalk-plot: {args.run / 'plots'}: cannot write the plots ({exc.strerror or exc})", file=sys.stderr)
         return 2
     print("\n".join(str(p) for p in paths))
     return 0

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -65,7 +66,9 @@ def format_table(report: EvalReport) -> str:
 def write_report(report: EvalReport, directory: Path) -> Path:
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / REPORT_FILE
-    path.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
+    partial = directory / f".{REPORT_FILE}.partial"  # whole or not at all: a reader never sees half a report
+    partial.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
+    os.replace(partial, path)
     return path
 
 

@@ -6,8 +6,8 @@
     runs/NAME/metrics.csv       every logged scalar: iteration, tag, value (tensorboard events beside it)
     runs/NAME/rsl_rl.log        rsl-rl's own per-iteration report (losses, reward terms)
 stdout gets one flushed progress line per iteration. `model_<it>.pt` holds the state after iteration `it`,
-so a resumed run continues at `it + 1`; checkpoints and exports are written to a side file and renamed into
-place, so an interrupted write never leaves a broken file.
+so a resumed run continues at `it + 1`; checkpoints, exports and config.yaml are written to a side file and
+renamed into place, so an interrupted write never leaves a broken file (the next start removes the side file).
 """
 
 from __future__ import annotations
@@ -84,6 +84,8 @@ class RunLogWriter(LogWriter):
     def __init__(self, log_dir: str, tensorboard: bool = True) -> None:
         path = Path(log_dir) / METRICS_FILE
         fresh = not path.exists()
+        if not fresh:
+            _drop_cut_row(path)
         self._file = path.open("a", newline="", buffering=1)
         self._csv = csv.writer(self._file)
         if fresh:
@@ -104,6 +106,15 @@ class RunLogWriter(LogWriter):
         self._file.close()
         if self._tensorboard is not None:
             self._tensorboard.close()
+
+
+def _drop_cut_row(path: Path) -> None:
+    """A kill mid-row leaves a row without its newline; the resumed run logs that iteration again, so the
+    piece goes (appending to it would merge two rows into one bad one)."""
+    with path.open("rb+") as file:
+        data = file.read()
+        if data and not data.endswith(b"\n"):
+            file.truncate(data.rfind(b"\n") + 1)
 
 
 def parse_metrics(text: str) -> Metrics:
@@ -224,23 +235,62 @@ def check_run_dir(run_dir: Path, resume: bool) -> None:
         raise ConfigError(f"{run_dir / CONFIG_FILE}: no such file (not a hiwalk run directory?)")
 
 
+def write_atomically(path: Path, text: str) -> None:
+    """Write `path` whole or not at all: a side file renamed into place (a kill leaves the old file, and at
+    most a `.partial` that the next start removes)."""
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_text(text)
+    os.replace(partial, path)
+
+
+def remove_partials(run_dir: Path) -> list[Path]:
+    """The side files of writes a kill interrupted (checkpoints, exports, config): never whole, so removed."""
+    found = sorted(run_dir.glob(".*.partial")) if run_dir.is_dir() else []
+    for path in found:
+        path.unlink()
+    return found
+
+
 def save_config(cfg: TrainConfig, run_dir: Path) -> None:
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / CONFIG_FILE).write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+    write_atomically(run_dir / CONFIG_FILE, yaml.safe_dump(cfg.to_dict(), sort_keys=False))
 
 
 def load_config(run_dir: Path) -> TrainConfig:
+    """The run's config.yaml, which must be whole: every section and setting `save_config` writes. A file cut
+    short would otherwise resume with defaults in place of what the run trained with."""
     path = run_dir / CONFIG_FILE
     if not path.is_file():
         raise ConfigError(f"{path}: no such file (not a hiwalk run directory?)")
     try:
         data = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read it ({exc})") from None
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+        mark = getattr(exc, "problem_mark", None)
+        line = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"{path}: not valid YAML{line} ({getattr(exc, 'problem', exc)}; cut short?)") from None
+    missing = _missing_settings(data, TrainConfig().to_dict())
+    if missing:
+        raise ConfigError(f"{path}: {missing}: missing (the file is cut short or not written by hiwalk-train; "
+                          "it is left as it is)")
     try:
         return TrainConfig.from_dict(data)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
+
+
+def _missing_settings(data: Any, whole: dict[str, Any]) -> str | None:
+    """The first section or setting of `whole` (a complete config's dict) that `data` lacks, or None."""
+    if not isinstance(data, dict):
+        return "every section"
+    for section, settings in whole.items():
+        if not isinstance(data.get(section), dict):
+            return section
+        absent = [name for name in settings if name not in data[section]]
+        if absent:
+            return f"{section}.{absent[0]}"
+    return None
 
 
 def train(
@@ -259,6 +309,8 @@ def train(
     re-raises.
     """
     check_run_dir(run_dir, resume)
+    for partial in remove_partials(run_dir):
+        print(f"[{run_name or run_dir.name}] removed {partial.name}: a write that a kill interrupted", flush=True)
     save_config(cfg, run_dir)
     found = checkpoints(run_dir) if resume else []
     start = found[-1][0] + 1 if found else 0
