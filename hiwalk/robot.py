@@ -20,6 +20,7 @@ import yaml
 DEFAULT_ROBOT_DIR = Path(__file__).resolve().parent.parent / "robot_configs" / "hi"
 ROLES = ("policy", "held")
 IMU_SOURCES = ("yesense", "can")
+MAX_POLICY_RATE_HZ = 1000.0  # a CAN-FD port carries at most about 1 kHz of state requests and commands
 
 
 class RobotConfigError(ValueError):
@@ -177,6 +178,20 @@ class Robot:
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """YAML's safe loader, refusing a key given twice in one mapping (plain YAML keeps the last silently)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key {key!r} given twice in one mapping", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
 class _Reader:
     """Typed access to a YAML mapping that reports errors as `file: path.to.field: problem`."""
 
@@ -259,7 +274,9 @@ def load_robot(directory: str | Path = DEFAULT_ROBOT_DIR, *, check_models: bool 
     if not file.is_file():
         raise RobotConfigError(f"{file}: no such file (expected a robot description directory)")
     try:
-        data = yaml.safe_load(file.read_text())
+        data = yaml.load(file.read_text(), Loader=_UniqueKeyLoader)  # a SafeLoader: builds no Python objects
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RobotConfigError(f"{file}: cannot read it ({exc})") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f" line {mark.line + 1}" if mark is not None else ""
@@ -285,6 +302,8 @@ def load_robot(directory: str | Path = DEFAULT_ROBOT_DIR, *, check_models: bool 
     control = top.sub("control")
     control.mapping({"policy_rate_hz", "physics_timestep"})
     rate = control.number("policy_rate_hz", positive=True)
+    if rate > MAX_POLICY_RATE_HZ:
+        raise control.error(f"expected at most {MAX_POLICY_RATE_HZ:g} Hz, got {rate:g}", "policy_rate_hz")
     timestep = control.number("physics_timestep", positive=True)
     steps = 1.0 / (rate * timestep)
     if abs(steps - round(steps)) > 1e-6:
@@ -403,6 +422,8 @@ def _read_joints(joints: _Reader, motor_models: dict[str, MotorModel], ports: se
         lower, upper = entry.vector("position_limits", 2)
         if lower > upper:
             raise entry.error(f"lower limit {lower} > upper limit {upper}", "position_limits")
+        if lower == upper:
+            raise entry.error(f"an empty range [{lower}, {upper}]: the joint could not move", "position_limits")
         default = entry.number("default_position")
         if not lower <= default <= upper:
             raise entry.error(f"{default} is outside position_limits [{lower}, {upper}]", "default_position")
@@ -437,8 +458,9 @@ def _read_joints(joints: _Reader, motor_models: dict[str, MotorModel], ports: se
                 velocity_limit=entry.number("velocity_limit", positive=True),
                 effort_limit=entry.number("effort_limit", positive=True),
                 default_position=default,
-                kp=entry.number("kp", 0),
-                kd=entry.number("kd", 0),
+                # A joint without stiffness or damping is not held: the robot folds at it, or PD oscillates.
+                kp=entry.number("kp", positive=True),
+                kd=entry.number("kd", positive=True),
                 motor=Motor(port, motor_id, motor_models[model], direction, motor.number("zero_offset")),
             )
         )
@@ -467,13 +489,18 @@ def _read_ankles(ankles: _Reader, joints: dict[str, Joint]) -> tuple[ParallelAnk
     if not isinstance(ankles.data, list):
         raise ankles.error("expected a list of {pitch, roll} joint pairs")
     result = []
+    linked: set[str] = set()
     for i, raw in enumerate(ankles.data):
         entry = ankles.child(i, raw)
         entry.mapping({"pitch", "roll"})
         pair = ParallelAnkle(entry.string("pitch"), entry.string("roll"))
         for key in ("pitch", "roll"):
-            if getattr(pair, key) not in joints:
-                raise entry.error(f"unknown joint {getattr(pair, key)!r}", key)
+            name = getattr(pair, key)
+            if name not in joints:
+                raise entry.error(f"unknown joint {name!r}", key)
+            if name in linked:
+                raise entry.error(f"joint {name!r} is already in a parallel ankle", key)
+            linked.add(name)
         pitch, roll = joints[pair.pitch], joints[pair.roll]
         if pitch.motor.port != roll.motor.port:
             raise entry.error("both motors of a parallel ankle must be on one CAN port")

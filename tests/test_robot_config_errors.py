@@ -60,7 +60,44 @@ CASES = {
         lambda d: _joint(d, "l_knee")["motor"].update(model="9999"),
         r"motor\.model: unknown motor model '9999'",
     ),
+    "no stiffness": (
+        lambda d: _joint(d, "l_knee").update(kp=0.0),
+        r"joints\[3\] \(l_knee\)\.kp: expected a number > 0, got 0.0",
+    ),
+    "no damping": (
+        lambda d: _joint(d, "l_knee").update(kd=0.0),
+        r"joints\[3\] \(l_knee\)\.kd: expected a number > 0, got 0.0",
+    ),
+    "a limit range that is empty": (
+        lambda d: _joint(d, "l_hip_yaw").update(position_limits=[0.5, 0.5], default_position=0.5),
+        r"joints\[2\] \(l_hip_yaw\)\.position_limits: an empty range",
+    ),
+    "a rate no bus carries": (
+        lambda d: d["control"].update(policy_rate_hz=2000, physics_timestep=0.0005),
+        r"control\.policy_rate_hz: expected at most 1000 Hz, got 2000",
+    ),
+    "a joint in two ankles": (
+        lambda d: d["parallel_ankles"][1].update(pitch="l_ankle_pitch"),
+        r"parallel_ankles\[1\]\.pitch: joint 'l_ankle_pitch' is already in a parallel ankle",
+    ),
+    "rest pose outside the limits": (
+        lambda d: d["rest_pose"].update(l_knee=2.5),
+        r"rest_pose\.l_knee: 2.5 is outside l_knee's position_limits \[0.0, 2.23\]",
+    ),
+    "rest pose of no joint": (
+        lambda d: d["rest_pose"].update(l_kne=1.0),
+        r"rest_pose: unknown field 'l_kne'",
+    ),
 }
+
+
+def test_a_key_given_twice_is_refused_with_its_line(tmp_path):
+    directory = tmp_path / "hi"
+    shutil.copytree(DEFAULT_ROBOT_DIR, directory)
+    text = (directory / "robot.yaml").read_text()
+    (directory / "robot.yaml").write_text(text.replace("kp: 60.0, kd: 1.5,", "kp: 60.0, kd: 1.5, kp: 600.0,", 1))
+    with pytest.raises(RobotConfigError, match=r"robot\.yaml: line \d+: not valid YAML \(key 'kp' given twice"):
+        load_robot(directory)
 
 
 @pytest.mark.parametrize("case", CASES)

@@ -53,8 +53,9 @@ class LoopConfig:
     ramp_min_s: float = 2.0  # the ramp to the default pose never takes less
     ramp_speed_rad_s: float = 0.5  # peak joint speed of the ramp: a long way takes longer than ramp_min_s
     # Ending while walking: the policy with a zero command at least this long (the robot stops travelling; the
-    # policy steps in place), then it hands over at the first cycle of double support, when |sin(2 pi phase)|
-    # of the gait clock is under `double_support` (both feet on the floor, as training's gait reference has it).
+    # policy steps in place), then it hands over in the double support that closes the gait cycle (phase near
+    # 0: |sin(2 pi phase)| under `double_support`, cos > 0), both feet on the floor as training's gait reference
+    # has it. On the mock the shipped policy's hand-over at phase 0.5 fell backwards; at phase 0 it stood.
     stop_settle_s: float = 1.0
     double_support: float = 0.2
     # Sitting down: back to the default pose (a policy's last target is not a pose to hold), stand there until
@@ -354,8 +355,8 @@ class DeployLoop:
         """STOP may hand over: zero command long enough, and both feet on the floor by the gait clock."""
         if self.machine.state is not State.STOP or self.machine.time_in_state(now) < self.config.stop_settle_s:
             return False
-        phase = gait_phase(now - self._walk_started_at, self.driver.cycle_time)
-        return abs(math.sin(2.0 * math.pi * phase)) < self.config.double_support
+        angle = 2.0 * math.pi * gait_phase(now - self._walk_started_at, self.driver.cycle_time)
+        return abs(math.sin(angle)) < self.config.double_support and math.cos(angle) > 0.0
 
     def _take(self, transition: Transition | None, now: float) -> None:
         """Log a transition and do what entering its target state needs."""

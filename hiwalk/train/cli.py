@@ -25,6 +25,7 @@ from types import FrameType
 import torch
 from rsl_rl.env import VecEnv
 
+from hiwalk.cli_args import OneLineParser, non_negative_int
 from hiwalk.export import ExportParityError, export_policy
 from hiwalk.policy import PolicyFileError, PolicyMetadata
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
@@ -47,7 +48,7 @@ _USER_ERRORS = (ConfigError, RobotConfigError, ModelSetupError, PolicyFileError)
 
 
 def _train_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hiwalk-train", description="Train the walking policy with PPO.")
+    parser = OneLineParser(prog="hiwalk-train", description="Train the walking policy with PPO.")
     parser.add_argument("--preset", choices=PRESETS, help="starting config (default: default)")
     parser.add_argument("--arch", choices=ARCHS, help="network family (default: the preset's, lstm)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -59,7 +60,7 @@ def _train_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-iterations", type=int, help="train until this iteration (whole run, resumes "
                                                            "included)")
     parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
-    parser.add_argument("--torch-threads", type=int, default=0,
+    parser.add_argument("--torch-threads", type=non_negative_int, default=0,
                         help="torch intra-op threads (default 0: half the cores, at least one)")
     parser.add_argument("--background", action="store_true",
                         help="detach: train in a new session, output to runs/NAME/train.log")
@@ -153,7 +154,7 @@ def _make_env(cfg: TrainConfig, robot: Robot, seed: int, compiled: bool = True) 
 
 
 def export_main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="hiwalk-export", description="Export a checkpoint to ONNX.")
+    parser = OneLineParser(prog="hiwalk-export", description="Export a checkpoint to ONNX.")
     parser.add_argument("run", type=Path, help="the run directory (runs/NAME)")
     parser.add_argument("--checkpoint", help="model_<it>.pt in the run (default: the latest)")
     parser.add_argument("--output", type=Path, help="the .onnx file (default: beside the checkpoint)")

@@ -49,9 +49,10 @@ def private_channels() -> str:
 
 
 def quick_options(policy_path: Path, runs: Path, **changes) -> SessionOptions:
-    """A quick lockstep session on the mock: short passive phase and ramp, walking after 0.3 s standing."""
+    """A quick lockstep session on the mock: short passive phase and ramp, walking after 0.3 s standing, no
+    hold at rest after a normal end."""
     options = SessionOptions(policy=policy_path, can=private_channels(), mock=True, lockstep=True,
-                             passive_time=0.02, stand_time=0.3, runs=runs,
+                             passive_time=0.02, stand_time=0.3, rest_time=0.0, runs=runs,
                              loop=LoopConfig(ramp_min_s=0.6, damp_hold_s=0.06))
     return replace(options, **changes)
 

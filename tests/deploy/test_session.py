@@ -67,7 +67,7 @@ def test_a_full_session_ramps_stands_walks_and_stops(open_session):
             tilts.append(loop.safety.tilt)
             states.append(loop.machine.state)
         targets = [t.target for t in loop.machine.history]
-        assert targets == [State.PASSIVE, State.RAMP, State.STAND, State.WALK, State.DAMP]
+        assert targets[:4] == [State.PASSIVE, State.RAMP, State.STAND, State.WALK] and targets[-1] is State.DAMP
         entered = {t.target: t.time for t in loop.machine.history}
         assert entered[State.STAND] - entered[State.RAMP] >= 2.0
         held = np.isin(states, [State.RAMP, State.STAND])  # standing: pelvis at 0.46 m, fallen: under 0.3
@@ -77,9 +77,10 @@ def test_a_full_session_ramps_stands_walks_and_stops(open_session):
         assert heights[standing_end] > 0.44 and tilts[standing_end] < 0.12
         if loop.machine.end_reason is EndReason.SAFETY:  # an untrained policy may fall: then the tilt trips
             [trip] = trips(session)
-            assert trip["cause"] == "tilt" and trip["state"] == "walk"
+            assert trip["cause"] == "tilt" and trip["state"] in ("walk", "stop", "sit")
         else:
             assert loop.machine.end_reason is EndReason.FINISHED
+            assert targets[4:] == [State.STOP, State.SIT, State.REST, State.DAMP]
             assert entered[State.DAMP] - entered[State.WALK] >= 10.0
         loop.step()
         assert all_braking(session)
@@ -87,9 +88,8 @@ def test_a_full_session_ramps_stands_walks_and_stops(open_session):
         folder = session.folder
     cycles = read_cycles(folder)
     assert len(cycles["time"]) == loop.cycle_index
-    assert [STATES[i] for i in np.unique(cycles["state"])] == [State.PASSIVE, State.RAMP, State.STAND,
-                                                               State.WALK, State.DAMP]
-    walking = cycles["state"] == STATES.index(State.WALK)
+    assert {STATES[i] for i in np.unique(cycles["state"])} == set(targets)
+    walking = np.isin(cycles["state"], [STATES.index(State.WALK), STATES.index(State.STOP)])
     assert np.isfinite(cycles["action"][walking]).all() and np.isnan(cycles["action"][~walking]).all()
     log = (folder / "can.log").read_text().splitlines()
     for channel in session.channels.values():
@@ -232,6 +232,27 @@ def test_sigterm_ends_the_session_in_damp_with_its_exit_code(policy_path, tmp_pa
     meta = read_meta(folder)
     assert meta["exit"] == "terminate" and meta["transitions"][-1][1] == "damp"
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handler is given back
+
+
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, "terminate"), (signal.SIGINT, "interrupt")])
+def test_a_signal_while_connecting_is_one_line_and_a_run_folder_with_its_ending(policy_path, tmp_path, capsys,
+                                                                               monkeypatch, signum, code):
+    probe = Session.connect
+
+    def connect_interrupted(session):
+        os.kill(os.getpid(), signum)  # the handler runs here, inside the probe's caller
+        probe(session)
+
+    monkeypatch.setattr(Session, "connect", connect_interrupted)
+    assert main(["--policy", str(policy_path), "--mock", "--lockstep", "--can", private_channels(),
+                 "--runs", str(tmp_path), "--duration", "1"]) == EXIT_CODES[code]
+    err = capsys.readouterr().err.strip()
+    assert err == f"hiwalk-deploy: {signal.Signals(signum).name} before the motors were driven: nothing moved"
+    [folder] = tmp_path.iterdir()
+    meta = read_meta(folder)
+    assert meta["exit"] == code and meta["exit_code"] == EXIT_CODES[code] and meta["ended"]
+    assert signal.getsignal(signum) is signal.default_int_handler if signum == signal.SIGINT \
+        else signal.getsignal(signum) is signal.SIG_DFL
 
 
 def test_the_default_mock_session_runs_in_real_time(policy_path, tmp_path):

@@ -71,3 +71,48 @@ def test_a_manual_schedule_waits_for_the_operator():
     machine.automatic(103.0, ramp_done=True)
     assert machine.automatic(200.0, ramp_done=False) is None
     assert machine.state is State.STAND
+
+
+def ending_machine(rest_s: float | None = 2.0) -> StateMachine:
+    machine = StateMachine(Schedule(passive_s=None, stand_s=None, rest_s=rest_s), now=0.0)
+    for event, now in ((Event.CONNECTED, 0.0), (Event.START, 1.0), (Event.RAMP_DONE, 3.0), (Event.WALK, 4.0)):
+        machine.request(event, now, "test")
+    return machine
+
+
+def test_a_normal_end_comes_to_rest_before_the_motors_brake():
+    machine = ending_machine()
+    assert machine.request(Event.END, 10.0, "duration over").target is State.STOP
+    assert machine.automatic(10.5, ramp_done=False, stopped=False) is None  # the feet are not down yet
+    assert machine.automatic(11.0, ramp_done=False, stopped=True).target is State.SIT
+    assert machine.automatic(12.0, ramp_done=False) is None  # still sitting down
+    assert machine.automatic(15.0, ramp_done=True).target is State.REST
+    assert machine.automatic(16.9, ramp_done=True) is None  # resting: 2 s before the release
+    assert machine.automatic(17.0, ramp_done=True).target is State.DAMP
+    assert machine.end_reason is EndReason.FINISHED
+
+
+def test_a_second_end_releases_the_robot_and_keeps_the_reason_of_the_first():
+    machine = ending_machine(rest_s=None)
+    machine.request(Event.END, 10.0, "SIGTERM", EndReason.TERMINATE)
+    machine.automatic(11.0, ramp_done=False, stopped=True)
+    machine.automatic(15.0, ramp_done=True)
+    assert machine.automatic(1e6, ramp_done=True) is None  # manual: the hold lasts until released
+    assert machine.request(Event.END, 1e6, "key x").target is State.DAMP
+    assert machine.end_reason is EndReason.TERMINATE
+
+
+@pytest.mark.parametrize(("steps", "first"), [(1, State.DAMP), (2, State.SIT), (3, State.SIT), (4, State.STOP)])
+def test_an_end_starts_where_the_robot_is(steps, first):
+    machine = StateMachine(Schedule(), now=0.0)
+    for event in (Event.CONNECTED, Event.START, Event.RAMP_DONE, Event.WALK)[:steps]:
+        machine.request(event, 0.0, "test")
+    assert machine.request(Event.END, 1.0, "operator").target is first
+
+
+def test_a_trip_while_coming_to_rest_still_damps_at_once_as_a_trip():
+    machine = ending_machine()
+    machine.request(Event.END, 10.0, "duration over")
+    machine.automatic(11.0, ramp_done=False, stopped=True)
+    assert machine.request(Event.DAMP, 11.5, "safety: tilt", EndReason.SAFETY).target is State.DAMP
+    assert machine.end_reason is EndReason.SAFETY

@@ -1,0 +1,61 @@
+"""A normal end brings the mock robot to rest standing (lockstep): it has not fallen 3 s after the end, from
+walking with the shipped policy or from standing, and the motors brake only when the rest hold is released."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hiwalk.deploy.cli import DEFAULT_POLICY, Session
+from hiwalk.deploy.loop import LoopConfig
+from hiwalk.deploy.state_machine import Event, State
+
+from .conftest import ROBOT, all_braking, quick_options
+
+AFTER_END_S = 3.0
+
+
+def tilt(session: Session) -> float:
+    """The pelvis z axis against the world's, from the simulation itself."""
+    x, y = session.mock.data.qpos[4:6]  # the quaternion's x and y (w, x, y, z from qpos[3])
+    return math.acos(min(1.0, 1.0 - 2.0 * (x * x + y * y)))
+
+
+@pytest.mark.parametrize("walk_s", [2.0, None], ids=["walking", "standing"])
+def test_a_normal_end_leaves_the_mock_robot_up(tmp_path, walk_s):
+    options = quick_options(DEFAULT_POLICY, tmp_path / "runs", command="0.4,0,0",
+                            stand_time=0.3 if walk_s is not None else None, rest_time=None,
+                            loop=LoopConfig(ramp_min_s=1.0))
+    session = Session(options)
+    try:
+        session.open()
+        session.connect()
+        loop = session.loop
+        waiting_in = State.WALK if walk_s is not None else State.STAND
+        while not (loop.machine.state is waiting_in and loop.machine.time_in_state(loop.clock.now()) >= (walk_s or 1)):
+            assert loop.step()
+        loop.request(Event.END, "operator")
+        ended_at = loop.clock.now()
+        heights, tilts, states = [], [], []
+        while loop.clock.now() - ended_at < AFTER_END_S:
+            assert loop.step(), loop.machine.history[-1].cause
+            heights.append(float(session.mock.data.qpos[2]))
+            tilts.append(tilt(session))
+            states.append(loop.machine.state)
+        assert max(tilts) < 0.3 and min(heights) > 0.35  # standing: pelvis 0.46 m; fallen: under 0.15 m
+        assert State.SIT in states and State.DAMP not in states
+        # rest_time None: held at the rest pose under PD until released, however long that takes
+        while loop.machine.state is not State.REST:
+            assert loop.step()
+        for _ in range(25):
+            assert loop.step()
+        assert loop.machine.state is State.REST
+        np.testing.assert_allclose(loop.safety.measured_position(), ROBOT.rest_position(), atol=0.2)
+        loop.request(Event.END, "operator: released")
+        while loop.step():
+            pass
+        assert all_braking(session)
+    finally:
+        session.close("finished", None)
