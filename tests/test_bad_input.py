@@ -25,8 +25,14 @@ from hiwalk.train.null_env import null_env_for
 from hiwalk.train.runner import CONFIG_FILE
 
 POLICY = Path(__file__).resolve().parents[1] / "policies" / "hi_lstm.onnx"
+TRAIN = ["--eager", "--max-iterations", "1"]  # a training that wrongly starts is one iteration on the null env
 TINY = ["env.num_envs=4", "runner.num_steps_per_env=8", "runner.max_iterations=1", "runner.save_interval=1",
         "algorithm.num_mini_batches=2", "algorithm.num_learning_epochs=1", "runner.logger=csv"]
+
+
+@pytest.fixture(autouse=True)
+def null_training_env(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(train_cli, "_make_env", lambda cfg, robot, seed, compiled: null_env_for(cfg, robot, seed))
 
 
 @pytest.fixture(scope="module")
@@ -86,13 +92,18 @@ def script(tmp_path: Path, name: str, text: str) -> Path:
     return path
 
 
+ENDS = ["--passive-time", "manual", "--duration", "0.1"]  # a session that wrongly starts ends (and fails the case)
+
+
 def deploy(*args: str) -> Callable[[Path, Path], tuple[Callable, list[str]]]:
     return lambda files, tmp: (deploy_cli.main, ["--policy", str(POLICY), "--mock", "--lockstep",
-                                                 "--runs", str(tmp / "runs"), *args])
+                                                 "--runs", str(tmp / "runs"), *ENDS, *args])
 
 
 def mock(*args: str) -> Callable[[Path, Path], tuple[Callable, list[str]]]:
-    return lambda files, tmp: (mock_cli.main, ["--interface", "udp_multicast", "--can", "43113", *args])
+    """hiwalk-mock; one that wrongly starts waits 0.2 s for a host that never speaks and fails the case."""
+    return lambda files, tmp: (mock_cli.main, ["--interface", "udp_multicast", "--can", "43113", "--seconds", "0.2",
+                                               *args])
 
 
 # (case, build(files, tmp_path) -> (main, argv), exit code, what the one line must name)
@@ -126,11 +137,12 @@ CASES: list[tuple[str, Callable, int, str]] = [
         t, "s.yaml", "- {time: 1}\n- {time: 2, vx: 0, vy: 0, wz: 0}\n")))(f, t), 2, "s.yaml: row 1"),
     # hiwalk-deploy: files that are refused (3)
     ("deploy policy missing", lambda f, t: (deploy_cli.main, ["--policy", str(t / "none.onnx"), "--mock",
-                                                            "--lockstep", "--runs", str(t)]), 3, "none.onnx"),
+                                                            "--lockstep", "--runs", str(t), *ENDS]), 3, "none.onnx"),
     ("deploy policy garbage", lambda f, t: (deploy_cli.main, ["--policy", str(script(t, "x.onnx", "not onnx")),
-                                                            "--mock", "--lockstep", "--runs", str(t)]), 3, "x.onnx"),
+                                                            "--mock", "--lockstep", "--runs", str(t), *ENDS]), 3,
+     "x.onnx"),
     ("deploy policy cut short", lambda f, t: (deploy_cli.main, [
-        "--policy", str(_cut_copy(POLICY, t)), "--mock", "--lockstep", "--runs", str(t)]), 3, "cut.onnx"),
+        "--policy", str(_cut_copy(POLICY, t)), "--mock", "--lockstep", "--runs", str(t), *ENDS]), 3, "cut.onnx"),
     ("robot.yaml missing", deploy("--robot", "/nonexistent"), 3, "robot.yaml"),
     ("robot.yaml cut short", lambda f, t: deploy("--robot", str(robot_copy(
         t, lambda text: text[: len(text) // 2])))(f, t), 3, "robot.yaml"),
@@ -216,16 +228,16 @@ CASES: list[tuple[str, Callable, int, str]] = [
     ("export checkpoint cut short", lambda f, t: (train_cli.export_main, [
         str(_cut_checkpoint(f, t).parent)]), 2, "model_1.pt"),
     # hiwalk-train
-    ("train --max-iterations -1", lambda f, t: (train_cli.main, ["--runs-dir", str(t), "--max-iterations", "-1"]),
-     2, "--max-iterations"),
-    ("train --torch-threads -1", lambda f, t: (train_cli.main, ["--runs-dir", str(t), "--torch-threads", "-1"]),
-     2, "--torch-threads"),
-    ("train --set num_envs true", lambda f, t: (train_cli.main, ["--runs-dir", str(t), "--set",
+    ("train --max-iterations -1", lambda f, t: (train_cli.main, [
+        *TRAIN, "--runs-dir", str(t), "--max-iterations", "-1"]), 2, "--max-iterations"),
+    ("train --torch-threads -1", lambda f, t: (train_cli.main, [
+        *TRAIN, "--runs-dir", str(t), "--torch-threads", "-1"]), 2, "--torch-threads"),
+    ("train --set num_envs true", lambda f, t: (train_cli.main, [*TRAIN, "--runs-dir", str(t), "--set",
                                                                  "env.num_envs=true"]), 2, "env.num_envs"),
     ("train --resume config cut short", lambda f, t: (train_cli.main, [
-        "--runs-dir", str(_cut_config(f, t).parent), "--run-name", "train", "--resume"]), 2, CONFIG_FILE),
+        *TRAIN, "--runs-dir", str(_cut_config(f, t).parent), "--run-name", "train", "--resume"]), 2, CONFIG_FILE),
     ("train --resume config not yaml", lambda f, t: (train_cli.main, [
-        "--runs-dir", str(_config_text(f, t, "runner: [1, 2\n").parent), "--run-name", "train", "--resume"]), 2,
+        *TRAIN, "--runs-dir", str(_config_text(f, t, "runner: [1, 2\n").parent), "--run-name", "train", "--resume"]), 2,
      CONFIG_FILE),
 ]
 

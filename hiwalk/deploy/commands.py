@@ -53,7 +53,7 @@ class FixedCommand(CommandSource):
     @classmethod
     def parse(cls, text: str) -> FixedCommand:
         """`--command vx,vy,wz`, e.g. "0.3,0,0"."""
-        values = _numbers(text.split(","), f"--command {text!r}")
+        values = _numbers(text.split(","), f"--command {text!r}", text=True)
         if len(values) != 3:
             raise CommandError(f"--command {text!r}: expected three numbers vx,vy,wz (e.g. 0.3,0,0)")
         return cls(*values)
@@ -107,9 +107,10 @@ class ScriptedCommand(CommandSource):
         return self.end_s is not None and walk_time_s >= self.end_s
 
 
-def _numbers(items: list, where: str) -> list[float]:
-    """Numbers as YAML writes them (no booleans, no quoted strings), or CSV text."""
-    if any(isinstance(v, bool) or not isinstance(v, (int, float, str)) for v in items):
+def _numbers(items: list, where: str, text: bool = False) -> list[float]:
+    """Numbers as YAML writes them (no booleans, no quoted strings), or with `text` as CSV text."""
+    kinds = (str,) if text else (int, float)
+    if any(isinstance(v, bool) or not isinstance(v, kinds) for v in items):
         raise CommandError(f"{where}: expected numbers, got {items!r}")
     try:
         values = [float(v) for v in items]
@@ -133,7 +134,7 @@ def _csv_rows(path: Path) -> list[list[float]]:
             if len(row) not in (1, len(SCRIPT_COLUMNS)):
                 raise CommandError(f"{path}: row {number}: expected 4 values (time, vx, vy, wz) or a time alone "
                                    f"(the end), got {row}")
-            rows.append(_numbers(row, f"{path}: row {number}"))
+            rows.append(_numbers(row, f"{path}: row {number}", text=True))
     return rows
 
 

@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from hiwalk.cli_args import OneLineParser
-from hiwalk.deploy.telemetry import CYCLES_DIR, META_FILE, RunFolderError, read_cycles, read_events, read_meta
+from hiwalk.deploy.telemetry import CYCLES_DIR, META_FILE, RunFolderError, read_run
 from hiwalk.observation import quat_to_rpy
 
 STATE_COLOURS = {"passive": "#dddddd", "ramp": "#fde2b3", "stand": "#cfe8cf", "walk": "#cfe0f5",
@@ -53,37 +53,20 @@ def _joint_grid(count: int) -> tuple[plt.Figure, np.ndarray]:
     return figure, axes.flat
 
 
-def _names(meta: dict[str, Any], key: str, where: Path) -> list[str]:
-    names = meta.get(key)
-    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
-        raise PlotError(f"{where}: {key}: expected a list of names, got {names!r:.60}")
-    return names
+PLOTTED = ("time", "state", "tilt", "imu_quaternion", "position", "target", "torque", "torque_estimate")
 
 
-def _check_run(folder: Path, meta: dict[str, Any], cycles: dict[str, np.ndarray]) -> None:
-    """What the plots read, checked against meta.json: names, the tilt threshold, each field's shape."""
-    where = folder / META_FILE
-    states, joints = _names(meta, "states", where), _names(meta, "joint_names", where)
-    missing = sorted(set(_names(meta, "policy_joint_names", where)) - set(joints))
+def _check_plotted(folder: Path, meta: dict[str, Any], cycles: dict[str, np.ndarray]) -> None:
+    """What the plots read beyond what read_run checks: the fields themselves, the tilt threshold, a walk state."""
+    missing = [name for name in PLOTTED if name not in cycles]
     if missing:
-        raise PlotError(f"{where}: policy_joint_names: {missing[0]!r} is not in joint_names")
-    if "walk" not in states:
-        raise PlotError(f"{where}: states: expected 'walk' among {states}")
-    tilt = meta.get("safety", {}).get("max_tilt_rad") if isinstance(meta.get("safety"), dict) else None
+        raise PlotError(f"{folder / CYCLES_DIR}: field {missing[0]}: missing")
+    if "walk" not in meta["states"]:
+        raise PlotError(f"{folder / META_FILE}: states: expected 'walk' among {meta['states']}")
+    safety = meta.get("safety")
+    tilt = safety.get("max_tilt_rad") if isinstance(safety, dict) else None
     if isinstance(tilt, bool) or not isinstance(tilt, (int, float)) or not math.isfinite(tilt):
-        raise PlotError(f"{where}: safety.max_tilt_rad: expected a finite number, got {tilt!r}")
-    rows = len(cycles["time"]) if "time" in cycles else 0
-    shapes = {"time": (), "state": (), "tilt": (), "imu_quaternion": (4,),
-              **{name: (len(joints),) for name in ("position", "target", "torque", "torque_estimate")}}
-    for name, shape in shapes.items():
-        if name not in cycles or cycles[name].shape != (rows, *shape):
-            got = cycles[name].shape if name in cycles else "missing"
-            raise PlotError(f"{folder / CYCLES_DIR}: field {name}: expected shape {(rows, *shape)} "
-                            f"({len(joints)} joints in {META_FILE}), got {got}")
-    state = cycles["state"]
-    if not np.issubdtype(state.dtype, np.integer) or state.min() < 0 or state.max() >= len(states):
-        raise PlotError(f"{folder / CYCLES_DIR}: field state: expected indices into {META_FILE}'s "
-                        f"{len(states)} states, got {state.min()}..{state.max()}")
+        raise PlotError(f"{folder / META_FILE}: safety.max_tilt_rad: expected a finite number, got {tilt!r}")
 
 
 def plot_run(folder: str | Path) -> list[Path]:
@@ -92,12 +75,12 @@ def plot_run(folder: str | Path) -> list[Path]:
     if not (folder / META_FILE).is_file():
         raise PlotError(f"{folder}: not a deploy run folder (no {META_FILE})")
     try:
-        meta, cycles, events = read_meta(folder), read_cycles(folder), read_events(folder)
+        meta, cycles, events = read_run(folder)
     except RunFolderError as exc:
         raise PlotError(str(exc)) from None
     if not cycles:
         raise PlotError(f"{folder}: the run recorded no cycles (it ended before the loop started)")
-    _check_run(folder, meta, cycles)
+    _check_plotted(folder, meta, cycles)
     out = folder / "plots"
     out.mkdir(exist_ok=True)
     time, states, names = cycles["time"], cycles["state"], meta["states"]

@@ -79,6 +79,8 @@ def read_meta(folder: Path) -> dict[str, Any]:
     path = folder / META_FILE
     try:
         meta = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise RunFolderError(f"{path}: no such file (not a deploy run folder?)") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise RunFolderError(f"{path}: cannot read it ({exc})") from None
     except json.JSONDecodeError as exc:
@@ -191,6 +193,49 @@ def _read_chunk(file: Path) -> dict[str, np.ndarray]:
         raise RunFolderError(f"{file}: expected fields with one row per cycle, got shapes "
                              f"{ {name: values.shape for name, values in chunk.items()} }")
     return chunk
+
+
+PER_JOINT_FIELDS = ("position", "velocity", "torque", "temperature", "age", "target", "torque_estimate", "fault",
+                    "position_clamped", "rate_limited", "effort_limited")
+VECTOR_FIELDS = {"command": 3, "imu_quaternion": 4, "imu_gyro": 3}
+SCALAR_FIELDS = ("time", "state", "mode", "trip", "tilt", "lateness", "work", "send", "receive")
+
+
+def read_run(folder: Path) -> tuple[dict[str, Any], dict[str, np.ndarray], list[dict[str, Any]]]:
+    """meta.json, the cycles and the events of a run, the cycles checked against meta.json: every field one row
+    per cycle and as wide as the joints (or the policy's actions) it names, states indices into its states."""
+    meta, cycles, events = read_meta(folder), read_cycles(folder), read_events(folder)
+    where = folder / META_FILE
+    names = {}
+    for key in ("states", "joint_names", "policy_joint_names"):
+        value = meta.get(key)
+        if not isinstance(value, list) or not value or not all(isinstance(n, str) for n in value):
+            raise RunFolderError(f"{where}: {key}: expected a list of names, got {value!r:.60}")
+        names[key] = value
+    missing = sorted(set(names["policy_joint_names"]) - set(names["joint_names"]))
+    if missing:
+        raise RunFolderError(f"{where}: policy_joint_names: {missing[0]!r} is not in joint_names")
+    if not cycles:
+        return meta, cycles, events
+    widths = {**dict.fromkeys(PER_JOINT_FIELDS, len(names["joint_names"])),
+              "action": len(names["policy_joint_names"]), **VECTOR_FIELDS}
+    rows = len(next(iter(cycles.values())))
+    for name in ("time", "state"):
+        if name not in cycles:
+            raise RunFolderError(f"{folder / CYCLES_DIR}: field {name}: missing")
+    for name, values in cycles.items():
+        # A field this table does not know (a newer loop's) is checked for its rows only.
+        shape = (rows, widths[name]) if name in widths else (rows, *values.shape[1:])
+        if name in SCALAR_FIELDS:
+            shape = (rows,)
+        if values.shape != shape:
+            raise RunFolderError(f"{folder / CYCLES_DIR}: field {name}: expected shape {shape} (from {META_FILE}), "
+                                 f"got {values.shape}")
+    state = cycles["state"]
+    if not np.issubdtype(state.dtype, np.integer) or state.min() < 0 or state.max() >= len(names["states"]):
+        raise RunFolderError(f"{folder / CYCLES_DIR}: field state: expected indices into {META_FILE}'s "
+                             f"{len(names['states'])} states, got {state.min()}..{state.max()}")
+    return meta, cycles, events
 
 
 def _listening_bus(interface: str, channel: str, fd: bool) -> can.BusABC:

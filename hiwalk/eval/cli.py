@@ -25,6 +25,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from hiwalk.cli_args import OneLineParser, finite_speed, non_negative_int, positive_int, positive_seconds
+from hiwalk.deploy.telemetry import RunFolderError, read_run
 from hiwalk.eval.suite import (
     FLOORS,
     RANDOMIZATION_LEVELS,
@@ -37,7 +38,7 @@ from hiwalk.eval.suite import (
 from hiwalk.policy import PolicyFileError, PolicyMismatchError
 from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot
 
-USER_ERRORS = (EvalError, PolicyFileError, PolicyMismatchError, RobotConfigError)
+USER_ERRORS = (EvalError, PolicyFileError, PolicyMismatchError, RobotConfigError, RunFolderError)
 REPORT_FILE = "eval.json"
 GAIT_CYCLES_SHOWN = 4
 PASS_COLOUR, FAIL_COLOUR, FLOOR_COLOUR = "#4c9a4c", "#c84c4c", "#dcefdc"
@@ -169,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error("give either POLICY (an .onnx file) or --run RUN_FOLDER")
     try:
         if args.run is not None:
+            read_run(args.run)  # every file whole and each cycle field as wide as meta.json says, first
             report = evaluate_run(args.run)
             output = args.output or args.run / "eval"
         else:

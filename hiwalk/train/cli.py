@@ -16,6 +16,7 @@ import datetime
 import functools
 import io
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -179,7 +180,12 @@ def export_checkpoint(run_dir: Path, checkpoint: Path, output: Path, robot: Robo
     # networks as it builds them, which tells an export nothing.
     with contextlib.redirect_stdout(io.StringIO()):
         runner = HiWalkRunner(null_env_for(cfg, robot, num_envs=1), cfg, robot, run_dir=None)
-    infos = runner.load(str(checkpoint), map_location=cfg.runner.device) or {}
+    try:
+        infos = runner.load(str(checkpoint), map_location=cfg.runner.device) or {}
+    except (pickle.UnpicklingError, EOFError, RuntimeError, ValueError, KeyError) as exc:
+        # torch reports a cut or foreign file as any of these, from inside its reader: the file is bad input
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise PolicyFileError(f"{checkpoint}: not a readable checkpoint ({reason})") from None
     trained_on = infos.get("description_hash")
     if trained_on is not None and trained_on != robot.description_hash:
         raise PolicyFileError(f"{checkpoint}: trained on robot description {trained_on}, {robot.directory} is "
