@@ -355,7 +355,10 @@ def _ending_message(loop: DeployLoop) -> str | None:
     history = loop.machine.history
     damp = next((t.cause for t in reversed(history) if t.target is State.DAMP), None)
     end = next((t.cause for t in history if t.event is Event.END and t.target is not State.DAMP), None)
-    return damp if end is None else f"{end}; came to rest, then {damp}"
+    if end is None:
+        return damp
+    rested = any(t.target is State.REST for t in history)
+    return f"{end}; came to rest, then {damp}" if rested else f"{end}; while coming to rest: {damp}"
 
 
 _SIGNAL_ENDS = {signal.SIGINT: ("SIGINT (Ctrl-C)", EndReason.INTERRUPT),

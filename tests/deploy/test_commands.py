@@ -84,3 +84,31 @@ def test_keyboard_nudges_the_command_and_passes_operator_requests():
 def test_keyboard_needs_a_terminal(tmp_path):
     with (tmp_path / "not-a-tty").open("w+") as stream, pytest.raises(CommandError, match="not a terminal"):
         KeyboardCommand(stream)
+
+
+@pytest.mark.parametrize(("name", "text"), [
+    ("end.yaml", "- {time: 0, vx: 0.3, vy: 0, wz: 0}\n- {time: 4.5}\n"),
+    ("end.yaml", "- [0, 0.3, 0, 0]\n- [4.5]\n"),
+    ("end.csv", "time,vx,vy,wz\n0,0.3,0,0\n4.5\n"),
+])
+def test_a_time_alone_ends_the_script(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    script = command_source(str(path))
+    assert not script.finished(4.49) and script.finished(4.5)
+    assert np.array_equal(script.command(4.49), [0.3, 0, 0])
+    assert not command_source("0.3,0,0").finished(1e9)
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ("- {time: 1}\n- {time: 2, vx: 0, vy: 0, wz: 0}\n", "row 1: a time alone ends the script"),
+    ("- {time: 2, vx: 0, vy: 0, wz: 0}\n- {time: 1}\n", "row 2: times must start >= 0 and increase"),
+    ("- {time: 1}\n", "no command rows"),
+    ("- {time: 0, vx: true, vy: 0, wz: 0}\n", "row 1: expected numbers"),
+    ("- {time: 0, vx: '0.3', vy: 0, wz: 0}\n", "row 1: expected numbers"),
+])
+def test_a_bad_end_or_value_names_the_row(tmp_path, text, expected):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(CommandError, match=expected):
+        ScriptedCommand.from_file(path)

@@ -59,3 +59,16 @@ def test_a_normal_end_leaves_the_mock_robot_up(tmp_path, walk_s):
         assert all_braking(session)
     finally:
         session.close("finished", None)
+
+
+def test_the_end_of_the_command_script_starts_the_rest(open_session, tmp_path):
+    script = tmp_path / "short.yaml"
+    script.write_text("- {time: 0, vx: 0.0, vy: 0, wz: 0}\n- {time: 0.2}\n")
+    with open_session(command=str(script)) as session:
+        loop = session.loop
+        while loop.machine.state is not State.STOP:
+            assert loop.step()
+        end = loop.machine.history[-1]
+        assert end.source is State.WALK and end.cause == "the command script ended"
+        walked = next(t.time for t in loop.machine.history if t.target is State.WALK)
+        assert 0.2 <= end.time - walked < 0.2 + 0.021  # the cycle that reached the end row
