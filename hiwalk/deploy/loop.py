@@ -249,7 +249,6 @@ class DeployLoop:
         self._ramp: Ramp | SitDown | None = None
         self.started_at = math.nan
         self._walk_started_at = math.nan
-        self._ending_requested = False
         self._targets = self.default.copy()  # the last PD target sent: where a ramp back from WALK starts
         self._flags = np.zeros((2, len(robot.joints)), dtype=bool)
         self._command_clipped = False
@@ -330,10 +329,12 @@ class DeployLoop:
         for event in self.commands.operator_events():
             self._pending.append((event, "operator key", EndReason.FINISHED))
         elapsed = now - self.started_at
-        if not self._ending_requested:
+        # Once ending (by the operator, or a signal) the duration or the script's end must not count as a
+        # second END: that releases the robot.
+        asked = any(event is Event.END for event, *_ in self._pending)
+        if self.machine.ending is None and self.machine.state is not State.DAMP and not asked:
             end = self._normal_end(now)
             if end is not None:
-                self._ending_requested = True
                 self._pending.append((Event.END, end, EndReason.FINISHED))
         pending, self._pending = self._pending, []
         for event, cause, end_reason in pending:

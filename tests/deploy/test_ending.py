@@ -27,7 +27,7 @@ def tilt(session: Session) -> float:
 def test_a_normal_end_leaves_the_mock_robot_up(tmp_path, walk_s):
     options = quick_options(DEFAULT_POLICY, tmp_path / "runs", command="0.4,0,0",
                             stand_time=0.3 if walk_s is not None else None, rest_time=None,
-                            loop=LoopConfig(ramp_min_s=1.0))
+                            loop=LoopConfig(ramp_min_s=1.0, duration_s=6.0))  # over while coming to rest
     session = Session(options)
     try:
         session.open()
@@ -46,7 +46,8 @@ def test_a_normal_end_leaves_the_mock_robot_up(tmp_path, walk_s):
             states.append(loop.machine.state)
         assert max(tilts) < 0.3 and min(heights) > 0.35  # standing: pelvis 0.46 m; fallen: under 0.15 m
         assert State.SIT in states and State.DAMP not in states
-        # rest_time None: held at the rest pose under PD until released, however long that takes
+        # rest_time None: held at the rest pose under PD until released, however long that takes; the duration
+        # that ran out meanwhile is not a second end (which would release the robot)
         while loop.machine.state is not State.REST:
             assert loop.step()
         for _ in range(25):
