@@ -10,7 +10,9 @@ Before anything moves: the policy's metadata is checked against the robot descri
 answer the probe without a fault, and the IMU must deliver. Exit codes (EXIT_CODES): 0 the session ended as
 planned (duration, operator), 1 an unexpected error (motors braked), 2 bad usage, 3 the policy or robot
 description was refused, 4 the hardware check failed (no SocketCAN, a silent or faulted motor, no IMU), 5 the
-safety layer tripped, 130 SIGINT (Ctrl-C), 143 SIGTERM. Every ending after the motors were reached is DAMP.
+safety layer tripped, 130 SIGINT (Ctrl-C), 143 SIGTERM. Every ending after the motors were reached is DAMP; a
+normal one (the duration, the script's end, key x, SIGINT, SIGTERM) brings the robot to rest first and holds it
+there (--rest-time) until it is released: a braked Hi falls (docs/deploy.md, "Ending a session").
 """
 
 from __future__ import annotations
