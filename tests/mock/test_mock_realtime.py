@@ -122,7 +122,7 @@ def test_hiwalk_mock_and_hiwalk_deploy_walk_in_two_processes_over_udp(tmp_path):
     try:
         assert "answering on udp_multicast" in mock.stdout.readline()
         code = deploy_main(["--interface", "udp_multicast", "--can", first_port, "--command", "0.3,0,0",
-                            "--stand-time", "0.5", "--duration", "4", "--runs", str(tmp_path)])
+                            "--stand-time", "0.5", "--duration", "4", "--rest-time", "0", "--runs", str(tmp_path)])
     finally:
         mock.send_signal(signal.SIGTERM)
         out, _ = mock.communicate(timeout=30)
@@ -130,7 +130,7 @@ def test_hiwalk_mock_and_hiwalk_deploy_walk_in_two_processes_over_udp(tmp_path):
     assert "a host spoke" in out and mock.returncode == 0
     [folder] = tmp_path.iterdir()
     meta = read_meta(folder)
-    assert [t[1] for t in meta["transitions"]] == ["passive", "ramp", "stand", "walk", "damp"]
+    assert [t[1] for t in meta["transitions"]] == ["passive", "ramp", "stand", "walk", "stop", "sit", "rest", "damp"]
     assert meta["bus_stats"]["lost"] == 0 and meta["bus_stats"]["decode_errors"] == 0
     cycles = read_cycles(folder)
     assert cycles["tilt"].max() < 0.3  # walked, upright
