@@ -257,7 +257,7 @@ def test_a_signal_while_connecting_is_one_line_and_a_run_folder_with_its_ending(
 
 def test_the_default_mock_session_runs_in_real_time(policy_path, tmp_path):
     code = main(["--policy", str(policy_path), "--mock", "--can", private_channels(), "--runs", str(tmp_path),
-                 "--duration", "0.6"])
+                 "--duration", "0.6", "--rest-time", "0"])
     assert code == EXIT_CODES["finished"]
     [folder] = tmp_path.iterdir()
     meta = read_meta(folder)
