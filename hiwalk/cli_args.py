@@ -44,5 +44,5 @@ def in_range(low: float, high: float, unit: str, *, low_open: bool = True) -> Ca
 
 positive_int = checked(int, lambda v: v >= 1, "an integer >= 1")
 non_negative_int = checked(int, lambda v: v >= 0, "an integer >= 0")
-positive_seconds = checked(float, lambda v: math.isfinite(v) and v > 0, "a finite number of seconds > 0")
+positive_seconds = checked(float, lambda v: math.isfinite(v) and v > 0, "a number of seconds > 0")
 finite_speed = checked(float, math.isfinite, "a finite speed in m/s")

@@ -220,6 +220,7 @@ def test_can_vcan0_without_socketcan_says_so_and_runs_with_the_mock(policy_path,
 
 
 def test_sigterm_ends_the_session_in_damp_with_its_exit_code(policy_path, tmp_path):
+    before = signal.getsignal(signal.SIGTERM)
     timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGTERM))
     timer.start()
     try:
@@ -231,7 +232,7 @@ def test_sigterm_ends_the_session_in_damp_with_its_exit_code(policy_path, tmp_pa
     [folder] = tmp_path.iterdir()
     meta = read_meta(folder)
     assert meta["exit"] == "terminate" and meta["transitions"][-1][1] == "damp"
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handler is given back
+    assert signal.getsignal(signal.SIGTERM) is before  # the handler is given back
 
 
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, "terminate"), (signal.SIGINT, "interrupt")])
@@ -244,6 +245,7 @@ def test_a_signal_while_connecting_is_one_line_and_a_run_folder_with_its_ending(
         probe(session)
 
     monkeypatch.setattr(Session, "connect", connect_interrupted)
+    before = signal.getsignal(signum)
     assert main(["--policy", str(policy_path), "--mock", "--lockstep", "--can", private_channels(),
                  "--runs", str(tmp_path), "--duration", "1"]) == EXIT_CODES[code]
     err = capsys.readouterr().err.strip()
@@ -251,8 +253,7 @@ def test_a_signal_while_connecting_is_one_line_and_a_run_folder_with_its_ending(
     [folder] = tmp_path.iterdir()
     meta = read_meta(folder)
     assert meta["exit"] == code and meta["exit_code"] == EXIT_CODES[code] and meta["ended"]
-    assert signal.getsignal(signum) is signal.default_int_handler if signum == signal.SIGINT \
-        else signal.getsignal(signum) is signal.SIG_DFL
+    assert signal.getsignal(signum) is before  # the handler is given back
 
 
 def test_the_default_mock_session_runs_in_real_time(policy_path, tmp_path):
