@@ -10,7 +10,7 @@ import hashlib
 import json
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -27,6 +27,7 @@ ROLES = ("policy", "held")
 IMU_SOURCES = ("yesense", "can")
 COMMAND_AXES = ("lin_vel_x", "lin_vel_y", "ang_vel_z")  # vx, vy (m/s), wz (rad/s): a velocity command's order
 _DIGEST = re.compile(r"[0-9a-f]{64}")
+MAX_POLICY_RATE_HZ = 1000.0  # a CAN-FD port carries at most about 1 kHz of state requests and commands
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,9 @@ class Robot:
     joints: tuple[Joint, ...]
     command_limits: dict[str, tuple[float, float]]  # COMMAND_AXES -> what the operator allows
     policy_digests: tuple[str, ...] | None  # the network sha256 of each policy allowed here; None: any
+    # Where a deploy session brings the robot to rest (joint name -> position); joints not named rest at their
+    # default position. Not part of the description hash: no policy sees it.
+    rest_pose: dict[str, float] = field(default_factory=dict)
 
     @cached_property
     def joint_names(self) -> tuple[str, ...]:
@@ -142,9 +146,13 @@ class Robot:
         """Physics steps per policy step."""
         return round(1.0 / (self.policy_rate_hz * self.physics_timestep))
 
-    def array(self, field: str, joints: tuple[Joint, ...] | None = None) -> np.ndarray:
+    def array(self, name: str, joints: tuple[Joint, ...] | None = None) -> np.ndarray:
         """A per-joint field as a float array, e.g. `robot.array("kp", robot.policy_joints)`."""
-        return np.array([getattr(j, field) for j in (self.joints if joints is None else joints)], dtype=float)
+        return np.array([getattr(j, name) for j in (self.joints if joints is None else joints)], dtype=float)
+
+    def rest_position(self) -> np.ndarray:
+        """The rest pose in model order."""
+        return np.array([self.rest_pose.get(j.name, j.default_position) for j in self.joints])
 
     @cached_property
     def description_hash(self) -> str:
@@ -173,6 +181,20 @@ class Robot:
             "kinematics_sha256": hashlib.sha256(self.kinematics_path.read_bytes()).hexdigest(),
         }
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """YAML's safe loader, refusing a key given twice in one mapping (plain YAML keeps the last silently)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key {key!r} given twice in one mapping", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 class _Reader:
@@ -257,7 +279,9 @@ def load_robot(directory: str | Path = DEFAULT_ROBOT_DIR, *, check_models: bool 
     if not file.is_file():
         raise RobotConfigError(f"{file}: no such file (expected a robot description directory)")
     try:
-        data = yaml.safe_load(file.read_text())
+        data = yaml.load(file.read_text(), Loader=_UniqueKeyLoader)  # a SafeLoader: builds no Python objects
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RobotConfigError(f"{file}: cannot read it ({exc})") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f" line {mark.line + 1}" if mark is not None else ""
@@ -278,12 +302,15 @@ def load_robot(directory: str | Path = DEFAULT_ROBOT_DIR, *, check_models: bool 
             "joints",
             "command_limits",
             "policy_digests",
+            "rest_pose",
         }
     )
 
     control = top.sub("control")
     control.mapping({"policy_rate_hz", "physics_timestep"})
     rate = control.number("policy_rate_hz", positive=True)
+    if rate > MAX_POLICY_RATE_HZ:
+        raise control.error(f"expected at most {MAX_POLICY_RATE_HZ:g} Hz, got {rate:g}", "policy_rate_hz")
     timestep = control.number("physics_timestep", positive=True)
     steps = 1.0 / (rate * timestep)
     if abs(steps - round(steps)) > 1e-6:
@@ -331,6 +358,7 @@ def load_robot(directory: str | Path = DEFAULT_ROBOT_DIR, *, check_models: bool 
         joints=joints,
         command_limits=_read_command_limits(top.sub("command_limits")),
         policy_digests=_read_policy_digests(top),
+        rest_pose=_read_rest_pose(top, {j.name: j for j in joints}),
     )
     if not robot.kinematics_path.is_file():
         raise top.error(f"file {robot.kinematics_path} does not exist", "kinematics")
@@ -412,6 +440,8 @@ def _read_joints(joints: _Reader, motor_models: dict[str, MotorModel], ports: se
         lower, upper = entry.vector("position_limits", 2)
         if lower > upper:
             raise entry.error(f"lower limit {lower} > upper limit {upper}", "position_limits")
+        if lower == upper:
+            raise entry.error(f"an empty range [{lower}, {upper}]: the joint could not move", "position_limits")
         default = entry.number("default_position")
         if not lower <= default <= upper:
             raise entry.error(f"{default} is outside position_limits [{lower}, {upper}]", "default_position")
@@ -446,8 +476,9 @@ def _read_joints(joints: _Reader, motor_models: dict[str, MotorModel], ports: se
                 velocity_limit=entry.number("velocity_limit", positive=True),
                 effort_limit=entry.number("effort_limit", positive=True),
                 default_position=default,
-                kp=entry.number("kp", 0),
-                kd=entry.number("kd", 0),
+                # A joint without stiffness or damping is not held: the robot folds at it, or PD oscillates.
+                kp=entry.number("kp", positive=True),
+                kd=entry.number("kd", positive=True),
                 motor=Motor(port, motor_id, motor_models[model], direction, motor.number("zero_offset")),
             )
         )
@@ -457,17 +488,37 @@ def _read_joints(joints: _Reader, motor_models: dict[str, MotorModel], ports: se
     return tuple(result)
 
 
+def _read_rest_pose(top: _Reader, joints: dict[str, Joint]) -> dict[str, float]:
+    if "rest_pose" not in top.data:
+        return {}
+    pose = top.sub("rest_pose")
+    pose.mapping(set(joints))
+    result = {}
+    for name in pose.data:
+        lower, upper = joints[name].position_limits
+        value = pose.number(name)
+        if not lower <= value <= upper:
+            raise pose.error(f"{value} is outside {name}'s position_limits [{lower}, {upper}]", name)
+        result[name] = value
+    return result
+
+
 def _read_ankles(ankles: _Reader, joints: dict[str, Joint]) -> tuple[ParallelAnkle, ...]:
     if not isinstance(ankles.data, list):
         raise ankles.error("expected a list of {pitch, roll} joint pairs")
     result = []
+    linked: set[str] = set()
     for i, raw in enumerate(ankles.data):
         entry = ankles.child(i, raw)
         entry.mapping({"pitch", "roll"})
         pair = ParallelAnkle(entry.string("pitch"), entry.string("roll"))
         for key in ("pitch", "roll"):
-            if getattr(pair, key) not in joints:
-                raise entry.error(f"unknown joint {getattr(pair, key)!r}", key)
+            name = getattr(pair, key)
+            if name not in joints:
+                raise entry.error(f"unknown joint {name!r}", key)
+            if name in linked:
+                raise entry.error(f"joint {name!r} is already in a parallel ankle", key)
+            linked.add(name)
         pitch, roll = joints[pair.pitch], joints[pair.roll]
         if pitch.motor.port != roll.motor.port:
             raise entry.error("both motors of a parallel ankle must be on one CAN port")

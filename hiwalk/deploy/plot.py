@@ -9,14 +9,15 @@
 
 from __future__ import annotations
 
-import argparse
+import math
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hiwalk.deploy.telemetry import read_cycles, read_events, read_meta
+from hiwalk.cli_args import OneLineParser
+from hiwalk.deploy.telemetry import CYCLES_DIR, META_FILE, RunFolderError, read_run
 from hiwalk.observation import quat_to_rpy
 from hiwalk.plotting import pyplot
 
@@ -52,15 +53,34 @@ def _joint_grid(count: int) -> tuple[plt.Figure, np.ndarray]:
     return figure, axes.flat
 
 
+PLOTTED = ("time", "state", "tilt", "imu_quaternion", "position", "target", "torque", "torque_estimate")
+
+
+def _check_plotted(folder: Path, meta: dict[str, Any], cycles: dict[str, np.ndarray]) -> None:
+    """What the plots read beyond what read_run checks: the fields themselves, the tilt threshold, a walk state."""
+    missing = [name for name in PLOTTED if name not in cycles]
+    if missing:
+        raise PlotError(f"{folder / CYCLES_DIR}: field {missing[0]}: missing")
+    if "walk" not in meta["states"]:
+        raise PlotError(f"{folder / META_FILE}: states: expected 'walk' among {meta['states']}")
+    safety = meta.get("safety")
+    tilt = safety.get("max_tilt_rad") if isinstance(safety, dict) else None
+    if isinstance(tilt, bool) or not isinstance(tilt, (int, float)) or not math.isfinite(tilt):
+        raise PlotError(f"{folder / META_FILE}: safety.max_tilt_rad: expected a finite number, got {tilt!r}")
+
+
 def plot_run(folder: str | Path) -> list[Path]:
     """Write every plot of the run; returns the PNG paths."""
     folder = Path(folder)
-    if not (folder / "meta.json").is_file():
-        raise PlotError(f"{folder}: not a deploy run folder (no meta.json)")
-    meta = read_meta(folder)
-    cycles = read_cycles(folder)
+    if not (folder / META_FILE).is_file():
+        raise PlotError(f"{folder}: not a deploy run folder (no {META_FILE})")
+    try:
+        meta, cycles, events = read_run(folder)
+    except RunFolderError as exc:
+        raise PlotError(str(exc)) from None
     if not cycles:
         raise PlotError(f"{folder}: the run recorded no cycles (it ended before the loop started)")
+    _check_plotted(folder, meta, cycles)
     out = folder / "plots"
     out.mkdir(exist_ok=True)
     time, states, names = cycles["time"], cycles["state"], meta["states"]
@@ -124,7 +144,7 @@ def plot_run(folder: str | Path) -> list[Path]:
     # "request" came with the two-transaction cycle: a run folder from before it has none.
     for name in (n for n in ("work", "request", "send", "receive", "lateness") if n in cycles):
         axis.plot(time, cycles[name] * 1e3, lw=0.8, label=name)
-    for event in read_events(folder):
+    for event in events:
         if event["kind"] == "trip":
             axis.axvline(event["t"], color="r", lw=0.8)
     axis.set_ylabel("ms")
@@ -136,13 +156,16 @@ def plot_run(folder: str | Path) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="hiwalk-plot", description="PNG plots of a deploy run folder.")
+    parser = OneLineParser(prog="hiwalk-plot", description="PNG plots of a deploy run folder.")
     parser.add_argument("run", type=Path, help="a run folder, e.g. runs/deploy/20250101-120000")
     args = parser.parse_args(argv)
     try:
         paths = plot_run(args.run)
     except PlotError as exc:
         print(f"hiwalk-plot: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"hiwalk-plot: {args.run / 'plots'}: cannot write the plots ({exc.strerror or exc})", file=sys.stderr)
         return 2
     print("\n".join(str(p) for p in paths))
     return 0

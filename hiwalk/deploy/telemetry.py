@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import time
+import zipfile
 from collections.abc import Mapping, Sequence
 from datetime import datetime
 from pathlib import Path
@@ -35,6 +36,10 @@ EVENTS_FILE = "events.jsonl"
 META_FILE = "meta.json"
 CAN_LOG_FILE = "can.log"
 _MAX_DRAIN = 4096  # frames read per port and flush: more than a second of traffic
+
+
+class RunFolderError(ValueError):
+    """A run folder file that cannot be read back; the message is one line naming the file (and line)."""
 
 
 def new_run_folder(root: str | Path = DEFAULT_RUNS_DIR) -> Path:
@@ -71,7 +76,18 @@ def write_meta(folder: Path, meta: Mapping[str, Any]) -> None:
 
 
 def read_meta(folder: Path) -> dict[str, Any]:
-    return json.loads((folder / META_FILE).read_text())
+    path = folder / META_FILE
+    try:
+        meta = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise RunFolderError(f"{path}: no such file (not a deploy run folder?)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RunFolderError(f"{path}: cannot read it ({exc})") from None
+    except json.JSONDecodeError as exc:
+        raise RunFolderError(f"{path}: not valid JSON at line {exc.lineno} ({exc.msg}; cut short?)") from None
+    if not isinstance(meta, dict):
+        raise RunFolderError(f"{path}: expected a JSON object, got {type(meta).__name__}")
+    return meta
 
 
 class EventLog:
@@ -91,7 +107,23 @@ def read_events(folder: Path) -> list[dict[str, Any]]:
     path = folder / EVENTS_FILE
     if not path.exists():
         return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RunFolderError(f"{path}: cannot read it ({exc})") from None
+    events = []
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            event = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise RunFolderError(f"{path}: line {number}: not valid JSON ({exc.msg}; cut short?)") from None
+        if not isinstance(event, dict) or not isinstance(event.get("kind"), str) \
+                or not isinstance(event.get("t"), (int, float)):
+            raise RunFolderError(f"{path}: line {number}: expected an event object with 't' and 'kind'")
+        events.append(event)
+    return events
 
 
 class CycleLog:
@@ -135,12 +167,75 @@ class CycleLog:
 
 
 def read_cycles(folder: Path) -> dict[str, np.ndarray]:
-    """Every chunk of a run, concatenated in cycle order."""
+    """Every chunk of a run, concatenated in cycle order; every field with one row per cycle."""
     files = sorted((folder / CYCLES_DIR).glob("[0-9]*.npz"))
     if not files:
         return {}
-    chunks = [dict(np.load(f)) for f in files]
+    chunks = [_read_chunk(f) for f in files]
+    for file, chunk in zip(files, chunks, strict=True):
+        if set(chunk) != set(chunks[0]):
+            raise RunFolderError(f"{file}: fields {sorted(chunk)} differ from {files[0].name}'s {sorted(chunks[0])}")
+        for name, values in chunk.items():
+            if values.shape[1:] != chunks[0][name].shape[1:]:
+                raise RunFolderError(f"{file}: field {name} has shape {values.shape}, {files[0].name}'s has "
+                                     f"{chunks[0][name].shape}")
     return {name: np.concatenate([c[name] for c in chunks]) for name in chunks[0]}
+
+
+def _read_chunk(file: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(file, allow_pickle=False) as archive:
+            chunk = {name: archive[name] for name in archive.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise RunFolderError(f"{file}: not a readable cycle chunk ({exc}; cut short?)") from None
+    rows = {values.shape[0] if values.ndim else None for values in chunk.values()}
+    if not chunk or len(rows) != 1 or None in rows:
+        raise RunFolderError(f"{file}: expected fields with one row per cycle, got shapes "
+                             f"{ {name: values.shape for name, values in chunk.items()} }")
+    return chunk
+
+
+PER_JOINT_FIELDS = ("position", "velocity", "torque", "temperature", "age", "target", "torque_estimate", "fault",
+                    "position_clamped", "rate_limited", "effort_limited")
+VECTOR_FIELDS = {"command": 3, "imu_quaternion": 4, "imu_gyro": 3}
+SCALAR_FIELDS = ("time", "state", "mode", "trip", "tilt", "lateness", "work", "send", "receive")
+
+
+def read_run(folder: Path) -> tuple[dict[str, Any], dict[str, np.ndarray], list[dict[str, Any]]]:
+    """meta.json, the cycles and the events of a run, the cycles checked against meta.json: every field one row
+    per cycle and as wide as the joints (or the policy's actions) it names, states indices into its states."""
+    meta, cycles, events = read_meta(folder), read_cycles(folder), read_events(folder)
+    where = folder / META_FILE
+    names = {}
+    for key in ("states", "joint_names", "policy_joint_names"):
+        value = meta.get(key)
+        if not isinstance(value, list) or not value or not all(isinstance(n, str) for n in value):
+            raise RunFolderError(f"{where}: {key}: expected a list of names, got {value!r:.60}")
+        names[key] = value
+    missing = sorted(set(names["policy_joint_names"]) - set(names["joint_names"]))
+    if missing:
+        raise RunFolderError(f"{where}: policy_joint_names: {missing[0]!r} is not in joint_names")
+    if not cycles:
+        return meta, cycles, events
+    widths = {**dict.fromkeys(PER_JOINT_FIELDS, len(names["joint_names"])),
+              "action": len(names["policy_joint_names"]), **VECTOR_FIELDS}
+    rows = len(next(iter(cycles.values())))
+    for name in ("time", "state"):
+        if name not in cycles:
+            raise RunFolderError(f"{folder / CYCLES_DIR}: field {name}: missing")
+    for name, values in cycles.items():
+        # A field this table does not know (a newer loop's) is checked for its rows only.
+        shape = (rows, widths[name]) if name in widths else (rows, *values.shape[1:])
+        if name in SCALAR_FIELDS:
+            shape = (rows,)
+        if values.shape != shape:
+            raise RunFolderError(f"{folder / CYCLES_DIR}: field {name}: expected shape {shape} (from {META_FILE}), "
+                                 f"got {values.shape}")
+    state = cycles["state"]
+    if not np.issubdtype(state.dtype, np.integer) or state.min() < 0 or state.max() >= len(names["states"]):
+        raise RunFolderError(f"{folder / CYCLES_DIR}: field state: expected indices into {META_FILE}'s "
+                             f"{len(names['states'])} states, got {state.min()}..{state.max()}")
+    return meta, cycles, events
 
 
 def _listening_bus(interface: str, channel: str, fd: bool) -> can.BusABC:

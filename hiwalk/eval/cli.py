@@ -14,13 +14,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
-from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn, TypeVar
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hiwalk.cli_args import OneLineParser, checked, finite_speed, non_negative_int, positive_int, positive_seconds
+from hiwalk.deploy.telemetry import RunFolderError, read_run
 from hiwalk.eval.suite import (
     FLOORS,
     GAIT_SETTLE_S,
@@ -40,43 +42,14 @@ from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot
 if TYPE_CHECKING:
     import matplotlib.pyplot as plt
 
-USER_ERRORS = (EvalError, PolicyFileError, PolicyMismatchError, RobotConfigError)
+USER_ERRORS = (EvalError, PolicyFileError, PolicyMismatchError, RobotConfigError, RunFolderError)
 REPORT_FILE = "eval.json"
 GAIT_CYCLES_SHOWN = 4
 PASS_COLOUR, FAIL_COLOUR, FLOOR_COLOUR = "#4c9a4c", "#c84c4c", "#dcefdc"
 
 
-class OneLineParser(argparse.ArgumentParser):
-    """argparse whose usage errors are the one line `prog: error: ...` and exit code 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-T = TypeVar("T", int, float)
-
-
-def _argument(convert: Callable[[str], T], accept: Callable[[T], bool], expected: str,
-              rejected: str | None = None) -> Callable[[str], T]:
-    """An argparse type: `convert(text)`, refused with 'expected <expected>, got ...' when it cannot be read,
-    and with 'expected <rejected or expected>, got ...' when `accept` refuses the value."""
-    def parse(text: str) -> T:
-        try:
-            value = convert(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
-        if not accept(value):
-            raise argparse.ArgumentTypeError(f"expected {rejected or expected}, got {text!r}")
-        return value
-    return parse
-
-
-positive_int = _argument(int, lambda v: v >= 1, "an integer >= 1")
-non_negative_int = _argument(int, lambda v: v >= 0, "an integer >= 0")
-positive_seconds = _argument(float, lambda v: math.isfinite(v) and v > 0, "a number of seconds > 0")
-grid_seconds = _argument(float, lambda v: math.isfinite(v) and v > GAIT_SETTLE_S,
-                         f"a number of seconds > {GAIT_SETTLE_S:g} (the settling time)")
-speed = _argument(float, math.isfinite, "a speed in m/s", rejected="a finite speed in m/s")
+grid_seconds = checked(float, lambda v: math.isfinite(v) and v > GAIT_SETTLE_S,
+                       f"a number of seconds > {GAIT_SETTLE_S:g} (the settling time)")
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -131,7 +104,9 @@ def format_push_curve(report: EvalReport) -> str:
 def write_report(report: EvalReport, directory: Path) -> Path:
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / REPORT_FILE
-    path.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
+    partial = directory / f".{REPORT_FILE}.partial"  # whole or not at all: a reader never sees half a report
+    partial.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
+    os.replace(partial, path)
     return path
 
 
@@ -251,10 +226,10 @@ def parser() -> OneLineParser:
                    help=f"seed of the trials (default {defaults.seed}, held out from training's)")
     p.add_argument("--randomization", choices=RANDOMIZATION_LEVELS, default=defaults.randomization,
                    help="train: the training ranges; off: the nominal robot (default train)")
-    p.add_argument("--push-speed", type=speed, default=defaults.push_speed,
+    p.add_argument("--push-speed", type=finite_speed, default=defaults.push_speed,
                    help=f"the push push_survival scores, m/s added to the base (default {defaults.push_speed:g}); "
                         "the push curve adds 0.5 to 1.5")
-    p.add_argument("--walk-speed", type=speed, default=defaults.walk_speed,
+    p.add_argument("--walk-speed", type=finite_speed, default=defaults.walk_speed,
                    help=f"push, coordination and standing trials: forward command in m/s (default "
                         f"{defaults.walk_speed:g})")
     p.add_argument("--grid-episodes", type=positive_int, default=None,
@@ -277,6 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         p.exit(2, f"hiwalk-eval: error: {missing}\n")
     try:
         if args.run is not None:
+            read_run(args.run)  # every file whole and each cycle field as wide as meta.json says, first
             report = evaluate_run(args.run)
             output = args.output or args.run / "eval"
         else:

@@ -18,6 +18,7 @@ import datetime
 import functools
 import io
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -25,6 +26,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
 
+from hiwalk.cli_args import OneLineParser, non_negative_int
 from hiwalk.extras import missing_extra
 from hiwalk.policy import PolicyFileError
 from hiwalk.policy_file import FORMAT, restamp
@@ -44,7 +46,7 @@ _USER_ERRORS = (ConfigError, RobotConfigError, PolicyFileError, CheckpointError)
 
 
 def _train_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hiwalk-train", description="Train the walking policy with PPO.")
+    parser = OneLineParser(prog="hiwalk-train", description="Train the walking policy with PPO.")
     parser.add_argument("--preset", choices=PRESETS, help="starting config (default: default)")
     parser.add_argument("--arch", choices=ARCHS, help="network family (default: the preset's, lstm)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -56,7 +58,7 @@ def _train_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-iterations", type=int, help="train until this iteration (whole run, resumes "
                                                            "included)")
     parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
-    parser.add_argument("--torch-threads", type=int, default=0,
+    parser.add_argument("--torch-threads", type=non_negative_int, default=0,
                         help="torch intra-op threads (default 0: half the cores, at least one)")
     parser.add_argument("--background", action="store_true",
                         help="detach: train in a new session, output to runs/NAME/train.log")
@@ -158,7 +160,7 @@ def _make_env(cfg: TrainConfig, robot: Robot, seed: int, compiled: bool = True) 
 
 
 def export_main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="hiwalk-export", description="Export a checkpoint to ONNX.")
+    parser = OneLineParser(prog="hiwalk-export", description="Export a checkpoint to ONNX.")
     parser.add_argument("run", type=Path, nargs="?", help="the run directory (runs/NAME)")
     parser.add_argument("--checkpoint", help="model_<it>.pt in the run (default: the latest)")
     parser.add_argument("--output", type=Path, help="the .onnx file (default: beside the checkpoint; with "
@@ -209,7 +211,12 @@ def export_checkpoint(run_dir: Path, checkpoint: Path, output: Path, robot: Robo
     # networks as it builds them, which tells an export nothing.
     with contextlib.redirect_stdout(io.StringIO()):
         runner = HiWalkRunner(null_env_for(cfg, robot, num_envs=1), cfg, robot, run_dir=None)
-    infos = runner.load(str(checkpoint), map_location=cfg.runner.device) or {}
+    try:
+        infos = runner.load(str(checkpoint), map_location=cfg.runner.device) or {}
+    except (pickle.UnpicklingError, EOFError, RuntimeError, ValueError, KeyError) as exc:
+        # torch reports a cut or foreign file as any of these, from inside its reader: the file is bad input
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise PolicyFileError(f"{checkpoint}: not a readable checkpoint ({reason})") from None
     trained_on = infos.get("description_hash")
     if trained_on is not None and trained_on != robot.description_hash:
         raise PolicyFileError(f"{checkpoint}: trained on robot description {trained_on}, {robot.directory} is "
