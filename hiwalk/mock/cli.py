@@ -49,15 +49,15 @@ def check_timing(p: OneLineParser, args: argparse.Namespace, robot: Robot) -> No
 def main(argv: list[str] | None = None) -> int:
     p = parser()
     args = p.parse_args(argv)
+    if missing := missing_extra("mock"):
+        print(f"hiwalk-mock: {missing}", file=sys.stderr)
+        return 2
     try:
         robot = load_robot(args.robot)
     except RobotConfigError as error:
         print(f"hiwalk-mock: {error}", file=sys.stderr)
         return 2
     check_timing(p, args, robot)
-    if missing := missing_extra("mock"):
-        print(f"hiwalk-mock: {missing}", file=sys.stderr)
-        return 2
     from hiwalk.mock.robot import MockRobot  # MuJoCo loads here, after the arguments
 
     try:

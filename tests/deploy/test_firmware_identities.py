@@ -38,7 +38,8 @@ def test_the_whole_deploy_runs_on_each_firmware_the_probe_accepts(policy_path, t
     [folder] = tmp_path.iterdir()
     meta, events = read_meta(folder), read_events(folder)
     assert [t[1] for t in meta["transitions"]] == [s.value for s in (State.PASSIVE, State.RAMP, State.STAND,
-                                                                      State.WALK, State.DAMP)]
+                                                                      State.WALK, State.STOP, State.SIT,
+                                                                      State.REST, State.DAMP)]
     [probe] = [e for e in events if e["kind"] == "probe"]
     assert all(m["identified"] is not override for m in probe["motors"].values())
     accepted = [e for e in events if e["kind"] == "unidentified_motors_accepted"]

@@ -111,13 +111,15 @@ def test_the_session_names_the_digest_it_runs(tmp_path, capsys):
 
 
 def test_commands_reach_the_policy_inside_its_trained_ranges(open_session, tmp_path):
-    # the untrained policy's ranges (the default preset's): vx -0.3..0.6, vy -0.3..0.3, wz -0.6..0.6
     with open_session(command="5,0.2,-9", loop=LoopConfig(ramp_min_s=0.6, damp_hold_s=0.06)) as session:
+        trained = session.policy.metadata.commands  # the untrained policy's: the default preset's ranges
+        expected = [trained["lin_vel_x"][1], 0.2, trained["ang_vel_z"][0]]
+        assert expected[0] < 5 and expected[2] > -9  # the command is beyond both ranges
         step_until(session, State.WALK)
         for _ in range(5):
             session.loop.step()
         folder = session.folder
     cycles = read_cycles(folder)
     walking = cycles["state"] == STATES.index(State.WALK)
-    np.testing.assert_allclose(cycles["command"][walking], np.tile([0.6, 0.2, -0.6], (walking.sum(), 1)),
+    np.testing.assert_allclose(cycles["command"][walking], np.tile(expected, (walking.sum(), 1)),
                                rtol=1e-6)

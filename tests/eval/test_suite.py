@@ -219,6 +219,7 @@ def synthetic_run(folder: Path, dt: float = 0.02, seconds: float = 10.0) -> Path
     fast, hips swinging 0.3 / 0.2 rad, each arm with the opposite hip (15 / 10 deg), and a tilt trip."""
     folder.mkdir()
     write_meta(folder, {"robot": ROBOT.name, "policy": "synthetic.onnx", "joint_names": ROBOT.joint_names,
+                        "policy_joint_names": ROBOT.policy_joint_names,
                         "states": [s.value for s in STATES], "exit": "safety", "message": "tilt",
                         "policy_metadata": {"policy_rate_hz": 1 / dt, "cycle_time": 0.5}})
     events = EventLog(folder)
