@@ -196,12 +196,16 @@ def test_trained_command_ranges_must_lie_inside_the_robots_command_limits(lstm_f
 
 
 def test_commands_are_bounded_by_the_trained_ranges_and_the_robots_limits(lstm_file):
-    metadata = OnnxPolicy(lstm_file).metadata  # trained on vx -0.3..0.6, vy -0.3..0.3, wz -0.6..0.6
+    metadata = OnnxPolicy(lstm_file).metadata  # trained on the default preset's ranges
+    trained = metadata.commands
+    # robot.yaml narrower than training on vx's both ends and wz's low end, wider on vy's and wz's high end
+    assert trained["lin_vel_x"][0] < -0.1 and trained["lin_vel_x"][1] > 0.4 and trained["ang_vel_z"][0] < -0.2
+    assert trained["lin_vel_y"][1] < 0.5 and trained["ang_vel_z"][1] < 1.0
     narrow = dataclasses.replace(ROBOT, command_limits={"lin_vel_x": (-0.1, 0.4), "lin_vel_y": (-0.5, 0.5),
                                                         "ang_vel_z": (-0.2, 1.0)})
     low, high = command_bounds(metadata, narrow)
-    np.testing.assert_array_equal(low, [-0.1, -0.3, -0.2])
-    np.testing.assert_array_equal(high, [0.4, 0.3, 0.6])
+    np.testing.assert_array_equal(low, [-0.1, trained["lin_vel_y"][0], -0.2])
+    np.testing.assert_array_equal(high, [0.4, trained["lin_vel_y"][1], trained["ang_vel_z"][1]])
 
 
 def test_digest_pins_refuse_any_other_network(lstm_file):
