@@ -69,7 +69,8 @@ def capture(robot: Robot, name: str, transaction: Transaction, one_to_many: bool
     channels = {port: f"bench-capture-{name}-{port}" for port in robot.can.ports}
     sniffers = {port: can.Bus(interface="virtual", channel=channel) for port, channel in channels.items()}
     mock = MockRobot(robot, channels=channels, initial="hanging")
-    bus = MotorBus(robot, interface="virtual", channels=channels, one_to_many=one_to_many)
+    bus = MotorBus(robot, interface="virtual", channels=channels, one_to_many=one_to_many,
+                   clock=lambda: mock.sim_time, stamp=lambda t: t)  # the mock stamps simulated time
     with mock, bus:
         transaction(bus)
         mock.advance(mock.physics_dt)
@@ -100,7 +101,8 @@ def wall_times(robot: Robot, name: str, transaction: Transaction, one_to_many: b
     """Median seconds of each part of a lockstep transaction on the virtual bus."""
     channels = {port: f"bench-wall-{name}-{port}" for port in robot.can.ports}
     mock = MockRobot(robot, channels=channels, initial="hanging")
-    bus = MotorBus(robot, interface="virtual", channels=channels, one_to_many=one_to_many)
+    bus = MotorBus(robot, interface="virtual", channels=channels, one_to_many=one_to_many,
+                   clock=lambda: mock.sim_time, stamp=lambda t: t)  # the mock stamps simulated time
     parts: dict[str, list[float]] = {"send": [], "mock step": [], "receive(0)": [], "bare step": []}
     with mock, bus:
         for _ in range(cycles):

@@ -50,7 +50,7 @@ from hiwalk.deploy.telemetry import (
     new_run_folder,
     write_meta,
 )
-from hiwalk.hal.bus import INTERFACES, UDP_REPLY_TIMEOUT_S, MotorBus, expand_channels
+from hiwalk.hal.bus import INTERFACES, REPLY_WINDOW_S, UDP_REPLY_TIMEOUT_S, MotorBus, expand_channels
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
 from hiwalk.mock.robot import MockFaults, MockRobot
@@ -94,6 +94,11 @@ class SessionOptions:
     mock_faults: MockFaults = field(default_factory=MockFaults)
     mock_initial: str = "standing"
     seed: int = 0
+
+
+def _simulated_stamp(timestamp: float) -> float:
+    """The in-process mock stamps its frames with simulated time, the clock the session runs on."""
+    return timestamp
 
 
 def check_policy(policy: OnnxPolicy, robot: Robot) -> ObservationSpec:
@@ -196,7 +201,9 @@ class Session:
             self.imu = YesenseImu(robot.imu.device, baud=robot.imu.baud, clock=self.clock.now)
         self.bus = MotorBus(robot, interface=self.interface, channels=self.channels, clock=self.clock.now,
                             imu=self.imu if isinstance(self.imu, CanImu) else None,
-                            one_to_many=options.one_to_many, wait=self.clock.bus_wait)
+                            one_to_many=options.one_to_many, wait=self.clock.bus_wait,
+                            reply_window_s=max(REPLY_WINDOW_S, self.clock.reply_timeout_s),
+                            stamp=None if self.mock is None else _simulated_stamp)
         try:
             self.bus.open()
             if self.mock is not None:

@@ -7,19 +7,32 @@ without SocketCAN: macOS, a container). `send` writes a command frame to every m
 `request_state` a state request; `receive` polls the ports until every motor has answered or the deadline
 passes. There is no reader thread (nothing can die unnoticed) and no unbounded queue: the kernel socket
 (SocketCAN, UDP) or a bounded rx queue (virtual) holds frames until `receive` reads them, and only the latest
-state per motor is kept. Commands go joint -> motor and states motor -> joint through the Transmission.
+good state per motor is kept. Commands go joint -> motor and states motor -> joint through the Transmission.
 
-Cycle accounting: a reply that comes before `receive` gives up on its motor is fresh; one that comes after
-is late (it still updates the state); a motor that has not answered when the next command or state request
-goes out is lost.
+Nothing from the wire is trusted (docs/safety.md). The protocol has no sequence numbers, so a reply is matched
+to a request by its layout and its arrival time (the frame's timestamp, on the bus clock): the state request
+asks for `query` (temperature included), commands for COMMAND_QUERY, so consecutive transactions differ in
+layout. A reply answers the latest request of its layout sent before it arrived; it is fresh when it arrived
+within `reply_window_s` of that request, before the next request, and is the motor's first answer to it. Its
+age runs from that request. A reply that is not fresh is late (counted, never state); a second answer to one
+request is a duplicate (a replay). Frames that are not 29-bit FD frames, replies in a layout or data type the
+bus never asked for, replies from motors robot.yaml does not list and IMU frames on another port than the
+IMU's are rejected and counted. A fresh reply whose position is outside the joint's range plus
+PLAUSIBLE_MARGIN_RAD, whose speed is over the motor's velocity limit, or whose temperature is outside
+PLAUSIBLE_TEMPERATURE_C is implausible: counted, and the motor keeps its last good reading (the safety layer
+trips on a run of them and on the age of the good one).
+
+Cycle accounting: a motor that has not answered the current request fresh when the next goes out is lost.
 """
 
 from __future__ import annotations
 
 import errno
+import math
 import re
 import socket
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -53,6 +66,7 @@ from hiwalk.hal.protocol import (
     encode_system_command,
     firmware_table,
     frame_kind,
+    parse_id,
 )
 from hiwalk.hal.transmission import Transmission
 from hiwalk.robot import Robot
@@ -68,6 +82,13 @@ CAN_ERR_BUSOFF = 0x40  # linux/can/error.h: the error class bit SocketCAN sets w
 VIRTUAL_RX_QUEUE = 1024  # frames a virtual channel buffers per reader: several cycles of 23 replies + IMU
 _POLL_SLICE_S = 0.0002  # wait per port while several ports still owe replies
 _ENABLE_ACTIONS = {Mode.STOP: ManyAction.STOP, Mode.BRAKE: ManyAction.BRAKE}
+COMMAND_QUERY = Query.STATE  # what commands ask back: not the state request's layout, so the two are told apart
+# A motor answers within about 1 ms on the robot and the mock; a reply later than this answers an older request.
+REPLY_WINDOW_S = 0.004
+PLAUSIBLE_MARGIN_RAD = 0.2  # a joint can pass its robot.yaml limit a little (compliance, stops); not this far
+PLAUSIBLE_TEMPERATURE_C = (-40.0, 150.0)  # outside this a motor's thermometer reads garbage
+_REQUEST_HISTORY = 8  # requests a reply can be matched to: 4 cycles back, far beyond any fresh reply
+_TIME_EPS = 1e-9
 
 
 def socketcan_missing(where: str) -> str | None:
@@ -87,9 +108,10 @@ def open_can_channel(interface: str, channel: str, *, fd: bool) -> can.BusABC:
         raise HalError(f"CAN interface {interface!r}: expected one of {', '.join(INTERFACES)}")
     try:
         if interface == "virtual":
+            # Timestamps preserved: the mock stamps its frames with simulated time, which its host ages by.
             return can.Bus(interface="virtual", channel=channel, rx_queue_size=VIRTUAL_RX_QUEUE,
-                           receive_own_messages=False, protocol=can.CanProtocol.CAN_FD if fd else
-                           can.CanProtocol.CAN_20)
+                           receive_own_messages=False, preserve_timestamps=True,
+                           protocol=can.CanProtocol.CAN_FD if fd else can.CanProtocol.CAN_20)
         if interface == "udp_multicast":
             # The channel names the UDP port: python-can binds every socket of a group to its port on all
             # addresses, so two groups on one port would hear each other. Time to live 0: this host only.
@@ -172,21 +194,37 @@ class JointState:
     torque: np.ndarray  # Nm
     temperature: np.ndarray  # °C of motor i; nan if never read (the query does not carry it)
     fault: np.ndarray  # fault byte of motor i
-    age_s: np.ndarray  # seconds since motor i last answered; inf if never
+    age_s: np.ndarray  # seconds since the request motor i's last good reading answered; inf if never
     mode: list[Mode | None]
     stamp: float  # clock() when the state was assembled
+    # Seconds since the last command motor i is known to have received (it answered it); from the first command
+    # sent until it does, nan before any command (the motors' command timeout starts with the first).
+    command_age_s: np.ndarray | None = None
+    bad_readings: np.ndarray | None = None  # implausible replies of motor i in a row since its last good one
 
 
 @dataclass
 class BusStats:
     sent: int = 0  # frames written
     received: int = 0  # state replies decoded
-    late: int = 0  # replies that came after receive() had given up on their motor
-    lost: int = 0  # motors that had not answered when the next command or state request went out
+    late: int = 0  # replies after their request's window or the next request, or to an older request
+    duplicates: int = 0  # second answers to one request (a replay)
+    lost: int = 0  # motors that had not answered fresh when the next command or state request went out
+    implausible: int = 0  # fresh replies with a reading no joint or motor can have
+    rejected: int = 0  # not 29-bit FD, a layout never requested, an unknown motor, the IMU on a wrong port
     error_frames: int = 0  # CAN error frames (SocketCAN reports bus-off only this way)
     bus_off: int = 0  # error frames with the bus-off flag
-    decode_errors: int = 0  # frames no decoder accepted, or replies from motors robot.yaml does not list
+    decode_errors: int = 0  # frames no decoder accepted
     send_errors: int = 0  # frames python-can could not queue (TX buffer or a reader's queue full)
+
+
+@dataclass(frozen=True)
+class _Request:
+    seq: int
+    query: Query  # the reply layout it asks for
+    sent_at: float  # bus clock
+    window_s: float  # a reply later than this after sent_at is late
+    command: bool  # a motor that answers it has received a command (its timeout restarts)
 
 
 @dataclass(frozen=True)
@@ -222,10 +260,18 @@ class MotorBus:
         dtype: DataType = DataType.INT16,
         one_to_many: bool = False,
         wait: Callable[[float], None] | None = None,
+        reply_window_s: float = REPLY_WINDOW_S,
+        stamp: Callable[[float], float] | None = None,
     ) -> None:
-        """`clock` stamps replies and ages. While replies are owed, `wait(remaining_s)` lets time pass; None
-        blocks on the bus in wall time. In lockstep with a mock give both: `clock=lambda: mock.sim_time,
-        wait=lambda s: mock.advance(mock.physics_dt)`, so deadlines count simulated time."""
+        """`clock` times requests and ages. While replies are owed, `wait(remaining_s)` lets time pass; None
+        blocks on the bus in wall time. `stamp` turns a frame's timestamp into `clock` time; None: the
+        timestamp is wall time (`time.time()`: SocketCAN's kernel stamp, python-can's). With a mock in this
+        process give all three: `clock=lambda: mock.sim_time, wait=lambda s: mock.advance(mock.physics_dt),
+        stamp=lambda t: t` (the mock stamps its frames with simulated time), so deadlines count simulated
+        time. The IMU frame is taken on robot.yaml's first port only (where the mock sends it)."""
+        if query is COMMAND_QUERY:
+            raise ValueError(f"MotorBus query={query.name}: the commands' layout; the state request needs "
+                             "another so that their replies are told apart")
         if interface not in INTERFACES:
             raise HalError(f"CAN interface {interface!r}: expected one of {', '.join(INTERFACES)}")
         if not robot.can.fd:
@@ -241,8 +287,12 @@ class MotorBus:
         self.table = firmware_table(robot.can.firmware)
         self.transmission = Transmission(robot)
         self.stats = BusStats()
+        self.reply_window_s = reply_window_s
+        self.imu_port = robot.can.ports[0]
         self._clock = clock
         self._wait = wait
+        self._stamp = stamp or self._wall_stamp
+        self._reply_dtype = DataType.INT16 if dtype is DataType.ONE_TO_MANY_INT16 else dtype
         self._buses: dict[str, can.BusABC] = {}
         self._fd = robot.can.fd
         self._ports = [j.motor.port for j in robot.joints]
@@ -257,12 +307,18 @@ class MotorBus:
         self._temperature = np.full(n, np.nan)
         self._fault = np.zeros(n, dtype=int)
         self._mode: list[Mode | None] = [None] * n
-        self._replied_at = np.full(n, -np.inf)
+        self._replied_at = np.full(n, -np.inf)  # the request the last good reading answered
+        self._commanded_at = np.full(n, np.nan)  # the last command a motor answered
+        self._answered = np.full(n, -1)  # seq of the last request each motor answered
+        self._bad = np.zeros(n, dtype=int)
         self._awaiting = np.zeros(n, dtype=bool)
-        self._gave_up = False
+        self._requests: deque[_Request] = deque(maxlen=_REQUEST_HISTORY)
+        self._seq = 0
         self._identity: dict[int, _Identity] = {}
         # Which joints a missing motor makes unknown: a nan motor must not spread through the linkage's zeros.
         self._depends = np.abs(self.transmission.motor_to_joint_matrix) > 0
+        self._position_range = self._motor_position_range()
+        self._velocity_limit = np.array([j.motor.model.velocity_limit for j in robot.joints])
 
     # ----------------------------------------------------------------------------------------------------
     def open(self) -> None:
@@ -288,28 +344,36 @@ class MotorBus:
     # ----------------------------------------------------------------------------------------------------
     def send(self, command: JointCommand) -> None:
         """One command to every motor on every port; never blocks (a full TX buffer counts a send error)."""
-        self._start_cycle(self._encode(command))
+        self._start_cycle(self._encode(command), COMMAND_QUERY, self.reply_window_s, command=True)
 
     def request_state(self) -> None:
         """Ask every motor for its state without commanding it (the motors' command timeout keeps running);
         collect the answers with receive()."""
         request, table, dtype = StateRequest(self.query), self.table, self.dtype
         self._start_cycle([(port, *encode_system_command(motor_id, request, table=table, dtype=dtype))
-                           for port, motor_id in zip(self._ports, self._ids, strict=True)])
+                           for port, motor_id in zip(self._ports, self._ids, strict=True)],
+                          self.query, self.reply_window_s, command=False)
 
-    def _start_cycle(self, frames: list[tuple[str, int, bytes]]) -> None:
-        self._drain()
+    def _start_cycle(self, frames: list[tuple[str, int, bytes]], query: Query, window_s: float, *,
+                     command: bool) -> None:
+        self._drain()  # what came before this request answers the earlier ones
         self.stats.lost += int(self._awaiting.sum())
         self._awaiting[:] = True
-        self._gave_up = False
+        self._begin_request(query, window_s, command)
         for port, arbitration_id, data in frames:
             self._transmit(port, arbitration_id, data)
+
+    def _begin_request(self, query: Query, window_s: float, command: bool) -> None:
+        now = self._clock()
+        if command:
+            # The motors' command timeout runs from the first command: until a motor answers one, from then.
+            np.copyto(self._commanded_at, now, where=np.isnan(self._commanded_at))
+        self._seq += 1
+        self._requests.append(_Request(self._seq, query, now, window_s, command))
 
     def receive(self, timeout_s: float) -> JointState:
         """Replies until every motor has answered or timeout_s passed; 0 only drains (never blocks)."""
         self._collect(lambda: not self._awaiting.any(), timeout_s, self._awaiting)
-        if self._awaiting.any():
-            self._gave_up = True
         return self.state()
 
     def cycle(self, command: JointCommand, timeout_s: float) -> JointState:
@@ -337,6 +401,8 @@ class MotorBus:
             age_s=now - self._replied_at,
             mode=list(self._mode),
             stamp=now,
+            command_age_s=now - self._commanded_at,
+            bad_readings=self._bad.copy(),
         )
 
     def probe(self, timeout_s: float = 0.1) -> dict[str, MotorInfo]:
@@ -350,6 +416,7 @@ class MotorBus:
                             VersionQuery(VersionItem.MODEL), StateRequest(self.query)):
                 arbitration_id, data = encode_system_command(self._ids[i], request, table=self.table)
                 self._transmit(self._ports[i], arbitration_id, data)
+        self._begin_request(self.query, timeout_s, command=False)
 
         def complete(i: int) -> bool:
             identity = self._identity.get(i)
@@ -392,7 +459,7 @@ class MotorBus:
         if command.mode not in COMMAND_MODES:
             raise ValueError(f"JointCommand.mode must be MIT, BRAKE or STOP, got {command.mode!r}")
         frames: list[tuple[str, int, bytes]] = []
-        table, dtype, query = self.table, self.dtype, self.query
+        table, dtype, query = self.table, self.dtype, COMMAND_QUERY
         if command.mode is not Mode.MIT:
             for port, indices in self._on_port.items():
                 ids = [self._ids[i] for i in indices]
@@ -477,15 +544,22 @@ class MotorBus:
             self.stats.error_frames += 1
             self.stats.bus_off += bool(message.arbitration_id & CAN_ERR_BUSOFF)
             return
+        if not message.is_extended_id or message.is_fd != self._fd:
+            self.stats.rejected += 1  # an 11-bit or classic frame can look like a reply; no motor sends one
+            return
         if message.arbitration_id == IMU_FRAME_ID:
-            if self.imu is not None:
+            if port != self.imu_port:
+                self.stats.rejected += 1
+            elif self.imu is not None:
                 self.imu.feed(message.data)
             return
         data = bytes(message.data)
         try:
             kind = frame_kind(message.arbitration_id, data)
             if kind is FrameKind.STATE_REPLY:
-                self._on_state(port, decode_reply(message.arbitration_id, data, table=self.table))
+                reply = decode_reply(message.arbitration_id, data, table=self.table)
+                if self._expected(port, message.arbitration_id, reply):
+                    self._on_state(port, reply, self._arrival(message.timestamp))
             elif kind is FrameKind.VERSION_REPLY:
                 motor_id, item, version = decode_version_reply(message.arbitration_id, data)
                 self._identify(port, motor_id).versions[item] = version
@@ -493,8 +567,10 @@ class MotorBus:
                 motor_id, model = decode_model_reply(message.arbitration_id, data)
                 self._identify(port, motor_id).model = model
             # Commands from another host on the bus are none of our business.
-        except (ProtocolError, KeyError):
+        except ProtocolError:
             self.stats.decode_errors += 1
+        except KeyError:  # a version or model reply from a motor robot.yaml does not list
+            self.stats.rejected += 1
 
     def _describe(self, i: int) -> str:
         return f"{self.robot.joints[i].name} ({self._ports[i]} id {self._ids[i]})"
@@ -502,12 +578,53 @@ class MotorBus:
     def _identify(self, port: str, motor_id: int) -> _Identity:
         return self._identity.setdefault(self._index[port, motor_id], _Identity())
 
-    def _on_state(self, port: str, reply: MotorState) -> None:
+    def _expected(self, port: str, arbitration_id: int, reply: MotorState) -> bool:
+        """A reply from a motor robot.yaml lists, in a layout and data type this bus asks for."""
+        layouts = (self.query, COMMAND_QUERY)
+        expected = ((port, reply.motor_id) in self._index and reply.query in layouts
+                    and parse_id(arbitration_id).dtype is self._reply_dtype)
+        self.stats.rejected += not expected
+        return expected
+
+    def _arrival(self, timestamp: float) -> float:
+        return self._stamp(timestamp) if timestamp > 0 else self._clock()  # 0: the interface did not stamp
+
+    def _wall_stamp(self, timestamp: float) -> float:
+        return self._clock() - (time.time() - timestamp)
+
+    def _match(self, query: Query, arrival: float) -> tuple[_Request | None, _Request | None]:
+        """The latest request of this layout sent before `arrival`, and the request after it (None: none)."""
+        after = None
+        for request in reversed(self._requests):
+            if request.query is query and request.sent_at <= arrival + _TIME_EPS:
+                return request, after
+            after = request
+        return None, None
+
+    def _on_state(self, port: str, reply: MotorState, arrival: float) -> None:
         i = self._index[port, reply.motor_id]
         self.stats.received += 1
-        if self._awaiting[i]:
+        request, after = self._match(reply.query, arrival)
+        if request is None or request.seq < self._answered[i]:
+            self.stats.late += 1  # older than any request kept, or out of order: not this cycle's state
+            return
+        if request.seq == self._answered[i]:
+            self.stats.duplicates += 1
+            return
+        self._answered[i] = request.seq
+        if request.command:
+            self._commanded_at[i] = max(self._commanded_at[i], request.sent_at)
+        if (arrival - request.sent_at > request.window_s + _TIME_EPS
+                or (after is not None and arrival >= after.sent_at - _TIME_EPS)):
+            self.stats.late += 1
+            return
+        if request is self._requests[-1]:
             self._awaiting[i] = False
-            self.stats.late += self._gave_up
+        if not self._plausible(i, reply):
+            self.stats.implausible += 1
+            self._bad[i] += 1
+            return
+        self._bad[i] = 0
         if reply.position is not None:
             self._position[i], self._velocity[i] = reply.position, reply.velocity
             self._torque[i] = reply.torque
@@ -516,4 +633,23 @@ class MotorBus:
         if reply.mode is not None:
             self._mode[i] = reply.mode
         self._fault[i] = reply.fault
-        self._replied_at[i] = self._clock()
+        self._replied_at[i] = request.sent_at
+
+    def _plausible(self, i: int, reply: MotorState) -> bool:
+        if reply.position is not None:
+            low, high = self._position_range[i]
+            if not (low <= reply.position <= high and abs(reply.velocity) <= self._velocity_limit[i]
+                    and math.isfinite(reply.torque)):
+                return False
+        cold, hot = PLAUSIBLE_TEMPERATURE_C
+        return reply.temperature is None or cold <= reply.temperature <= hot
+
+    def _motor_position_range(self) -> np.ndarray:
+        """(n, 2): each motor's shaft range over the joints' robot.yaml ranges widened by the margin; the
+        transmission is linear, so the extremes sit at the corners of the joint box."""
+        limits = np.array([j.position_limits for j in self.robot.joints])
+        low, high = limits[:, 0] - PLAUSIBLE_MARGIN_RAD, limits[:, 1] + PLAUSIBLE_MARGIN_RAD
+        matrix = self.transmission.joint_to_motor_matrix
+        ends = np.stack([matrix * low, matrix * high])
+        offset = self.transmission.zero_offset
+        return np.stack([ends.min(axis=0).sum(axis=1) + offset, ends.max(axis=0).sum(axis=1) + offset], axis=1)

@@ -53,6 +53,9 @@ class ImuSource(ABC):
         self.close()
 
 
+_SEQUENCE_SPAN = 1 << 32  # the frame's sequence number is a wrapping uint32
+
+
 class CanImu(ImuSource):
     """Fed by MotorBus (`MotorBus(..., imu=CanImu())`), which reads every frame on its ports."""
 
@@ -60,6 +63,7 @@ class CanImu(ImuSource):
         super().__init__(clock)
         self.decode_errors = 0
         self.missed = 0  # samples skipped, from gaps in the frame sequence numbers
+        self.repeated = 0  # frames whose sequence number is not newer than the last: a replay or a frozen unit
 
     def open(self) -> None:
         """Nothing to open: the MotorBus owns the CAN channel."""
@@ -74,7 +78,12 @@ class CanImu(ImuSource):
             self.decode_errors += 1
             return
         if self._latest is not None:
-            self.missed += max(0, (sample.sequence - self._latest.sequence - 1) % (1 << 32))
+            step = (sample.sequence - self._latest.sequence) % _SEQUENCE_SPAN
+            if step == 0 or step >= _SEQUENCE_SPAN // 2:
+                # Not a new sample: keeping the old one lets its age grow, so a frozen IMU trips as stale.
+                self.repeated += 1
+                return
+            self.missed += step - 1
         self._store(sample)
 
 

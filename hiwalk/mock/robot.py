@@ -10,14 +10,18 @@ runs the firmware, applies the torques and steps MuJoCo; the IMU frame goes out 
 process. `advance` runs them as fast as it can for a host in this thread (lockstep, the in-process real-time
 mock), which cannot send while the mock steps: it reads the bus at its first step only, which saves the
 empty polls of the other steps. Frames another thread sends during an `advance` are read by the next one.
+Frames carry their send time: simulated under `advance` (the host in this thread lives on it), wall time under
+`run_realtime`. MockFaults injects what a bad wire or a bad motor does: loss each way, delay, replays,
+silent motors, fault codes, heat, glitched readings, a silent or frozen IMU.
 """
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import threading
 import time
-from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import can
 import mujoco
@@ -75,11 +79,16 @@ class MockFaults:
     """Fault knobs; change them at any time, they act from the next physics step."""
 
     drop_rate: float = 0.0  # fraction of replies lost on the wire
+    command_drop_rate: float = 0.0  # fraction of the host's frames lost before a motor hears them
     reply_delay_s: float = 0.0  # simulated time between a command and its reply
+    replay_after_s: float = 0.0  # > 0: every reply goes out a second time, this long after the first
     silent_motors: tuple[str, ...] = ()  # joint names whose motors neither hear nor answer (cable off)
     fault_codes: dict[str, int] = field(default_factory=dict)  # joint name -> fault byte the motor latches
+    # joint name -> (shaft position rad, speed rad/s) its motor reports instead of the truth (a glitch)
+    glitch: dict[str, tuple[float, float]] = field(default_factory=dict)
     temperature_ramp_c_per_s: float = 0.0  # every motor heats at this rate
     imu_dropout: bool = False  # no IMU frames while set
+    imu_frozen: bool = False  # the IMU repeats its last frame (same sequence number and values)
 
 
 @dataclass
@@ -87,6 +96,7 @@ class MockStats:
     frames_in: int = 0  # frames read from the bus (all ports)
     replies: int = 0  # replies put on the bus
     dropped: int = 0  # replies lost to MockFaults.drop_rate
+    commands_dropped: int = 0  # host frames lost to MockFaults.command_drop_rate
     refused: int = 0  # commands the firmware refused (unsupported mode, latched timeout)
     bad_frames: int = 0  # frames no decoder accepted
     encode_errors: int = 0  # replies whose values did not fit the wire
@@ -144,7 +154,11 @@ class MockRobot:
         self._version = _firmware_version(robot.can.firmware)
         self._rng = np.random.default_rng(seed)
         self._buses: dict[str, can.BusABC] = {}
-        self._delayed: deque[tuple[float, str, int, bytes]] = deque(maxlen=_MAX_DELAYED_REPLIES)
+        # (due, order, port, id, data): a heap, as delayed replies and replays come due out of order
+        self._delayed: list[tuple[float, int, str, int, bytes]] = []
+        self._order = itertools.count()
+        self._imu_frame: tuple[int, bytes] | None = None
+        self._wall_stamps = False  # run_realtime: the host lives on the wall clock, not on simulated time
         self._period_s = np.zeros(len(robot.joints))
         self._period_query: list[Query] = [Query.STATE] * len(robot.joints)
         self._next_periodic_s = np.zeros(len(robot.joints))
@@ -242,7 +256,8 @@ class MockRobot:
         return False
 
     def run_realtime(self, stop_event: threading.Event) -> None:
-        """Step in pace with the wall clock until stop_event is set."""
+        """Step in pace with the wall clock until stop_event is set; frames are stamped with wall time."""
+        self._wall_stamps = True
         wall_start, sim_start = time.monotonic(), self.sim_time
         while not stop_event.is_set():
             behind = (time.monotonic() - wall_start) - (self.sim_time - sim_start)
@@ -265,6 +280,9 @@ class MockRobot:
                 message = bus.recv(0)
                 if message is None:
                     break
+                if self.faults.command_drop_rate > 0 and self._rng.random() < self.faults.command_drop_rate:
+                    self.stats.commands_dropped += 1
+                    continue
                 self._on_frame(port, message, now)
         self._send_due(now)
         torque = self.firmware.step(self._encoder, self._motor_velocity, now)
@@ -376,6 +394,9 @@ class MockRobot:
 
     def _reply(self, i: int, query: Query, reply_type: DataType, now: float) -> None:
         state = self.firmware.state(i, self._motor_ids[i], self._encoder[i], self._motor_velocity[i])
+        glitch = self.faults.glitch.get(self.robot.joint_names[i])
+        if glitch is not None:
+            state = replace(state, position=glitch[0], velocity=glitch[1])
         dtype = DataType.INT16 if reply_type is DataType.ONE_TO_MANY_INT16 else reply_type
         try:
             frame = encode_reply(state, table=self.table, query=query, dtype=dtype)
@@ -385,17 +406,27 @@ class MockRobot:
         self._queue(self._ports[i], *frame, now)
 
     def _queue(self, port: str, arbitration_id: int, data: bytes, now: float) -> None:
-        if self.faults.drop_rate > 0 and self._rng.random() < self.faults.drop_rate:
+        faults = self.faults
+        if faults.drop_rate > 0 and self._rng.random() < faults.drop_rate:
             self.stats.dropped += 1
-        elif self.faults.reply_delay_s > 0:
-            self._delayed.append((now + self.faults.reply_delay_s, port, arbitration_id, data))
+            return
+        if faults.reply_delay_s > 0:
+            self._later(now + faults.reply_delay_s, port, arbitration_id, data)
         else:
-            self._send(port, arbitration_id, data)
+            self._send(port, arbitration_id, data, now)
+        if faults.replay_after_s > 0:
+            self._later(now + faults.reply_delay_s + faults.replay_after_s, port, arbitration_id, data)
+
+    def _later(self, due: float, port: str, arbitration_id: int, data: bytes) -> None:
+        if len(self._delayed) >= _MAX_DELAYED_REPLIES:
+            self.stats.overflows += 1
+            return
+        heapq.heappush(self._delayed, (due, next(self._order), port, arbitration_id, data))
 
     def _send_due(self, now: float) -> None:
         while self._delayed and self._delayed[0][0] <= now + _TIME_EPS:
-            _, port, arbitration_id, data = self._delayed.popleft()
-            self._send(port, arbitration_id, data)
+            _, _, port, arbitration_id, data = heapq.heappop(self._delayed)
+            self._send(port, arbitration_id, data, now)
         if not self._period_s.any():  # no motor sends periodic replies: skip the vector test
             return
         due = (self._period_s > 0) & (now + _TIME_EPS >= self._next_periodic_s) & ~self._silent
@@ -403,10 +434,12 @@ class MockRobot:
             self._reply(int(i), self._period_query[i], DataType.INT16, now)
             self._next_periodic_s[i] = now + self._period_s[i]  # at most one per step: periods < dt round up
 
-    def _send(self, port: str, arbitration_id: int, data: bytes) -> None:
+    def _send(self, port: str, arbitration_id: int, data: bytes, now: float) -> None:
+        """Stamped with simulated time for a host that steps the mock (it ages replies by it: MotorBus
+        stamp), with wall time under run_realtime."""
         fd = self.robot.can.fd
         message = can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=True, is_fd=fd,
-                              bitrate_switch=fd)
+                              bitrate_switch=fd, timestamp=time.time() if self._wall_stamps else now)
         try:
             self._buses[port].send(message, timeout=0)
         except can.CanOperationError:
@@ -418,16 +451,19 @@ class MockRobot:
             self.stats.replies += 1
 
     def _publish_imu(self, sample_time: float) -> None:
-        sensor = self.data.sensordata
-        quat, gyro, accel = (sensor[s.adr[0]:s.adr[0] + s.dim[0]] for s in self._imu_sensors.values())
-        gyro = gyro + self._rng.normal(0.0, self.imu_gyro_noise, 3) if self.imu_gyro_noise else gyro
-        accel = accel + self._rng.normal(0.0, self.imu_accel_noise, 3) if self.imu_accel_noise else accel
-        sample = ImuSample(quat, gyro, accel, self._imu_sequence % (1 << 32),
-                           round(sample_time * 1e6) % (1 << 32))
-        self._imu_sequence += 1
-        arbitration_id, data = encode_imu_frame(sample)
+        if self.faults.imu_frozen and self._imu_frame is not None:
+            arbitration_id, data = self._imu_frame
+        else:
+            sensor = self.data.sensordata
+            quat, gyro, accel = (sensor[s.adr[0]:s.adr[0] + s.dim[0]] for s in self._imu_sensors.values())
+            gyro = gyro + self._rng.normal(0.0, self.imu_gyro_noise, 3) if self.imu_gyro_noise else gyro
+            accel = accel + self._rng.normal(0.0, self.imu_accel_noise, 3) if self.imu_accel_noise else accel
+            sample = ImuSample(quat, gyro, accel, self._imu_sequence % (1 << 32),
+                               round(sample_time * 1e6) % (1 << 32))
+            self._imu_sequence += 1
+            arbitration_id, data = self._imu_frame = encode_imu_frame(sample)
         if self.imu_port in self._buses:
-            self._send(self.imu_port, arbitration_id, data)
+            self._send(self.imu_port, arbitration_id, data, sample_time)
 
 
 def _firmware_version(name: str) -> Version:

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from hiwalk.hal.bus import (
+    COMMAND_QUERY,
     JointCommand,
     MotorBus,
     expand_channels,
@@ -21,6 +22,7 @@ from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu
 from hiwalk.hal.imu_frames import ImuSample, encode_imu_frame
 from hiwalk.hal.protocol import (
+    DataType,
     FrameKind,
     Mode,
     MotorState,
@@ -44,8 +46,9 @@ class Motors:
     """The motor side of every port: reads what the bus sent, answers with chosen states."""
 
     def __init__(self, channels: dict[str, str], rx_queue_size: int = 0) -> None:
-        self.buses = {port: can.Bus(interface="virtual", channel=channel, rx_queue_size=rx_queue_size)
-                      for port, channel in channels.items()}
+        # Timestamps preserved: a frame carries the time `send` gives it (wall time unless a test says).
+        self.buses = {port: can.Bus(interface="virtual", channel=channel, rx_queue_size=rx_queue_size,
+                                    preserve_timestamps=True) for port, channel in channels.items()}
 
     def frames(self) -> dict[str, list[can.Message]]:
         result: dict[str, list[can.Message]] = {}
@@ -61,11 +64,11 @@ class Motors:
         state = MotorState(motor.id, Mode.MIT, fields.pop("fault", 0), position, velocity, torque,
                            fields.pop("temperature", 40.0))
         arbitration_id, data = encode_reply(state, table=TABLE, query=query)
-        self.send(motor.port, arbitration_id, data)
+        self.send(motor.port, arbitration_id, data, **fields)
 
     def send(self, port: str, arbitration_id: int, data: bytes, **flags) -> None:
-        self.buses[port].send(can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=True,
-                                          is_fd=True, **flags))
+        flags = {"is_extended_id": True, "is_fd": True, "timestamp": time.time(), **flags}
+        self.buses[port].send(can.Message(arbitration_id=arbitration_id, data=data, **flags))
 
     def close(self) -> None:
         for bus in self.buses.values():
@@ -82,7 +85,8 @@ def channels() -> dict[str, str]:
 def rig(channels):
     motors = Motors(channels)
     imu = CanImu()
-    bus = MotorBus(ROBOT, interface="virtual", channels=channels, imu=imu)
+    # Wall-clock stamps on a machine others load: a generous reply window (the window has its own tests).
+    bus = MotorBus(ROBOT, interface="virtual", channels=channels, imu=imu, reply_window_s=1.0)
     bus.open()
     yield bus, motors
     bus.close()
@@ -109,7 +113,7 @@ def test_send_writes_one_mit_frame_per_motor_in_motor_space(rig):
             assert message.is_fd and message.is_extended_id
             motor_id, decoded, query = decode_command(message.arbitration_id, message.data, table=TABLE)
             i = next(i for i, j in enumerate(ROBOT.joints) if (j.motor.port, j.motor.id) == (port, motor_id))
-            assert decoded.mode is Mode.MIT and query is Query.STATE_TEMP
+            assert decoded.mode is Mode.MIT and query is COMMAND_QUERY
             assert decoded.position == pytest.approx(expected_position[i], abs=1e-3)
             assert decoded.torque == pytest.approx(expected_torque[i], abs=0.01)
             assert decoded.kp == pytest.approx(expected_kp[i], abs=0.02)
@@ -145,9 +149,10 @@ def test_one_to_many_packs_six_motors_a_frame(channels):
 
 def test_replies_become_joint_state_through_the_transmission(rig):
     bus, motors = rig
-    bus.send(JointCommand.idle(Mode.STOP, N))
+    bus.request_state()
     t = bus.transmission
-    joint_target = np.linspace(-0.4, 0.4, N)
+    limits = np.array([j.position_limits for j in ROBOT.joints])
+    joint_target = limits[:, 0] + np.linspace(0.1, 0.9, N) * (limits[:, 1] - limits[:, 0])
     motor = t.joint_to_motor_position(joint_target)
     for i, joint in enumerate(ROBOT.joints):
         motors.reply(joint.name, float(motor[i]), temperature=35.0 + i)
@@ -160,13 +165,13 @@ def test_replies_become_joint_state_through_the_transmission(rig):
 
 def test_an_ankle_is_unknown_until_both_of_its_motors_answered(rig):
     bus, motors = rig
-    bus.send(JointCommand.idle(Mode.STOP, N))
+    bus.request_state()
     motors.reply("l_ankle_pitch", 0.2)
-    motors.reply("l_knee", 0.3)
+    motors.reply("l_knee", -0.3)
     state = bus.receive(0)
     assert np.isnan(state.position[[INDEX["l_ankle_pitch"], INDEX["l_ankle_roll"]]]).all()
     knee_sign = ROBOT.joints[INDEX["l_knee"]].motor.direction
-    assert state.position[INDEX["l_knee"]] == pytest.approx(0.3 * knee_sign, abs=1e-3)
+    assert state.position[INDEX["l_knee"]] == pytest.approx(-0.3 * knee_sign, abs=1e-3)
     assert np.isinf(state.age_s[INDEX["l_ankle_roll"]])
 
 
@@ -184,14 +189,107 @@ def test_receive_zero_never_blocks_and_receive_waits_for_its_deadline(rig):
 
 def test_late_and_lost_replies_are_counted(rig):
     bus, motors = rig
-    bus.send(JointCommand.idle(Mode.STOP, N))
+    bus.request_state()
     motors.reply("l_knee", 0.1)
     bus.receive(0)  # gives up on the other 22
-    motors.reply("r_knee", 0.1)  # after the deadline
     bus.send(JointCommand.idle(Mode.STOP, N))
+    motors.reply("r_knee", 0.1)  # a state reply after the next request: late
+    state = bus.receive(0)
+    assert np.isinf(state.age_s[INDEX["r_knee"]]) and np.isnan(state.position[INDEX["r_knee"]])
+    bus.request_state()
     assert bus.stats.late == 1
-    assert bus.stats.lost == N - 2
+    assert bus.stats.lost == (N - 1) + N
     assert bus.stats.received == 2
+
+
+def test_a_reply_ages_from_the_request_it_answers(channels):
+    now = [10.0]
+    motors = Motors(channels)
+    bus = MotorBus(ROBOT, interface="virtual", channels=channels, clock=lambda: now[0], stamp=lambda t: t)
+    with bus:
+        bus.request_state()
+        now[0] += 0.003
+        motors.reply("l_knee", -0.1, timestamp=now[0])
+        now[0] += 0.010
+        state = bus.receive(0)
+    motors.close()
+    assert state.age_s[INDEX["l_knee"]] == pytest.approx(0.013)  # not the 10 ms since it was read
+
+
+def test_a_reply_after_its_window_is_late_and_not_used(channels):
+    now = [10.0]
+    motors = Motors(channels)
+    bus = MotorBus(ROBOT, interface="virtual", channels=channels, clock=lambda: now[0], stamp=lambda t: t)
+    with bus:
+        bus.request_state()
+        now[0] += 0.015  # 15 ms on the wire: past the 4 ms window
+        motors.reply("l_knee", -0.1, timestamp=now[0])
+        state = bus.receive(0)
+    motors.close()
+    assert bus.stats.late == 1
+    assert np.isnan(state.position[INDEX["l_knee"]]) and np.isinf(state.age_s[INDEX["l_knee"]])
+
+
+def test_a_replayed_reply_is_not_taken_as_fresh(rig):
+    bus, motors = rig
+    bus.request_state()
+    motors.reply("l_knee", -0.1)
+    bus.receive(0)
+    bus.request_state()
+    motors.reply("l_knee", -0.2)
+    motors.reply("l_knee", -0.1)  # the first reply again, in the same window
+    state = bus.receive(0)
+    assert bus.stats.duplicates == 1
+    assert state.position[INDEX["l_knee"]] == pytest.approx(0.2, abs=1e-3)
+
+
+@pytest.mark.parametrize(("reading", "value"), [("position", -10.0), ("velocity", 50.0),
+                                                ("temperature", 500.0)])
+def test_an_implausible_reading_is_not_state_and_the_last_good_one_is_held(rig, reading, value):
+    bus, motors = rig
+    knee = INDEX["l_knee"]
+    bus.request_state()
+    motors.reply("l_knee", -0.3, velocity=1.0, temperature=40.0)
+    good = bus.receive(0)
+    bus.request_state()
+    fields = {"position": -0.3, "velocity": 1.0, "temperature": 40.0, reading: value}
+    motors.reply("l_knee", fields.pop("position"), **fields)
+    state = bus.receive(0)
+    assert bus.stats.implausible == 1 and state.bad_readings[knee] == 1
+    for name in ("position", "velocity", "temperature"):
+        assert getattr(state, name)[knee] == pytest.approx(getattr(good, name)[knee])
+    assert state.age_s[knee] >= good.age_s[knee]  # its age runs on from the good one
+    bus.request_state()
+    motors.reply("l_knee", -0.3, velocity=1.0, temperature=40.0)
+    assert bus.receive(0).bad_readings[knee] == 0
+
+
+def _reply_frame(joint: str, query: Query = Query.STATE_TEMP, dtype: DataType = DataType.INT16
+                 ) -> tuple[str, int, bytes]:
+    motor = ROBOT.joints[INDEX[joint]].motor
+    state = MotorState(motor.id, Mode.MIT, 0, -0.1, 0.0, 0.0, 40.0, count=1)
+    return (motor.port, *encode_reply(state, table=TABLE, query=query, dtype=dtype))
+
+
+@pytest.mark.parametrize("frame", [
+    pytest.param(lambda: (*_reply_frame("l_knee"), {"is_extended_id": False}), id="11-bit"),
+    pytest.param(lambda: (*_reply_frame("l_knee"), {"is_fd": False}), id="classic CAN"),
+    pytest.param(lambda: (*_reply_frame("l_knee", dtype=DataType.INT32), {}), id="int32 layout"),
+    pytest.param(lambda: (*_reply_frame("l_knee", dtype=DataType.FLOAT32), {}), id="float32 layout"),
+    pytest.param(lambda: (*_reply_frame("l_knee", Query.MODE_FAULT_COUNT), {}), id="a query not asked"),
+    pytest.param(lambda: ("can1", *encode_imu_frame(ImuSample((1, 0, 0, 0), (0, 0, 0), (0, 0, 9.81), 1, 1)),
+                          {}), id="IMU on a wrong port"),
+])
+def test_frames_the_bus_did_not_ask_for_are_rejected_and_counted(rig, frame):
+    bus, motors = rig
+    port, arbitration_id, data, flags = frame()
+    bus.request_state()
+    if flags.get("is_extended_id") is False:
+        arbitration_id &= 0x7FF
+    motors.send(port, arbitration_id, data, **{"is_fd": True, **flags})
+    state = bus.receive(0)
+    assert bus.stats.rejected == 1
+    assert np.isnan(state.position).all() and bus.imu.latest() is None
 
 
 def test_error_frames_bus_off_garbage_and_strangers_are_counted(rig):
@@ -203,7 +301,7 @@ def test_error_frames_bus_off_garbage_and_strangers_are_counted(rig):
     motors.send("can2", *encode_reply(stranger, table=TABLE, query=Query.STATE_TEMP))
     bus.receive(0)
     assert bus.stats.error_frames == 2 and bus.stats.bus_off == 1
-    assert bus.stats.decode_errors == 2
+    assert bus.stats.decode_errors == 1 and bus.stats.rejected == 1
 
 
 def test_imu_frames_reach_the_can_imu(rig):
@@ -216,6 +314,20 @@ def test_imu_frames_reach_the_can_imu(rig):
     assert latest.sequence == 11 and latest.gyro == pytest.approx((0.1, 0.2, 0.3))
     assert bus.imu.missed == 2
     assert bus.imu.age_s() < 1.0
+
+
+def test_a_repeated_imu_frame_is_not_a_new_sample_and_never_underflows_missed():
+    now = [0.0]
+    imu = CanImu(clock=lambda: now[0])
+    first = encode_imu_frame(ImuSample((1, 0, 0, 0), (0.1, 0, 0), (0, 0, 9.81), 7, 7000))[1]
+    imu.feed(first)
+    now[0] = 0.05
+    imu.feed(first)  # duplicated, or an IMU frozen on its last frame
+    imu.feed(encode_imu_frame(ImuSample((1, 0, 0, 0), (0.1, 0, 0), (0, 0, 9.81), 6, 6000))[1])  # older
+    assert imu.missed == 0 and imu.repeated == 2 and imu.samples == 1
+    assert imu.age_s() == pytest.approx(0.05)  # still the first sample's age: a frozen IMU goes stale
+    imu.feed(encode_imu_frame(ImuSample((1, 0, 0, 0), (0.1, 0, 0), (0, 0, 9.81), 9, 9000))[1])
+    assert imu.missed == 1 and imu.age_s() == 0.0
 
 
 def test_a_full_receiver_never_blocks_send(channels):

@@ -52,6 +52,12 @@ class Rig:
         self.mock.advance(self.control_period - self.mock.physics_dt)
         return state
 
+    def read(self) -> JointState:
+        """A state request, one physics step, its replies: the temperature comes with these only."""
+        self.bus.request_state()
+        self.mock.advance(self.mock.physics_dt)
+        return self.bus.receive(0)
+
     def hold(self, command: JointCommand, seconds: float) -> JointState:
         state = self.cycle(command)
         for _ in range(round(seconds / self.control_period) - 1):
@@ -70,7 +76,7 @@ def _rig(
     mock = MockRobot(_ROBOT, channels=channels, initial=initial, faults=faults)
     imu = CanImu(clock=lambda: mock.sim_time)
     bus = MotorBus(bus_robot, interface="virtual", channels=channels, clock=lambda: mock.sim_time, imu=imu,
-                   wait=lambda _: mock.advance(mock.physics_dt), one_to_many=one_to_many)
+                   wait=lambda _: mock.advance(mock.physics_dt), one_to_many=one_to_many, stamp=lambda t: t)
     with mock, bus:
         yield Rig(mock, bus, imu)
 

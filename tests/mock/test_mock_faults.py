@@ -29,14 +29,14 @@ def test_drop_rate_loses_about_that_share_of_replies(hanging):
     assert hanging.bus.stats.received == cycles * N - hanging.mock.stats.dropped
 
 
-def test_reply_delay_makes_replies_late_but_they_still_arrive(hanging):
-    hanging.mock.faults.reply_delay_s = 0.004  # longer than the physics step before receive(0)
+def test_a_reply_delayed_past_its_window_arrives_late_and_is_not_state(hanging):
+    hanging.mock.faults.reply_delay_s = 0.005  # past the bus's 4 ms reply window, before the next request
     state = hanging.cycle(hanging.mit(HOLD_POSE))
     assert np.isinf(state.age_s).all()
     hanging.cycle(hanging.mit(HOLD_POSE))
-    assert hanging.bus.stats.late == N
-    assert hanging.bus.stats.lost == 0
-    assert np.isfinite(hanging.bus.state().age_s).all()
+    assert hanging.bus.stats.late == N and hanging.bus.stats.received == N
+    assert hanging.bus.stats.lost == N  # the first command went unanswered in time (the second: next request)
+    assert np.isinf(hanging.bus.state().age_s).all()
 
 
 def test_a_deadline_long_enough_catches_delayed_replies(hanging):
@@ -77,8 +77,9 @@ def test_a_fault_code_is_reported_and_the_motor_goes_limp(hanging):
 
 def test_the_temperature_ramp_shows_in_the_replies(hanging):
     hanging.mock.faults.temperature_ramp_c_per_s = 20.0
-    first = hanging.cycle(hanging.mit(HOLD_POSE))
-    later = hanging.hold(hanging.mit(HOLD_POSE), 1.0)
+    first = hanging.read()
+    hanging.hold(hanging.mit(HOLD_POSE), 1.0 - hanging.mock.physics_dt)
+    later = hanging.read()
     np.testing.assert_allclose(later.temperature - first.temperature, 20.0 * 1.0, atol=0.5)
     assert first.temperature.min() >= AMBIENT_TEMPERATURE
 

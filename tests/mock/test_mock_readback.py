@@ -46,7 +46,7 @@ def test_replies_match_the_simulation_within_the_wire_resolution(hanging):
 
 def test_temperature_comes_with_the_state_temp_query(hanging):
     assert hanging.bus.query is Query.STATE_TEMP
-    state = hanging.cycle(hanging.mit(ROBOT.array("default_position")))
+    state = hanging.read()
     np.testing.assert_allclose(state.temperature, hanging.mock.firmware.temperature, atol=0.05)
 
 

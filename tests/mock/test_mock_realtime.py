@@ -30,7 +30,7 @@ N = len(ROBOT.joints)
 
 def test_realtime_mock_answers_a_wall_clock_bus(channels):
     mock = MockRobot(ROBOT, channels=channels, initial="hanging")
-    bus = MotorBus(ROBOT, interface="virtual", channels=channels)
+    bus = MotorBus(ROBOT, interface="virtual", channels=channels, reply_window_s=0.2)  # a busy machine
     hold = JointCommand(Mode.MIT, ROBOT.array("default_position"), np.zeros(N), np.zeros(N),
                         ROBOT.array("kp"), ROBOT.array("kd"))
     stop = threading.Event()
@@ -98,7 +98,7 @@ def test_hiwalk_mock_runs_for_the_time_asked_from_the_first_frame(capsys, channe
 
 def test_the_mock_is_held_until_its_first_frame_and_takes_it(channels):
     mock = MockRobot(ROBOT, channels=channels)
-    host = MotorBus(ROBOT, interface="virtual", channels=channels)
+    host = MotorBus(ROBOT, interface="virtual", channels=channels, clock=lambda: mock.sim_time, stamp=lambda t: t)
     with mock, host:
         stop = threading.Event()
         threading.Timer(0.1, stop.set).start()
