@@ -344,9 +344,11 @@ def run_session(options: SessionOptions) -> int:
             print(f"hiwalk-deploy: this machine simulated the mock slower than real time: it fell "
                   f"{summary['mock_behind_s']:.1f} s behind the wall clock (deadlines and jitter exclude the "
                   f"simulator's time)", file=sys.stdout)
+        stats = session.loop.bus.stats
+        wire = {name: getattr(stats, name) for name in ("lost", "late", "duplicates", "implausible", "rejected")}
         print(f"hiwalk-deploy: ended ({code}, exit {EXIT_CODES[code]}): {message or 'no message'}; "
-              f"{json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in summary.items()})}",
-              file=sys.stdout)
+              f"{json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in summary.items()})}; "
+              f"replies {json.dumps(wire)}", file=sys.stdout)
     return EXIT_CODES[code]
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -71,7 +72,8 @@ def cycle_fields(joints: int, actions: int) -> dict[str, tuple[tuple[int, ...], 
         "fault": ((joints,), np.int16), **{name: ((joints,), np.bool_) for name in flags},
         "action": ((actions,), np.float32), "command": ((3,), np.float32),
         "imu_quaternion": ((4,), np.float32), "imu_gyro": ((3,), np.float32), "tilt": ((), np.float32),
-        "lost": ((), np.int32), "late": ((), np.int32),
+        "lost": ((), np.int32), "late": ((), np.int32), "rejected": ((), np.int32),
+        "implausible": ((), np.int32),
     }
 
 
@@ -237,11 +239,13 @@ class DeployLoop:
         self.clock.start()
 
     # ----------------------------------------------------------------------------------------------------
-    def run(self) -> EndReason:
-        """Cycles until DAMP has held `damp_hold_s`; any exception ends in DAMP with the motors braking."""
+    def run(self, after_cycle: Callable[[], None] | None = None) -> EndReason:
+        """Cycles until DAMP has held `damp_hold_s`; any exception ends in DAMP with the motors braking.
+        `after_cycle` runs after each cycle (the fault campaign injects faults and watches the robot there)."""
         try:
             while self.step():
-                pass
+                if after_cycle is not None:
+                    after_cycle()
         except (Exception, KeyboardInterrupt) as exc:
             self._fail(exc)
         assert self.machine.end_reason is not None
@@ -398,6 +402,7 @@ class DeployLoop:
             "action": _or_nan(decision.action), "command": _or_nan(decision.velocity),
             "imu_quaternion": _or_nan(imu and imu.quaternion), "imu_gyro": _or_nan(imu and imu.gyro),
             "tilt": self.safety.tilt, "lost": self.bus.stats.lost, "late": self.bus.stats.late,
+            "rejected": self.bus.stats.rejected, "implausible": self.bus.stats.implausible,
         }
         report = decision.report
         if report is not None:

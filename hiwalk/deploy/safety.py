@@ -3,10 +3,16 @@
 Built from the URDF through Pinocchio (free-flyer root): position limits (shrunk by a soft margin), velocity
 limits and effort limits. Every cycle it
 
-- assesses the inputs and trips (-> DAMP) on: a motor fault code, motor data older than `max_motor_age_s`, IMU
-  data missing or older than `max_imu_age_s`, a non-finite value in the state or the IMU (and, through
-  `check_finite`, in the observation and the action), a motor temperature over `max_temperature_c`, base tilt
-  over `max_tilt_rad`, a loop overrun (a cycle starting more than `max_lateness_s` late);
+- assesses the inputs and trips (-> DAMP) on: a motor fault code (a motor whose watchdog fired reports one), a
+  run of implausible readings from one motor (over `max_bad_readings`), a motor without a good reading, or
+  without a command sent to it, for nearly its command timeout (robot.yaml `can.command_timeout_ms` less
+  `timeout_margin_s`: the motor's own watchdog holds its last target until then), IMU data missing or older
+  than `max_imu_age_s`, a non-finite value in the state or the IMU (and, through `check_finite`, in the
+  observation and the action), a motor temperature over `max_temperature_c`, base tilt over `max_tilt_rad`,
+  more than `max_consecutive_misses` deadline misses in a row (one late cycle is no hazard while every motor
+  holds its target), and a torque estimate from the measured state (the PD law of the last command on the
+  measured pose and speed, plus gravity) over `max_effort_ratio` x the effort limit: a motor pulled that far
+  from its target is fighting something;
 - filters each MIT target: clamp into the soft limits, limit its change to velocity_limit * period, and pull
   it back where the estimated torque exceeds the effort limit. The estimate is the PD law on the measured
   state plus the gravity torque Pinocchio computes for the measured pose with the base oriented as the IMU
@@ -40,10 +46,14 @@ GRAVITY = np.array([0.0, 0.0, -9.81])
 class SafetyConfig:
     soft_margin_rad: float = 0.05  # targets stay this far inside the URDF position limits
     max_tilt_rad: float = 0.6  # base z axis vs world z (34 deg): the robot is falling
-    max_motor_age_s: float = 0.030  # 1.5 periods at 50 Hz: one lost reply is tolerated, two in a row are not
+    # A motor may go without a good reading, or without a command sent to it, for its command timeout less
+    # this: one period, so DAMP goes out before the motor's own watchdog fires.
+    timeout_margin_s: float = 0.020
     max_imu_age_s: float = 0.030
     max_temperature_c: float = 70.0
-    max_lateness_s: float = 0.020  # a cycle starting a whole period late: a stale target held twice
+    max_bad_readings: int = 4  # implausible replies in a row from one motor (two per cycle): a broken sensor
+    max_consecutive_misses: int = 3  # deadline misses in a row: the loop no longer keeps its period
+    max_effort_ratio: float = 1.5  # measured-state torque estimate over this x the effort limit
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -59,6 +69,8 @@ class TripCause(enum.Enum):
     OVER_TEMPERATURE = "over_temperature"
     TILT = "tilt"
     OVERRUN = "overrun"
+    IMPLAUSIBLE = "implausible"
+    EFFORT = "effort"
 
 
 @dataclass(frozen=True)
@@ -157,6 +169,12 @@ class SafetyLayer:
             raise ValueError(f"safety.soft_margin_rad: {margin} leaves no range for "
                              f"{robot.joint_names[i]} (limits {lower[i]}..{upper[i]})")
         self.soft_lower, self.soft_upper = lower + margin, upper - margin
+        timeout_s = robot.can.command_timeout_ms / 1000.0
+        self.max_motor_age_s = timeout_s - self.config.timeout_margin_s
+        if self.max_motor_age_s <= period_s:
+            raise ValueError(f"safety.timeout_margin_s: {self.config.timeout_margin_s} s leaves "
+                             f"{self.max_motor_age_s * 1e3:.0f} ms of robot.yaml can.command_timeout_ms "
+                             f"{robot.can.command_timeout_ms}, not even one {period_s * 1e3:.0f} ms period")
         self.velocity_limit = self.model.velocityLimit[self._idx_v].copy()
         self.effort_limit = self.model.effortLimit[self._idx_v].copy()
         self._max_step = self.velocity_limit * period_s  # the most a target may move in one cycle
@@ -167,8 +185,12 @@ class SafetyLayer:
         self._q = pin.neutral(self.model)
         self._state: JointState | None = None
         self._last_target: np.ndarray | None = None
+        self._last_gains: tuple[np.ndarray, np.ndarray] | None = None
+        self._gravity = np.zeros(len(robot.joints))
+        self._misses = 0
         self.base_rotation = np.eye(3)
         self.tilt = 0.0
+        self.measured_effort = np.zeros(len(robot.joints))  # Nm, the last assess's estimate; 0 unpowered
 
     # ------------------------------------------------------------------------------------------------------
     # Trips
@@ -180,17 +202,34 @@ class SafetyLayer:
         names = self.robot.joint_names
         config = self.config
 
+        self._misses = self._misses + 1 if tick.missed else 0
         if state.fault.any():
             faulted = np.flatnonzero(state.fault)
             detail = ", ".join(f"{names[i]}: {describe_fault(int(state.fault[i]))}" for i in faulted)
             return Trip(TripCause.MOTOR_FAULT, f"motor fault: {detail}", tuple(names[i] for i in faulted))
-        fresh = state.age_s <= config.max_motor_age_s
+        if state.bad_readings is not None and (state.bad_readings > config.max_bad_readings).any():
+            bad = np.flatnonzero(state.bad_readings > config.max_bad_readings)
+            return Trip(TripCause.IMPLAUSIBLE, f"more than {config.max_bad_readings} implausible readings in a "
+                                               f"row from {', '.join(names[i] for i in bad)}",
+                        tuple(names[i] for i in bad))
+        limit = f"{self.max_motor_age_s * 1e3:.0f} ms (motors' timeout {self.robot.can.command_timeout_ms} ms)"
+        fresh = state.age_s <= self.max_motor_age_s
         if not fresh.all():
             stale = np.flatnonzero(~fresh)
             detail = ", ".join(f"{names[i]} {state.age_s[i] * 1e3:.0f} ms" for i in stale)
-            limit = f"{config.max_motor_age_s * 1e3:.0f} ms"
             joints = tuple(names[i] for i in stale)
-            return Trip(TripCause.STALE_MOTOR, f"no reply within {limit}: {detail}", joints)
+            return Trip(TripCause.STALE_MOTOR, f"no good reading within {limit}: {detail}", joints)
+        # nan (no command sent yet) compares False: the motors' watchdog has not started either.
+        unconfirmed = (np.flatnonzero(state.command_age_s > self.max_motor_age_s)
+                       if state.command_age_s is not None else ())
+        if len(unconfirmed):
+            detail = ", ".join(f"{names[i]} {state.command_age_s[i] * 1e3:.0f} ms" for i in unconfirmed)
+            return Trip(TripCause.OVERRUN, f"no command sent within {limit}: {detail}",
+                        tuple(names[i] for i in unconfirmed))
+        if self._misses > config.max_consecutive_misses:
+            return Trip(TripCause.OVERRUN, f"{self._misses} deadline misses in a row (cycle {tick.index} "
+                                           f"started {tick.lateness * 1e3:.1f} ms late; limit "
+                                           f"{config.max_consecutive_misses})")
         if imu is None or not imu_age_s <= config.max_imu_age_s:
             age = "never received" if imu is None else f"{imu_age_s * 1e3:.0f} ms old"
             return Trip(TripCause.STALE_IMU, f"IMU data {age} (limit {config.max_imu_age_s * 1e3:.0f} ms)")
@@ -211,10 +250,25 @@ class SafetyLayer:
         if self.tilt > config.max_tilt_rad:
             return Trip(TripCause.TILT, f"base tilt {math.degrees(self.tilt):.1f} deg over "
                                         f"{math.degrees(config.max_tilt_rad):.1f} deg")
-        if tick.lateness > config.max_lateness_s:
-            return Trip(TripCause.OVERRUN, f"cycle {tick.index} started {tick.lateness * 1e3:.1f} ms late "
-                                           f"(budget {config.max_lateness_s * 1e3:.1f} ms)")
-        return None
+        self._gravity = self.gravity_torque()
+        return self._effort_trip(state)
+
+    def _effort_trip(self, state: JointState) -> Trip | None:
+        """What the motors produce now: the last command's PD law on the measured state, plus gravity."""
+        if self._last_target is None or self._last_gains is None:
+            self.measured_effort[:] = 0.0
+            return None
+        kp, kd = self._last_gains
+        self.measured_effort = kp * (self._last_target - state.position) - kd * state.velocity + self._gravity
+        over = np.abs(self.measured_effort) > self.config.max_effort_ratio * self.effort_limit
+        if not over.any():
+            return None
+        names = self.robot.joint_names
+        detail = ", ".join(f"{names[i]} {self.measured_effort[i]:.0f} Nm (limit {self.effort_limit[i]:g})"
+                           for i in np.flatnonzero(over))
+        return Trip(TripCause.EFFORT, f"torque estimate from the measured state over "
+                                      f"{self.config.max_effort_ratio:g} x the effort limit: {detail}",
+                    tuple(names[i] for i in np.flatnonzero(over)))
 
     def measured_position(self) -> np.ndarray:
         """Joint positions (model order) of the state the last `assess` saw."""
@@ -270,7 +324,7 @@ class SafetyLayer:
         limited = np.minimum(np.maximum(clamped, reference - step), reference + step)
         rate_limited = limited != clamped
 
-        gravity = self.gravity_torque()
+        gravity = self._gravity  # assess computed it for this state
         estimate = kp * (limited - q) - kd * qd + gravity
         over = np.abs(estimate) > self.effort_limit
         if over.any():
@@ -281,7 +335,7 @@ class SafetyLayer:
             estimate = kp * (final - q) - kd * qd + gravity
         else:
             final = limited
-        self._last_target = final
+        self._last_target, self._last_gains = final, (kp, kd)
         report = FilterReport(position_clamped, rate_limited, over, estimate)
         return SafeCommand(Mode.MIT, final, kp, kd, _KEY), report
 
@@ -294,6 +348,6 @@ class SafetyLayer:
         return self._unpowered(Mode.BRAKE)
 
     def _unpowered(self, mode: Mode) -> SafeCommand:
-        self._last_target = None  # the next PD command starts from the measured pose
+        self._last_target = self._last_gains = None  # the next PD command starts from the measured pose
         zeros = np.zeros(len(self.robot.joints))
         return SafeCommand(mode, zeros, zeros, zeros, _KEY)

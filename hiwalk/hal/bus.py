@@ -197,8 +197,8 @@ class JointState:
     age_s: np.ndarray  # seconds since the request motor i's last good reading answered; inf if never
     mode: list[Mode | None]
     stamp: float  # clock() when the state was assembled
-    # Seconds since the last command motor i is known to have received (it answered it); from the first command
-    # sent until it does, nan before any command (the motors' command timeout starts with the first).
+    # Seconds since the last command went out to motor i; nan before the first (the motors' command timeout
+    # starts with it). Whether it arrived shows in the replies: a motor whose watchdog fired reports a fault.
     command_age_s: np.ndarray | None = None
     bad_readings: np.ndarray | None = None  # implausible replies of motor i in a row since its last good one
 
@@ -224,7 +224,7 @@ class _Request:
     query: Query  # the reply layout it asks for
     sent_at: float  # bus clock
     window_s: float  # a reply later than this after sent_at is late
-    command: bool  # a motor that answers it has received a command (its timeout restarts)
+    command: bool
 
 
 @dataclass(frozen=True)
@@ -308,7 +308,7 @@ class MotorBus:
         self._fault = np.zeros(n, dtype=int)
         self._mode: list[Mode | None] = [None] * n
         self._replied_at = np.full(n, -np.inf)  # the request the last good reading answered
-        self._commanded_at = np.full(n, np.nan)  # the last command a motor answered
+        self._commanded_at = np.full(n, np.nan)  # the last command sent to each motor
         self._answered = np.full(n, -1)  # seq of the last request each motor answered
         self._bad = np.zeros(n, dtype=int)
         self._awaiting = np.zeros(n, dtype=bool)
@@ -366,8 +366,7 @@ class MotorBus:
     def _begin_request(self, query: Query, window_s: float, command: bool) -> None:
         now = self._clock()
         if command:
-            # The motors' command timeout runs from the first command: until a motor answers one, from then.
-            np.copyto(self._commanded_at, now, where=np.isnan(self._commanded_at))
+            self._commanded_at[:] = now
         self._seq += 1
         self._requests.append(_Request(self._seq, query, now, window_s, command))
 
@@ -411,12 +410,12 @@ class MotorBus:
         self._drain()
         n = len(self.robot.joints)
         answered_before = self._replied_at.copy()
+        self._begin_request(self.query, timeout_s, command=False)
         for i in range(n):
             for request in (VersionQuery(VersionItem.FIRMWARE), VersionQuery(VersionItem.HARDWARE),
                             VersionQuery(VersionItem.MODEL), StateRequest(self.query)):
                 arbitration_id, data = encode_system_command(self._ids[i], request, table=self.table)
                 self._transmit(self._ports[i], arbitration_id, data)
-        self._begin_request(self.query, timeout_s, command=False)
 
         def complete(i: int) -> bool:
             identity = self._identity.get(i)
@@ -612,8 +611,6 @@ class MotorBus:
             self.stats.duplicates += 1
             return
         self._answered[i] = request.seq
-        if request.command:
-            self._commanded_at[i] = max(self._commanded_at[i], request.sent_at)
         if (arrival - request.sent_at > request.window_s + _TIME_EPS
                 or (after is not None and arrival >= after.sent_at - _TIME_EPS)):
             self.stats.late += 1

@@ -30,7 +30,8 @@ UPRIGHT = ImuSample((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 9.81), 0, 
 def joint_state(position=DEFAULT, velocity=None, **changes) -> JointState:
     fields = dict(position=np.array(position, dtype=float), velocity=np.zeros(N) if velocity is None
                   else np.array(velocity, dtype=float), torque=np.zeros(N), temperature=np.full(N, 35.0),
-                  fault=np.zeros(N, dtype=int), age_s=np.full(N, 0.001), mode=[Mode.MIT] * N, stamp=0.0)
+                  fault=np.zeros(N, dtype=int), age_s=np.full(N, 0.001), mode=[Mode.MIT] * N, stamp=0.0,
+                  command_age_s=np.full(N, 0.001), bad_readings=np.zeros(N, dtype=int))
     fields.update(changes)
     return JointState(**fields)
 
@@ -159,8 +160,12 @@ def tilted_imu(angle: float) -> ImuSample:
 @pytest.mark.parametrize(("state", "imu", "imu_age", "tick", "cause", "joint"), [
     (joint_state(fault=np.eye(N, dtype=int)[3] * int(Fault.MOTOR_OVER_TEMPERATURE)), UPRIGHT, 0.0, ON_TIME,
      TripCause.MOTOR_FAULT, "l_knee"),
-    (joint_state(age_s=np.where(np.arange(N) == 5, 0.041, 0.001)), UPRIGHT, 0.0, ON_TIME,
+    (joint_state(age_s=np.where(np.arange(N) == 5, 0.081, 0.001)), UPRIGHT, 0.0, ON_TIME,
      TripCause.STALE_MOTOR, "l_ankle_roll"),
+    (joint_state(command_age_s=np.where(np.arange(N) == 5, 0.081, 0.001)), UPRIGHT, 0.0, ON_TIME,
+     TripCause.OVERRUN, "l_ankle_roll"),
+    (joint_state(bad_readings=np.where(np.arange(N) == 3, 5, 0)), UPRIGHT, 0.0, ON_TIME,
+     TripCause.IMPLAUSIBLE, "l_knee"),
     (joint_state(), None, math.inf, ON_TIME, TripCause.STALE_IMU, None),
     (joint_state(), UPRIGHT, 0.05, ON_TIME, TripCause.STALE_IMU, None),
     (joint_state(velocity=np.where(np.arange(N) == 7, np.nan, 0.0)), UPRIGHT, 0.0, ON_TIME,
@@ -168,7 +173,6 @@ def tilted_imu(angle: float) -> ImuSample:
     (joint_state(temperature=np.where(np.arange(N) == 12, 71.0, 40.0)), UPRIGHT, 0.0, ON_TIME,
      TripCause.OVER_TEMPERATURE, "waist_yaw"),
     (joint_state(), tilted_imu(0.61), 0.0, ON_TIME, TripCause.TILT, None),
-    (joint_state(), UPRIGHT, 0.0, Tick(9, 0.18, 0.2011, True), TripCause.OVERRUN, None),
 ])
 def test_each_trip_names_its_cause(state, imu, imu_age, tick, cause, joint):
     trip = SafetyLayer(ROBOT, PERIOD).assess(state, imu, imu_age, tick)
@@ -179,10 +183,48 @@ def test_each_trip_names_its_cause(state, imu, imu_age, tick, cause, joint):
 
 def test_just_inside_every_threshold_nothing_trips():
     config = SafetyConfig()
-    state = joint_state(age_s=np.full(N, config.max_motor_age_s),
+    safety = SafetyLayer(ROBOT, PERIOD)
+    limit = ROBOT.can.command_timeout_ms / 1000 - config.timeout_margin_s
+    assert safety.max_motor_age_s == pytest.approx(limit)
+    state = joint_state(age_s=np.full(N, limit), command_age_s=np.full(N, limit),
+                        bad_readings=np.full(N, config.max_bad_readings),
                         temperature=np.full(N, config.max_temperature_c))
-    tick = Tick(9, 0.18, 0.18 + config.max_lateness_s * 0.99, True)
-    assert SafetyLayer(ROBOT, PERIOD).assess(state, tilted_imu(0.59), config.max_imu_age_s, tick) is None
+    for index in range(config.max_consecutive_misses):
+        tick = Tick(9 + index, 0.18, 0.18 + 3 * PERIOD, True)  # late, several periods, a few times running
+        assert safety.assess(state, tilted_imu(0.59), config.max_imu_age_s, tick) is None
+
+
+def test_one_late_cycle_is_no_trip_several_misses_in_a_row_are():
+    safety = SafetyLayer(ROBOT, PERIOD)
+    late = Tick(9, 0.18, 0.18 + 1.5 * PERIOD, True)
+    assert safety.assess(joint_state(), UPRIGHT, 0.0, late) is None
+    assert safety.assess(joint_state(), UPRIGHT, 0.0, ON_TIME) is None  # the count starts again
+    trips = [safety.assess(joint_state(), UPRIGHT, 0.0, late) for _ in range(SafetyConfig().max_consecutive_misses + 1)]
+    assert trips[:-1] == [None] * SafetyConfig().max_consecutive_misses
+    assert trips[-1].cause is TripCause.OVERRUN and "in a row" in trips[-1].detail
+
+
+def test_no_command_before_the_first_one_is_no_trip():
+    state = joint_state(command_age_s=np.full(N, np.nan))  # the motors' watchdog has not started either
+    assert SafetyLayer(ROBOT, PERIOD).assess(state, UPRIGHT, 0.0, ON_TIME) is None
+
+
+def test_a_margin_that_leaves_no_period_is_refused():
+    margin = ROBOT.can.command_timeout_ms / 1000
+    with pytest.raises(ValueError, match="timeout_margin_s"):
+        SafetyLayer(ROBOT, PERIOD, SafetyConfig(timeout_margin_s=margin))
+
+
+def test_the_measured_state_torque_estimate_trips_where_the_target_cannot_be_pulled_back(safety):
+    knee = ROBOT.joint_names.index("l_knee")
+    assert safety.assess(joint_state(), UPRIGHT, 0.0, ON_TIME) is None
+    safety.mit(DEFAULT, KP, KD)
+    pushed = DEFAULT.copy()
+    pushed[knee] += 1.2 * SafetyConfig().max_effort_ratio * safety.effort_limit[knee] / KP[knee]
+    pushed[knee] = min(pushed[knee], ROBOT.joints[knee].position_limits[1])  # a reading the bus accepts
+    trip = safety.assess(joint_state(position=pushed), UPRIGHT, 0.0, ON_TIME)
+    assert trip is not None and trip.cause is TripCause.EFFORT and trip.joints == ("l_knee",)
+    assert abs(safety.measured_effort[knee]) > safety.effort_limit[knee]
 
 
 def test_a_nan_in_the_action_trips():

@@ -123,16 +123,19 @@ FAULTS = {
 @pytest.mark.parametrize("fault", list(FAULTS))
 def test_a_fault_brakes_the_motors_within_two_cycles_and_is_logged(open_session, fault):
     inject, cause = FAULTS[fault]
+    # A silent motor is held at its last reading until its command timeout nears (80 ms of 100: 5 cycles).
+    cycles = 5 if cause is TripCause.STALE_MOTOR else 2
     with open_session(stand_time=None) as session:
         loop = session.loop
         step_until(session, State.STAND)
         for _ in range(5):
             loop.step()
         inject(session)
-        loop.step()
-        if loop.machine.state is not State.DAMP:
+        for _ in range(cycles):
             loop.step()
-        assert loop.machine.state is State.DAMP, f"{fault}: no DAMP after 2 cycles"
+            if loop.machine.state is State.DAMP:
+                break
+        assert loop.machine.state is State.DAMP, f"{fault}: no DAMP after {cycles} cycles"
         assert loop.machine.end_reason is EndReason.SAFETY
         loop.step()
         assert all_braking(session, except_joints=session.mock.faults.silent_motors)
