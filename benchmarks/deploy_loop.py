@@ -117,8 +117,6 @@ def main(argv: list[str] | None = None) -> int:
                         help="hiwalk-mock in its own process over python-can's UDP bus: the loop as on the robot")
     parser.add_argument("--no-warm", action="store_true", help="the loop without its warm-up of the policy")
     parser.add_argument("--max-tilt", type=float, default=SafetyConfig.max_tilt_rad)
-    parser.add_argument("--max-misses", type=int, default=SafetyConfig.max_consecutive_misses,
-                        help="deadline misses in a row that trip (a loaded machine may need more to finish)")
     args = parser.parse_args(argv)
 
     with tempfile.TemporaryDirectory() as scratch:
@@ -134,8 +132,7 @@ def main(argv: list[str] | None = None) -> int:
             wiring = {"mock": True, "can": ",".join(f"bench-{p}" for p in load_robot().can.ports)}
         options = SessionOptions(
             policy=policy, command=args.command, one_to_many=args.one_to_many, **wiring, stand_time=stand_s,
-            runs=Path(scratch) / "runs", safety=replace(SafetyConfig(), max_tilt_rad=args.max_tilt,
-                                                                max_consecutive_misses=args.max_misses),
+            runs=Path(scratch) / "runs", safety=replace(SafetyConfig(), max_tilt_rad=args.max_tilt),
             loop=LoopConfig(ramp_min_s=ramp_s, duration_s=0.02 + ramp_s + stand_s + args.seconds,
                             warm_policy=not args.no_warm),
         )

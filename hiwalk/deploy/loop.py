@@ -268,7 +268,7 @@ class DeployLoop:
         t3 = time.perf_counter()
         now = self.clock.now()
         imu = self.imu.latest()
-        trip = self.safety.assess(state, imu, self.imu.age_s(), tick)
+        trip = self.safety.assess(state, imu, self.imu.age_s())
         if trip is not None:
             self._trip(trip, now)
         self._take_requests(now)

@@ -9,10 +9,11 @@ limits and effort limits. Every cycle it
   `timeout_margin_s`: the motor's own watchdog holds its last target until then), IMU data missing or older
   than `max_imu_age_s`, a non-finite value in the state or the IMU (and, through `check_finite`, in the
   observation and the action), a motor temperature over `max_temperature_c`, base tilt over `max_tilt_rad`,
-  more than `max_consecutive_misses` deadline misses in a row (one late cycle is no hazard while every motor
-  holds its target), and a torque estimate from the measured state (the PD law of the last command on the
-  measured pose and speed, plus gravity) over `max_effort_ratio` x the effort limit: a motor pulled that far
-  from its target is fighting something;
+  and a torque estimate from the measured state (the PD law of the last command on the measured pose and
+  speed, plus gravity) over `max_effort_ratio` x the effort limit: a motor pulled that far from its target is
+  fighting something. Late cycles are no trip by themselves: every motor holds its last target under its own
+  PD, and a run of them is unsafe exactly when it leaves a motor without a command for nearly its timeout,
+  which the command rule measures (DAMP, which only brakes, would end a slow but standing walk on the floor);
 - filters each MIT target: clamp into the soft limits, limit its change to velocity_limit * period, and pull
   it back where the estimated torque exceeds the effort limit. The estimate is the PD law on the measured
   state plus the gravity torque Pinocchio computes for the measured pose with the base oriented as the IMU
@@ -33,7 +34,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from hiwalk.deploy.clock import Tick
 from hiwalk.hal.bus import JointCommand, JointState, MotorBus
 from hiwalk.hal.imu_frames import ImuSample
 from hiwalk.hal.protocol import Mode, describe_fault
@@ -52,7 +52,6 @@ class SafetyConfig:
     max_imu_age_s: float = 0.030
     max_temperature_c: float = 70.0
     max_bad_readings: int = 4  # implausible replies in a row from one motor (two per cycle): a broken sensor
-    max_consecutive_misses: int = 3  # deadline misses in a row: the loop no longer keeps its period
     max_effort_ratio: float = 1.5  # measured-state torque estimate over this x the effort limit
 
     def __post_init__(self) -> None:
@@ -187,7 +186,6 @@ class SafetyLayer:
         self._last_target: np.ndarray | None = None
         self._last_gains: tuple[np.ndarray, np.ndarray] | None = None
         self._gravity = np.zeros(len(robot.joints))
-        self._misses = 0
         self.base_rotation = np.eye(3)
         self.tilt = 0.0
         self.measured_effort = np.zeros(len(robot.joints))  # Nm, the last assess's estimate; 0 unpowered
@@ -195,14 +193,13 @@ class SafetyLayer:
     # ------------------------------------------------------------------------------------------------------
     # Trips
 
-    def assess(self, state: JointState, imu: ImuSample | None, imu_age_s: float, tick: Tick) -> Trip | None:
+    def assess(self, state: JointState, imu: ImuSample | None, imu_age_s: float) -> Trip | None:
         """Check this cycle's inputs; remember the state and the base orientation for the filter."""
         # Each check is one vectorised test on the good path; the details are worked out only on a trip.
         self._state = state
         names = self.robot.joint_names
         config = self.config
 
-        self._misses = self._misses + 1 if tick.missed else 0
         if state.fault.any():
             faulted = np.flatnonzero(state.fault)
             detail = ", ".join(f"{names[i]}: {describe_fault(int(state.fault[i]))}" for i in faulted)
@@ -226,10 +223,6 @@ class SafetyLayer:
             detail = ", ".join(f"{names[i]} {state.command_age_s[i] * 1e3:.0f} ms" for i in unconfirmed)
             return Trip(TripCause.OVERRUN, f"no command sent within {limit}: {detail}",
                         tuple(names[i] for i in unconfirmed))
-        if self._misses > config.max_consecutive_misses:
-            return Trip(TripCause.OVERRUN, f"{self._misses} deadline misses in a row (cycle {tick.index} "
-                                           f"started {tick.lateness * 1e3:.1f} ms late; limit "
-                                           f"{config.max_consecutive_misses})")
         if imu is None or not imu_age_s <= config.max_imu_age_s:
             age = "never received" if imu is None else f"{imu_age_s * 1e3:.0f} ms old"
             return Trip(TripCause.STALE_IMU, f"IMU data {age} (limit {config.max_imu_age_s * 1e3:.0f} ms)")

@@ -11,7 +11,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hiwalk.deploy.clock import Tick
 from hiwalk.deploy.safety import SafeBus, SafeCommand, SafetyConfig, SafetyLayer, TripCause
 from hiwalk.hal.bus import JointCommand, JointState
 from hiwalk.hal.imu_frames import ImuSample
@@ -23,7 +22,6 @@ N = len(ROBOT.joints)
 PERIOD = 1.0 / ROBOT.policy_rate_hz
 DEFAULT = ROBOT.array("default_position")
 KP, KD = ROBOT.array("kp"), ROBOT.array("kd")
-ON_TIME = Tick(0, 0.0, 0.0, False)
 UPRIGHT = ImuSample((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 9.81), 0, 0)
 
 
@@ -44,7 +42,7 @@ def safety() -> SafetyLayer:
 def test_only_the_safety_layer_makes_safe_commands(safety):
     with pytest.raises(TypeError, match="made by SafetyLayer only"):
         SafeCommand(Mode.MIT, DEFAULT, KP, KD, object())
-    safety.assess(joint_state(), UPRIGHT, 0.0, ON_TIME)
+    safety.assess(joint_state(), UPRIGHT, 0.0)
     command, _ = safety.mit(DEFAULT, KP, KD)
     with pytest.raises(ValueError, match="read-only"):
         command.command.position[0] = 3.0
@@ -71,7 +69,7 @@ def test_targets_are_clamped_into_the_soft_limits(safety):
     knee = ROBOT.joint_names.index("l_knee")
     pose = DEFAULT.copy()
     pose[knee] = 0.2
-    safety.assess(joint_state(position=pose), UPRIGHT, 0.0, ON_TIME)
+    safety.assess(joint_state(position=pose), UPRIGHT, 0.0)
     safety.brake()  # no previous target: the rate limit starts from the measured pose
     target = pose.copy()
     target[knee] = -1.0  # the knee's limit is 0.0
@@ -81,7 +79,7 @@ def test_targets_are_clamped_into_the_soft_limits(safety):
 
 
 def test_a_target_moves_at_most_velocity_limit_times_period_per_cycle(safety):
-    safety.assess(joint_state(), UPRIGHT, 0.0, ON_TIME)
+    safety.assess(joint_state(), UPRIGHT, 0.0)
     safety.brake()
     hip = ROBOT.joint_names.index("l_hip_pitch")
     target = DEFAULT.copy()
@@ -100,7 +98,7 @@ def test_a_target_moves_at_most_velocity_limit_times_period_per_cycle(safety):
 def test_every_filtered_target_is_within_limits_and_its_torque_estimate_within_effort(offsets, velocities):
     safety = SafetyLayer(ROBOT, PERIOD)
     state = joint_state(velocity=velocities)
-    assert safety.assess(state, UPRIGHT, 0.0, ON_TIME) is None
+    assert safety.assess(state, UPRIGHT, 0.0) is None
     command, report = safety.mit(DEFAULT + np.array(offsets), KP, KD)
     target = command.command.position
     assert np.all(target >= safety.soft_lower - 1e-12) and np.all(target <= safety.soft_upper + 1e-12)
@@ -115,7 +113,7 @@ def test_a_target_that_would_exceed_the_effort_limit_is_pulled_back_to_it(safety
     knee = ROBOT.joint_names.index("l_knee")
     velocity = np.zeros(N)
     velocity[knee] = -2.0
-    safety.assess(joint_state(velocity=velocity), UPRIGHT, 0.0, ON_TIME)
+    safety.assess(joint_state(velocity=velocity), UPRIGHT, 0.0)
     safety.mit(DEFAULT, KP, KD)
     target = DEFAULT.copy()
     target[knee] += 0.39  # 60 Nm/rad x 0.39 rad + 1.5 Nm s/rad x 2 rad/s = 26.4 Nm: over 24 Nm
@@ -144,7 +142,7 @@ def test_gravity_torque_matches_mujoco_for_a_tilted_base_and_a_twisted_waist():
     imu = ImuSample(quaternion, (0.0, 0.0, 0.0), (0.0, 0.0, 9.81), 0, 0)
 
     safety = SafetyLayer(ROBOT, PERIOD)
-    assert safety.assess(joint_state(position=pose), imu, 0.0, ON_TIME) is None
+    assert safety.assess(joint_state(position=pose), imu, 0.0) is None
     pelvis = data.xmat[model.body(ROBOT.links.base).id].reshape(3, 3)
     assert np.allclose(safety.base_rotation, pelvis, atol=1e-6)
     assert safety.tilt == pytest.approx(math.acos(pelvis[2, 2]))
@@ -157,25 +155,25 @@ def tilted_imu(angle: float) -> ImuSample:
     return ImuSample(about_x, (0.0, 0.0, 0.0), (0.0, 0.0, 9.81), 0, 0)
 
 
-@pytest.mark.parametrize(("state", "imu", "imu_age", "tick", "cause", "joint"), [
-    (joint_state(fault=np.eye(N, dtype=int)[3] * int(Fault.MOTOR_OVER_TEMPERATURE)), UPRIGHT, 0.0, ON_TIME,
+@pytest.mark.parametrize(("state", "imu", "imu_age", "cause", "joint"), [
+    (joint_state(fault=np.eye(N, dtype=int)[3] * int(Fault.MOTOR_OVER_TEMPERATURE)), UPRIGHT, 0.0,
      TripCause.MOTOR_FAULT, "l_knee"),
-    (joint_state(age_s=np.where(np.arange(N) == 5, 0.081, 0.001)), UPRIGHT, 0.0, ON_TIME,
+    (joint_state(age_s=np.where(np.arange(N) == 5, 0.081, 0.001)), UPRIGHT, 0.0,
      TripCause.STALE_MOTOR, "l_ankle_roll"),
-    (joint_state(command_age_s=np.where(np.arange(N) == 5, 0.081, 0.001)), UPRIGHT, 0.0, ON_TIME,
+    (joint_state(command_age_s=np.where(np.arange(N) == 5, 0.081, 0.001)), UPRIGHT, 0.0,
      TripCause.OVERRUN, "l_ankle_roll"),
-    (joint_state(bad_readings=np.where(np.arange(N) == 3, 5, 0)), UPRIGHT, 0.0, ON_TIME,
+    (joint_state(bad_readings=np.where(np.arange(N) == 3, 5, 0)), UPRIGHT, 0.0,
      TripCause.IMPLAUSIBLE, "l_knee"),
-    (joint_state(), None, math.inf, ON_TIME, TripCause.STALE_IMU, None),
-    (joint_state(), UPRIGHT, 0.05, ON_TIME, TripCause.STALE_IMU, None),
-    (joint_state(velocity=np.where(np.arange(N) == 7, np.nan, 0.0)), UPRIGHT, 0.0, ON_TIME,
+    (joint_state(), None, math.inf, TripCause.STALE_IMU, None),
+    (joint_state(), UPRIGHT, 0.05, TripCause.STALE_IMU, None),
+    (joint_state(velocity=np.where(np.arange(N) == 7, np.nan, 0.0)), UPRIGHT, 0.0,
      TripCause.NON_FINITE, "r_hip_roll"),
-    (joint_state(temperature=np.where(np.arange(N) == 12, 71.0, 40.0)), UPRIGHT, 0.0, ON_TIME,
+    (joint_state(temperature=np.where(np.arange(N) == 12, 71.0, 40.0)), UPRIGHT, 0.0,
      TripCause.OVER_TEMPERATURE, "waist_yaw"),
-    (joint_state(), tilted_imu(0.61), 0.0, ON_TIME, TripCause.TILT, None),
+    (joint_state(), tilted_imu(0.61), 0.0, TripCause.TILT, None),
 ])
-def test_each_trip_names_its_cause(state, imu, imu_age, tick, cause, joint):
-    trip = SafetyLayer(ROBOT, PERIOD).assess(state, imu, imu_age, tick)
+def test_each_trip_names_its_cause(state, imu, imu_age, cause, joint):
+    trip = SafetyLayer(ROBOT, PERIOD).assess(state, imu, imu_age)
     assert trip is not None and trip.cause is cause
     if joint is not None:
         assert trip.joints == (joint,) and joint in trip.detail
@@ -189,24 +187,18 @@ def test_just_inside_every_threshold_nothing_trips():
     state = joint_state(age_s=np.full(N, limit), command_age_s=np.full(N, limit),
                         bad_readings=np.full(N, config.max_bad_readings),
                         temperature=np.full(N, config.max_temperature_c))
-    for index in range(config.max_consecutive_misses):
-        tick = Tick(9 + index, 0.18, 0.18 + 3 * PERIOD, True)  # late, several periods, a few times running
-        assert safety.assess(state, tilted_imu(0.59), config.max_imu_age_s, tick) is None
+    assert safety.assess(state, tilted_imu(0.59), config.max_imu_age_s) is None
 
 
-def test_one_late_cycle_is_no_trip_several_misses_in_a_row_are():
+def test_late_cycles_are_no_trip_while_commands_go_out():
     safety = SafetyLayer(ROBOT, PERIOD)
-    late = Tick(9, 0.18, 0.18 + 1.5 * PERIOD, True)
-    assert safety.assess(joint_state(), UPRIGHT, 0.0, late) is None
-    assert safety.assess(joint_state(), UPRIGHT, 0.0, ON_TIME) is None  # the count starts again
-    trips = [safety.assess(joint_state(), UPRIGHT, 0.0, late) for _ in range(SafetyConfig().max_consecutive_misses + 1)]
-    assert trips[:-1] == [None] * SafetyConfig().max_consecutive_misses
-    assert trips[-1].cause is TripCause.OVERRUN and "in a row" in trips[-1].detail
+    for gap in (1.5 * PERIOD, 3 * PERIOD, 3.5 * PERIOD):  # the loop late, again and again
+        assert safety.assess(joint_state(command_age_s=np.full(N, gap)), UPRIGHT, 0.0) is None
 
 
 def test_no_command_before_the_first_one_is_no_trip():
     state = joint_state(command_age_s=np.full(N, np.nan))  # the motors' watchdog has not started either
-    assert SafetyLayer(ROBOT, PERIOD).assess(state, UPRIGHT, 0.0, ON_TIME) is None
+    assert SafetyLayer(ROBOT, PERIOD).assess(state, UPRIGHT, 0.0) is None
 
 
 def test_a_margin_that_leaves_no_period_is_refused():
@@ -217,12 +209,12 @@ def test_a_margin_that_leaves_no_period_is_refused():
 
 def test_the_measured_state_torque_estimate_trips_where_the_target_cannot_be_pulled_back(safety):
     knee = ROBOT.joint_names.index("l_knee")
-    assert safety.assess(joint_state(), UPRIGHT, 0.0, ON_TIME) is None
+    assert safety.assess(joint_state(), UPRIGHT, 0.0) is None
     safety.mit(DEFAULT, KP, KD)
     pushed = DEFAULT.copy()
     pushed[knee] += 1.2 * SafetyConfig().max_effort_ratio * safety.effort_limit[knee] / KP[knee]
     pushed[knee] = min(pushed[knee], ROBOT.joints[knee].position_limits[1])  # a reading the bus accepts
-    trip = safety.assess(joint_state(position=pushed), UPRIGHT, 0.0, ON_TIME)
+    trip = safety.assess(joint_state(position=pushed), UPRIGHT, 0.0)
     assert trip is not None and trip.cause is TripCause.EFFORT and trip.joints == ("l_knee",)
     assert abs(safety.measured_effort[knee]) > safety.effort_limit[knee]
 
