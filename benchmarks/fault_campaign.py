@@ -7,7 +7,7 @@ deploy stack while the wire, the motors, the IMU, the policy or the loop misbeha
 
 A session is the README's main job (`hiwalk-deploy --mock --command policies/demo_commands.yaml`) driven from
 here: the fault starts once the motors are connected (loss, delay: the whole session) or 2 s into walking (the
-rest), and the session ends by --seconds of walking or by DAMP. Columns: sessions; trips and their causes; DAMP
+rest; halfway through shorter walks), and the session ends by --seconds of walking or by DAMP. Columns: sessions; trips and their causes; DAMP
 before a motor's own command timeout fired (every tripped session); time from the fault to DAMP (median / max);
 falls before DAMP (pelvis under FALL_HEIGHT_M); replies lost and late per session (median); the run folder read
 back whole (meta.json, events.jsonl, the cycle rows). Real time by default; `--lockstep` runs simulated time as
@@ -190,7 +190,7 @@ def run_one(scenario: Scenario, walk_s: float, lockstep: bool, runs: Path, seed:
             state = loop.machine.state
             if state is State.WALK and not walk_started:
                 walk_started.append(now)
-            if walk_started and not onset and now - walk_started[0] >= LATE_ONSET_S:
+            if walk_started and not onset and now - walk_started[0] >= min(LATE_ONSET_S, walk_s / 2):
                 scenario.start(session)
                 onset.append(loop.clock.now())
             if scenario.stop is not None and onset and not stopped and now - onset[0] >= scenario.lasts_s - 1e-9:
