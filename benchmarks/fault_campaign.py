@@ -7,11 +7,12 @@ deploy stack while the wire, the motors, the IMU, the policy or the loop misbeha
 
 A session is the README's main job (`hiwalk-deploy --mock --command policies/demo_commands.yaml`) driven from
 here: the fault starts once the motors are connected (loss, delay: the whole session) or 2 s into walking (the
-rest; halfway through shorter walks), and the session ends by --seconds of walking or by DAMP. Columns: sessions; trips and their causes; DAMP
-before a motor's own command timeout fired (every tripped session); time from the fault to DAMP (median / max);
-falls before DAMP (pelvis under FALL_HEIGHT_M); replies lost and late per session (median); the run folder read
-back whole (meta.json, events.jsonl, the cycle rows). Real time by default; `--lockstep` runs simulated time as
-fast as the CPU allows (the timing faults then measure the loop's logic, not the machine).
+rest; halfway through shorter walks), and the session ends by --seconds of walking or by DAMP. Columns:
+sessions; trips and their causes; DAMP before a motor's own command timeout fired (every tripped session); time
+from the fault to DAMP (median / max); falls before DAMP (pelvis under FALL_HEIGHT_M); replies lost and late
+per session (median); the run folder read back whole (meta.json, events.jsonl, the cycle rows). Real time by
+default; `--lockstep` runs simulated time as fast as the CPU allows (the timing faults then measure the loop's
+logic, not the machine).
 """
 
 from __future__ import annotations
