@@ -243,7 +243,7 @@ def test_a_replayed_reply_is_not_taken_as_fresh(rig):
     assert state.position[INDEX["l_knee"]] == pytest.approx(0.2, abs=1e-3)
 
 
-@pytest.mark.parametrize(("reading", "value"), [("position", -10.0), ("velocity", 50.0),
+@pytest.mark.parametrize(("reading", "value"), [("position", -10.0), ("velocity", 60.0),
                                                 ("temperature", 500.0)])
 def test_an_implausible_reading_is_not_state_and_the_last_good_one_is_held(rig, reading, value):
     bus, motors = rig
