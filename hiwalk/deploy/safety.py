@@ -131,8 +131,9 @@ class SafeBus:
         self._bus.send(command.command)
 
     def request_state(self) -> None:
-        """Ask every motor for its state: no command, so nothing to filter."""
-        self._bus.request_state()
+        """Ask every motor for its state by repeating the last SafeCommand (filtered when it was made; the
+        motors hold it anyway), which feeds their watchdog too (MotorBus.repeat_command)."""
+        self._bus.repeat_command()
 
     def receive(self, timeout_s: float) -> JointState:
         return self._bus.receive(timeout_s)
@@ -217,12 +218,12 @@ class SafetyLayer:
             joints = tuple(names[i] for i in stale)
             return Trip(TripCause.STALE_MOTOR, f"no good reading within {limit}: {detail}", joints)
         # nan (no command sent yet) compares False: the motors' watchdog has not started either.
-        unconfirmed = (np.flatnonzero(state.command_age_s > self.max_motor_age_s)
-                       if state.command_age_s is not None else ())
-        if len(unconfirmed):
-            detail = ", ".join(f"{names[i]} {state.command_age_s[i] * 1e3:.0f} ms" for i in unconfirmed)
+        starved = (np.flatnonzero(state.command_gap_s > self.max_motor_age_s)
+                   if state.command_gap_s is not None else ())
+        if len(starved):
+            detail = ", ".join(f"{names[i]} {state.command_gap_s[i] * 1e3:.0f} ms" for i in starved)
             return Trip(TripCause.OVERRUN, f"no command sent within {limit}: {detail}",
-                        tuple(names[i] for i in unconfirmed))
+                        tuple(names[i] for i in starved))
         if imu is None or not imu_age_s <= config.max_imu_age_s:
             age = "never received" if imu is None else f"{imu_age_s * 1e3:.0f} ms old"
             return Trip(TripCause.STALE_IMU, f"IMU data {age} (limit {config.max_imu_age_s * 1e3:.0f} ms)")

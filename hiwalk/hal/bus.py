@@ -197,9 +197,10 @@ class JointState:
     age_s: np.ndarray  # seconds since the request motor i's last good reading answered; inf if never
     mode: list[Mode | None]
     stamp: float  # clock() when the state was assembled
-    # Seconds since the last command went out to motor i; nan before the first (the motors' command timeout
-    # starts with it). Whether it arrived shows in the replies: a motor whose watchdog fired reports a fault.
-    command_age_s: np.ndarray | None = None
+    # The longest motor i has gone without a command lately: since the last one went out, or between it and
+    # the one before, whichever is longer (nan before the first: the motors' watchdog starts with it). Whether
+    # a command arrived shows in the replies: a motor whose watchdog fired reports a fault.
+    command_gap_s: np.ndarray | None = None
     bad_readings: np.ndarray | None = None  # implausible replies of motor i in a row since its last good one
 
 
@@ -309,10 +310,12 @@ class MotorBus:
         self._mode: list[Mode | None] = [None] * n
         self._replied_at = np.full(n, -np.inf)  # the request the last good reading answered
         self._commanded_at = np.full(n, np.nan)  # the last command sent to each motor
+        self._last_gap = np.full(n, np.nan)  # between that command and the one before
         self._answered = np.full(n, -1)  # seq of the last request each motor answered
         self._bad = np.zeros(n, dtype=int)
         self._awaiting = np.zeros(n, dtype=bool)
         self._requests: deque[_Request] = deque(maxlen=_REQUEST_HISTORY)
+        self._last_command: JointCommand | None = None
         self._seq = 0
         self._identity: dict[int, _Identity] = {}
         # Which joints a missing motor makes unknown: a nan motor must not spread through the linkage's zeros.
@@ -344,7 +347,19 @@ class MotorBus:
     # ----------------------------------------------------------------------------------------------------
     def send(self, command: JointCommand) -> None:
         """One command to every motor on every port; never blocks (a full TX buffer counts a send error)."""
-        self._start_cycle(self._encode(command), COMMAND_QUERY, self.reply_window_s, command=True)
+        self._start_cycle(self._encode(command, COMMAND_QUERY), COMMAND_QUERY, self.reply_window_s, command=True)
+        self._last_command = command
+
+    def repeat_command(self) -> None:
+        """The last command again, asking back the state request's layout: a state request that feeds the
+        motors' watchdog (each motor already holds that target, so it changes nothing else). With it a lost
+        command frame no longer starves a motor: at 20 % loss five commands in a row go missing about 3e-4 of
+        motor-cycles, ten frames in a row 1e-7. A plain state request before the first command."""
+        if self._last_command is None:
+            self.request_state()
+            return
+        self._start_cycle(self._encode(self._last_command, self.query), self.query, self.reply_window_s,
+                          command=True)
 
     def request_state(self) -> None:
         """Ask every motor for its state without commanding it (the motors' command timeout keeps running);
@@ -366,6 +381,7 @@ class MotorBus:
     def _begin_request(self, query: Query, window_s: float, command: bool) -> None:
         now = self._clock()
         if command:
+            self._last_gap = now - self._commanded_at
             self._commanded_at[:] = now
         self._seq += 1
         self._requests.append(_Request(self._seq, query, now, window_s, command))
@@ -400,7 +416,7 @@ class MotorBus:
             age_s=now - self._replied_at,
             mode=list(self._mode),
             stamp=now,
-            command_age_s=now - self._commanded_at,
+            command_gap_s=np.fmax(now - self._commanded_at, self._last_gap),
             bad_readings=self._bad.copy(),
         )
 
@@ -454,11 +470,11 @@ class MotorBus:
             self._transmit(port, arbitration_id, data)
 
     # ----------------------------------------------------------------------------------------------------
-    def _encode(self, command: JointCommand) -> list[tuple[str, int, bytes]]:
+    def _encode(self, command: JointCommand, query: Query) -> list[tuple[str, int, bytes]]:
         if command.mode not in COMMAND_MODES:
             raise ValueError(f"JointCommand.mode must be MIT, BRAKE or STOP, got {command.mode!r}")
         frames: list[tuple[str, int, bytes]] = []
-        table, dtype, query = self.table, self.dtype, COMMAND_QUERY
+        table, dtype = self.table, self.dtype
         if command.mode is not Mode.MIT:
             for port, indices in self._on_port.items():
                 ids = [self._ids[i] for i in indices]

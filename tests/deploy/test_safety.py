@@ -29,7 +29,7 @@ def joint_state(position=DEFAULT, velocity=None, **changes) -> JointState:
     fields = dict(position=np.array(position, dtype=float), velocity=np.zeros(N) if velocity is None
                   else np.array(velocity, dtype=float), torque=np.zeros(N), temperature=np.full(N, 35.0),
                   fault=np.zeros(N, dtype=int), age_s=np.full(N, 0.001), mode=[Mode.MIT] * N, stamp=0.0,
-                  command_age_s=np.full(N, 0.001), bad_readings=np.zeros(N, dtype=int))
+                  command_gap_s=np.full(N, 0.001), bad_readings=np.zeros(N, dtype=int))
     fields.update(changes)
     return JointState(**fields)
 
@@ -160,7 +160,7 @@ def tilted_imu(angle: float) -> ImuSample:
      TripCause.MOTOR_FAULT, "l_knee"),
     (joint_state(age_s=np.where(np.arange(N) == 5, 0.081, 0.001)), UPRIGHT, 0.0,
      TripCause.STALE_MOTOR, "l_ankle_roll"),
-    (joint_state(command_age_s=np.where(np.arange(N) == 5, 0.081, 0.001)), UPRIGHT, 0.0,
+    (joint_state(command_gap_s=np.where(np.arange(N) == 5, 0.081, 0.001)), UPRIGHT, 0.0,
      TripCause.OVERRUN, "l_ankle_roll"),
     (joint_state(bad_readings=np.where(np.arange(N) == 3, 5, 0)), UPRIGHT, 0.0,
      TripCause.IMPLAUSIBLE, "l_knee"),
@@ -184,7 +184,7 @@ def test_just_inside_every_threshold_nothing_trips():
     safety = SafetyLayer(ROBOT, PERIOD)
     limit = ROBOT.can.command_timeout_ms / 1000 - config.timeout_margin_s
     assert safety.max_motor_age_s == pytest.approx(limit)
-    state = joint_state(age_s=np.full(N, limit), command_age_s=np.full(N, limit),
+    state = joint_state(age_s=np.full(N, limit), command_gap_s=np.full(N, limit),
                         bad_readings=np.full(N, config.max_bad_readings),
                         temperature=np.full(N, config.max_temperature_c))
     assert safety.assess(state, tilted_imu(0.59), config.max_imu_age_s) is None
@@ -193,11 +193,11 @@ def test_just_inside_every_threshold_nothing_trips():
 def test_late_cycles_are_no_trip_while_commands_go_out():
     safety = SafetyLayer(ROBOT, PERIOD)
     for gap in (1.5 * PERIOD, 3 * PERIOD, 3.5 * PERIOD):  # the loop late, again and again
-        assert safety.assess(joint_state(command_age_s=np.full(N, gap)), UPRIGHT, 0.0) is None
+        assert safety.assess(joint_state(command_gap_s=np.full(N, gap)), UPRIGHT, 0.0) is None
 
 
 def test_no_command_before_the_first_one_is_no_trip():
-    state = joint_state(command_age_s=np.full(N, np.nan))  # the motors' watchdog has not started either
+    state = joint_state(command_gap_s=np.full(N, np.nan))  # the motors' watchdog has not started either
     assert SafetyLayer(ROBOT, PERIOD).assess(state, UPRIGHT, 0.0) is None
 
 

@@ -202,6 +202,23 @@ def test_late_and_lost_replies_are_counted(rig):
     assert bus.stats.received == 2
 
 
+def test_repeat_command_sends_the_last_command_asking_for_the_state(rig):
+    bus, motors = rig
+    bus.repeat_command()  # nothing sent yet: a plain state request, which commands nothing
+    assert all(frame_kind(m.arbitration_id, bytes(m.data)) is FrameKind.SYSTEM_COMMAND
+               for messages in motors.frames().values() for m in messages)
+    command = _command(np.random.default_rng(2))
+    bus.send(command)
+    sent = motors.frames()
+    bus.repeat_command()
+    repeated = motors.frames()
+    for port in sent:
+        for first, again in zip(sent[port], repeated[port], strict=True):
+            _, mit, query = decode_command(first.arbitration_id, first.data, table=TABLE)
+            _, mit_again, query_again = decode_command(again.arbitration_id, again.data, table=TABLE)
+            assert mit_again == mit and (query, query_again) == (COMMAND_QUERY, Query.STATE_TEMP)
+
+
 def test_a_reply_ages_from_the_request_it_answers(channels):
     now = [10.0]
     motors = Motors(channels)
@@ -243,7 +260,7 @@ def test_a_replayed_reply_is_not_taken_as_fresh(rig):
     assert state.position[INDEX["l_knee"]] == pytest.approx(0.2, abs=1e-3)
 
 
-@pytest.mark.parametrize(("reading", "value"), [("position", -10.0), ("velocity", 60.0),
+@pytest.mark.parametrize(("reading", "value"), [("position", -10.0), ("velocity", 51.0),
                                                 ("temperature", 500.0)])
 def test_an_implausible_reading_is_not_state_and_the_last_good_one_is_held(rig, reading, value):
     bus, motors = rig
