@@ -10,10 +10,10 @@ The command goes out as soon as it is ready, a millisecond or two after the stat
 the next tick: two bus transactions per cycle (a state request, then the command, whose replies the next
 request drains) buy the policy a period less of latency. The state request repeats the last command
 (SafeBus.request_state), so both transactions feed the motors' watchdog. A trip or any other entry into DAMP
-therefore sends the brake in the cycle that decided it. Timed every cycle: the loop's own work (from the replies being in to the
-command being ready, plus recording the row: the controller, everything but the bus), the response (from the
-replies being in to the command being on the bus: the controller's share of the robot's latency), the state
-request, the command's send (encoding the frames), the receive (waiting for and decoding the replies), the
+therefore sends the brake in the cycle that decided it. Timed every cycle: the loop's own work (from the
+replies being in to the command being ready, plus recording the row: the controller, everything but the bus),
+the response (from the replies being in to the command being on the bus: the controller's share of the robot's
+latency), the state request, the command's send (encoding the frames), the receive (waiting for and decoding the replies), the
 tick's lateness (jitter), the policy's warm-up and its inference; `CycleTimes.summary()` gives the figures the
 benchmark prints.
 """
