@@ -13,9 +13,9 @@ request drains) buy the policy a period less of latency. The state request repea
 therefore sends the brake in the cycle that decided it. Timed every cycle: the loop's own work (from the
 replies being in to the command being ready, plus recording the row: the controller, everything but the bus),
 the response (from the replies being in to the command being on the bus: the controller's share of the robot's
-latency), the state request, the command's send (encoding the frames), the receive (waiting for and decoding the replies), the
-tick's lateness (jitter), the policy's warm-up and its inference; `CycleTimes.summary()` gives the figures the
-benchmark prints.
+latency), the state request, the command's send (encoding the frames), the receive (waiting for and decoding
+the replies), the tick's lateness (jitter), the policy's warm-up and its inference; `CycleTimes.summary()`
+gives the figures the benchmark prints.
 """
 
 from __future__ import annotations
