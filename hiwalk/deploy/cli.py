@@ -55,7 +55,7 @@ from hiwalk.deploy.telemetry import (
     write_meta,
 )
 from hiwalk.extras import missing_extra
-from hiwalk.hal.bus import INTERFACES, UDP_REPLY_TIMEOUT_S, MotorBus, expand_channels
+from hiwalk.hal.bus import INTERFACES, REPLY_WINDOW_S, UDP_REPLY_TIMEOUT_S, MotorBus, expand_channels
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
 from hiwalk.model_check import check_mjcf, check_urdf
@@ -109,6 +109,11 @@ class SessionOptions:
     mock_identities: dict[str, FirmwareIdentity] = field(default_factory=dict)  # joint -> what its motor reports
     seed: int = 0
     accept_unidentified_motors: bool = False  # motors whose firmware reports no version or model may move
+
+
+def _simulated_stamp(timestamp: float) -> float:
+    """The in-process mock stamps its frames with simulated time, the clock the session runs on."""
+    return timestamp
 
 
 def check_policy(policy: OnnxPolicy, robot: Robot, pinned: str | None = None) -> ObservationSpec:
@@ -216,7 +221,9 @@ class Session:
             self.imu = YesenseImu(robot.imu.device, baud=robot.imu.baud, clock=self.clock.now)
         self.bus = MotorBus(robot, interface=self.interface, channels=self.channels, clock=self.clock.now,
                             imu=self.imu if isinstance(self.imu, CanImu) else None,
-                            one_to_many=options.one_to_many, wait=self.clock.bus_wait)
+                            one_to_many=options.one_to_many, wait=self.clock.bus_wait,
+                            reply_window_s=max(REPLY_WINDOW_S, self.clock.reply_timeout_s),
+                            stamp=None if self.mock is None else _simulated_stamp)
         try:
             self.bus.open()
             if self.mock is not None:
@@ -369,9 +376,11 @@ def run_session(options: SessionOptions) -> int:
             print(f"hiwalk-deploy: this machine simulated the mock slower than real time: it fell "
                   f"{summary['mock_behind_s']:.1f} s behind the wall clock (deadlines and jitter exclude the "
                   f"simulator's time)", file=sys.stdout)
+        stats = session.loop.bus.stats
+        wire = {name: getattr(stats, name) for name in ("lost", "late", "duplicates", "implausible", "rejected")}
         print(f"hiwalk-deploy: ended ({code}, exit {EXIT_CODES[code]}): {message or 'no message'}; "
-              f"{json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in summary.items()})}",
-              file=sys.stdout)
+              f"{json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in summary.items()})}; "
+              f"replies {json.dumps(wire)}", file=sys.stdout)
     return EXIT_CODES[code]
 
 

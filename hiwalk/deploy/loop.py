@@ -8,13 +8,14 @@ One cycle (see clock.py for what waiting means in real time and in lockstep):
 
 The command goes out as soon as it is ready, a millisecond or two after the state it answers, rather than at
 the next tick: two bus transactions per cycle (a state request, then the command, whose replies the next
-request drains) buy the policy a period less of latency. A trip or any other entry into DAMP therefore sends the
-brake in the cycle that decided it. Timed every cycle: the loop's own work (from the replies being in to the
-command being ready, plus recording the row: the controller, everything but the bus), the response (from the
-replies being in to the command being on the bus: the controller's share of the robot's latency), the state
-request, the command's send (encoding the frames), the receive (waiting for and decoding the replies), the
-tick's lateness (jitter), the policy's warm-up and its inference; `CycleTimes.summary()` gives the figures the
-benchmark prints.
+request drains) buy the policy a period less of latency. The state request repeats the last command
+(SafeBus.request_state), so both transactions feed the motors' watchdog. A trip or any other entry into DAMP
+therefore sends the brake in the cycle that decided it. Timed every cycle: the loop's own work (from the
+replies being in to the command being ready, plus recording the row: the controller, everything but the bus),
+the response (from the replies being in to the command being on the bus: the controller's share of the robot's
+latency), the state request, the command's send (encoding the frames), the receive (waiting for and decoding
+the replies), the tick's lateness (jitter), the policy's warm-up and its inference; `CycleTimes.summary()`
+gives the figures the benchmark prints.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from __future__ import annotations
 import math
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -83,7 +85,8 @@ def cycle_fields(joints: int, actions: int) -> dict[str, tuple[tuple[int, ...], 
         "fault": ((joints,), np.int16), **{name: ((joints,), np.bool_) for name in flags},
         "action": ((actions,), np.float32), "command": ((3,), np.float32),
         "imu_quaternion": ((4,), np.float32), "imu_gyro": ((3,), np.float32), "tilt": ((), np.float32),
-        "lost": ((), np.int32), "late": ((), np.int32),
+        "lost": ((), np.int32), "late": ((), np.int32), "rejected": ((), np.int32),
+        "implausible": ((), np.int32),
     }
 
 
@@ -271,11 +274,13 @@ class DeployLoop:
         self.clock.start()
 
     # ----------------------------------------------------------------------------------------------------
-    def run(self) -> EndReason:
-        """Cycles until DAMP has held `damp_hold_s`; any exception ends in DAMP with the motors braking."""
+    def run(self, after_cycle: Callable[[], None] | None = None) -> EndReason:
+        """Cycles until DAMP has held `damp_hold_s`; any exception ends in DAMP with the motors braking.
+        `after_cycle` runs after each cycle (the fault campaign injects faults and watches the robot there)."""
         try:
             while self.step():
-                pass
+                if after_cycle is not None:
+                    after_cycle()
         except (Exception, KeyboardInterrupt) as exc:
             self._fail(exc)
         assert self.machine.end_reason is not None
@@ -298,7 +303,7 @@ class DeployLoop:
         t3 = time.perf_counter()
         now = self.clock.now()
         imu = self.imu.latest()
-        trip = self.safety.assess(state, imu, self.imu.age_s(), tick)
+        trip = self.safety.assess(state, imu, self.imu.age_s())
         if trip is not None:
             self._trip(trip, now)
         self._take_requests(now)
@@ -450,6 +455,7 @@ class DeployLoop:
             "action": _or_nan(decision.action), "command": _or_nan(decision.velocity),
             "imu_quaternion": _or_nan(imu and imu.quaternion), "imu_gyro": _or_nan(imu and imu.gyro),
             "tilt": self.safety.tilt, "lost": self.bus.stats.lost, "late": self.bus.stats.late,
+            "rejected": self.bus.stats.rejected, "implausible": self.bus.stats.implausible,
         }
         report = decision.report
         if report is not None:
