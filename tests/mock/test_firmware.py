@@ -189,7 +189,8 @@ def test_the_mock_answers_a_currents_query_and_the_bus_keeps_position():
     assert mock.stats.encode_errors == 0 and bus.stats.decode_errors == 0
     assert bus.stats.received >= 2 * len(ROBOT.joints)
     np.testing.assert_array_equal(state.position, before)  # a CURRENTS reply carries no position: kept
-    assert (state.age_s < 2 * mock.physics_dt).all()
+    # ... and so is its age: that of the probe's state reply, one physics step before the currents request
+    assert (state.age_s <= 2 * mock.physics_dt + 1e-9).all()
 
 
 @settings(max_examples=400, deadline=None)
