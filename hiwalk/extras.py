@@ -11,6 +11,7 @@ from importlib.util import find_spec
 EXTRA_MODULES = {
     "mock": ("mujoco",),
     "train": ("mujoco", "torch", "rsl_rl", "tensordict", "onnx"),
+    "gpu": ("mujoco", "torch", "rsl_rl", "tensordict", "onnx", "warp", "mujoco_warp"),
 }
 
 

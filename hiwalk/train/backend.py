@@ -81,7 +81,7 @@ class MujocoBatchBackend(PhysicsBackend):
         self._fields = {name: self._batch.bind(name) for name in fields}
         self._fields.update(qpos=self._qpos, qvel=self._qvel)
         self._history = self._batch.bind("history") if model.nhistory else None
-        self._history_values = _control_history_values(model)
+        self._history_values = control_history_slots(model)
 
     @property
     def num_threads(self) -> int:
@@ -139,7 +139,7 @@ class MujocoBatchBackend(PhysicsBackend):
             self._batch.set_const(ids)
 
 
-def _control_history_values(model: mujoco.MjModel) -> np.ndarray:
+def control_history_slots(model: mujoco.MjModel) -> np.ndarray:
     """(nu, samples): where each delayed actuator keeps its past controls in MjData.history, found by letting
     mj_initCtrlHistory write a marker into a scratch MjData (empty without delayed actuators)."""
     samples = int(model.actuator_history[:, 0].max()) if model.nu and model.nhistory else 0

@@ -148,7 +148,7 @@ class EnvConfig(_Table):
     physics_timestep: float | None = _field(None, optional(number(positive=True)))   # None: robot.yaml's
     action_scale: float = _field(0.25, number(positive=True))   # target = default + scale * clip(action)
     action_clip: float = _field(10.0, number(positive=True))
-    backend: str = _field("mujoco_batch", choice("mujoco_batch"))
+    backend: str = _field("mujoco_batch", choice("mujoco_batch", "warp"))   # warp: MuJoCo Warp, hiwalk[gpu]
     num_threads: int = _field(0, integer(0))                    # physics threads; 0: every core
     fall_height: float = _field(0.3, number(positive=True))     # m, pelvis height that ends an episode
     fall_tilt: float = _field(1.0, number(positive=True, hi=math.pi))   # rad, base tilt that ends an episode

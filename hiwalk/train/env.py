@@ -97,6 +97,14 @@ class _Snapshot:
     imu_gyro: torch.Tensor          # (N, 3) IMU frame
 
 
+def _make_backend(cfg: TrainConfig, model: mujoco.MjModel, device: torch.device) -> PhysicsBackend:
+    if cfg.env.backend == "warp":
+        from hiwalk.train.warp_backend import MujocoWarpBackend  # Warp only where asked for: hiwalk[gpu]
+
+        return MujocoWarpBackend(model, cfg.env.num_envs, device, DERIVED_FIELDS)
+    return MujocoBatchBackend(model, cfg.env.num_envs, cfg.env.num_threads, device, DERIVED_FIELDS)
+
+
 class HiWalkEnv(VecEnv):
     """rsl-rl 5.5 VecEnv; observations {"policy": actor (N, actor_dim), "critic": critic (N, critic_dim)}."""
 
@@ -120,8 +128,7 @@ class HiWalkEnv(VecEnv):
         self._generator = generator
 
         model = simulation_model(robot, cfg.randomization, timing.physics_timestep)
-        self.backend: PhysicsBackend = MujocoBatchBackend(model, self.num_envs, cfg.env.num_threads, self.device,
-                                                          DERIVED_FIELDS)
+        self.backend = _make_backend(cfg, model, self.device)
         self._index = _ModelIndex(model, robot, self.device)
         self.gait = GaitReference(cfg.gait, robot, self.device)
         self.commands = CommandSampler(cfg.commands, self.num_envs, self.device, self.policy_dt, generator)
