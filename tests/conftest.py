@@ -1,6 +1,13 @@
 """Fixtures shared across the test folders."""
 
+import os
+from pathlib import Path
+
 import pytest
+
+# Warp compiles MuJoCo Warp's kernels for the CPU device once (about a minute and a half) and reuses them from
+# this cache, inside the workspace (git ignores it), so that a CI run after the first skips the compile.
+os.environ.setdefault("WARP_CACHE_PATH", str(Path(__file__).resolve().parents[1] / ".cache" / "warp"))
 
 from hiwalk.train import cli as train_cli
 from hiwalk.train.null_env import null_env_for

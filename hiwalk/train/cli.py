@@ -56,6 +56,10 @@ def _train_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-iterations", type=int, help="train until this iteration (whole run, resumes "
                                                            "included)")
     parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+    parser.add_argument("--backend", choices=("mujoco_batch", "warp"),
+                        help="physics: MuJoCo's CPU batch or MuJoCo Warp, hiwalk[gpu] (default: the config's, "
+                             "mujoco_batch)")
+    parser.add_argument("--device", help="torch (and Warp) device: cpu or cuda:N (default: the config's, cpu)")
     parser.add_argument("--torch-threads", type=int, default=0,
                         help="torch intra-op threads (default 0: half the cores, at least one)")
     parser.add_argument("--background", action="store_true",
@@ -68,7 +72,7 @@ def _train_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = _train_parser()
     args = parser.parse_args(argv)
-    if missing := missing_extra("train"):
+    if missing := missing_extra("gpu" if args.backend == "warp" else "train"):
         parser.exit(2, f"hiwalk-train: error: {missing}\n")
     from hiwalk.train.runner import POLICY_FILE, train
 
@@ -119,6 +123,10 @@ def _resolve_run(args: argparse.Namespace) -> tuple[TrainConfig, Path]:
         check_run_dir(run_dir, resume=False)
     if args.max_iterations is not None:
         cfg = apply_overrides(cfg, [f"runner.max_iterations={args.max_iterations}"])
+    if args.backend is not None:
+        cfg = apply_overrides(cfg, [f"env.backend={args.backend}"])
+    if args.device is not None:
+        cfg = apply_overrides(cfg, [f"runner.device={args.device}"])
     build_train_cfg(cfg)  # refuses model/batch settings that cannot be built, before the run starts
     return cfg, run_dir
 

@@ -26,6 +26,9 @@ from hiwalk.train.backend import PhysicsBackend, control_history_slots
 RANDOMIZED_FIELDS = ("geom_friction", "geom_solref", "body_mass", "body_inertia", "body_ipos", "actuator_gainprm",
                      "actuator_biasprm", "actuator_delay", "actuator_forcerange", "dof_damping", "dof_armature",
                      "dof_frictionloss")
+# What set_const derives from masses, inertias and armature: per world as well, or every world would get the
+# constants of the last one computed.
+DERIVED_CONSTANTS = ("body_subtreemass", "body_invweight0", "dof_invweight0", "actuator_acc0")
 # MuJoCo restarts a simulation whose qpos, qvel or qacc is not finite or beyond this (mjMAXVAL); Warp does not,
 # so the backend does it, as mj_checkPos/Vel/Acc would.
 _MAX_VALUE = 1e10
@@ -43,12 +46,14 @@ class MujocoWarpBackend(PhysicsBackend):
         self.model = model
         self.num_envs = num_envs
         self.device = torch.device(device)
+        wp.config.quiet = True   # no line per kernel module loaded
         wp.init()
         self._wp_device = wp.get_device(str(self.device))
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
         with wp.ScopedDevice(self._wp_device):
-            self._m = mjw.put_model(model, batch_sizes=dict.fromkeys(RANDOMIZED_FIELDS, num_envs))
+            self._m = mjw.put_model(model, batch_sizes=dict.fromkeys(RANDOMIZED_FIELDS + DERIVED_CONSTANTS,
+                                                                     num_envs))
             # cfrc_ext is read every step; MuJoCo's CPU step computes it for the same reason (rne_postconstraint)
             self._m.opt.run_rne_postconstraint = True
             self._d = mjw.put_data(model, data, nworld=num_envs, nconmax=CONTACTS_PER_WORLD,
