@@ -100,7 +100,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def _resolve_run(args: argparse.Namespace) -> tuple[TrainConfig, Path]:
     """The config and run directory, checked before anything is written or spawned."""
-    from hiwalk.train.runner import CONFIG_FILE, build_train_cfg, check_run_dir, load_config
+    from hiwalk.train.runner import CONFIG_FILE, build_train_cfg, check_run_dir, distributed_rank, load_config
+
+    rank, world_size = distributed_rank()
 
     if args.max_iterations is not None and args.max_iterations < 1:
         raise ConfigError(f"--max-iterations: expected an integer >= 1, got {args.max_iterations}")
@@ -120,13 +122,17 @@ def _resolve_run(args: argparse.Namespace) -> tuple[TrainConfig, Path]:
         cfg = apply_overrides(cfg, [f"model.arch={arch}", *args.overrides])
         stamp = datetime.datetime.now().strftime("%Y%m%d_%H%M%S")
         run_dir = args.runs_dir / (args.run_name or f"{name}_{arch}_{stamp}")
-        check_run_dir(run_dir, resume=False)
+        if rank == 0:   # under torchrun the others start while rank 0 creates it
+            check_run_dir(run_dir, resume=False)
     if args.max_iterations is not None:
         cfg = apply_overrides(cfg, [f"runner.max_iterations={args.max_iterations}"])
     if args.backend is not None:
         cfg = apply_overrides(cfg, [f"env.backend={args.backend}"])
     if args.device is not None:
         cfg = apply_overrides(cfg, [f"runner.device={args.device}"])
+    if world_size > 1 and cfg.runner.device.startswith("cuda"):
+        # torchrun: each process its own GPU, as rsl-rl's multi-GPU training expects
+        cfg = apply_overrides(cfg, [f"runner.device=cuda:{os.getenv('LOCAL_RANK', '0')}"])
     build_train_cfg(cfg)  # refuses model/batch settings that cannot be built, before the run starts
     return cfg, run_dir
 

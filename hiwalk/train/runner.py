@@ -234,6 +234,20 @@ class HiWalkRunner(OnPolicyRunner):
             self.current_learning_iteration = loaded["iter"]
         return loaded["infos"] or {}
 
+    def _configure_multi_gpu(self) -> None:
+        """rsl-rl's set-up of several processes (torchrun), which insists on NCCL and cuda:LOCAL_RANK; on the
+        CPU the same processes join with gloo, so that several-process training can be checked without GPUs."""
+        if self.device != "cpu" or distributed_rank()[1] == 1:
+            super()._configure_multi_gpu()
+            return
+        self.gpu_global_rank, self.gpu_world_size = distributed_rank()
+        self.gpu_local_rank = int(os.getenv("LOCAL_RANK", "0"))
+        self.is_distributed = True
+        self.cfg["multi_gpu"] = {"global_rank": self.gpu_global_rank, "local_rank": self.gpu_local_rank,
+                                 "world_size": self.gpu_world_size}
+        torch.distributed.init_process_group(backend="gloo", rank=self.gpu_global_rank,
+                                             world_size=self.gpu_world_size)
+
     def resume(self, checkpoint: Path) -> None:
         """Load a checkpoint and continue with the iteration after it."""
         self.load(str(checkpoint), map_location=self.device)
@@ -280,6 +294,14 @@ def load_config(run_dir: Path) -> TrainConfig:
         raise ConfigError(f"{path}: {exc}") from None
 
 
+RANK_SEED_STRIDE = 100_000   # seeds of different processes never meet those of a resumed session
+
+
+def distributed_rank() -> tuple[int, int]:
+    """(rank, world size) of this process in a torchrun, (0, 1) outside one."""
+    return int(os.getenv("RANK", "0")), int(os.getenv("WORLD_SIZE", "1"))
+
+
 def train(
     cfg: TrainConfig,
     robot: Robot,
@@ -295,13 +317,16 @@ def train(
     Ctrl-C or SIGTERM (as KeyboardInterrupt) saves a checkpoint of the last finished iteration, then
     re-raises.
     """
-    check_run_dir(run_dir, resume)
-    save_config(cfg, run_dir)
+    rank, _ = distributed_rank()
+    if rank == 0:   # the other processes of a torchrun write nothing: rank 0 keeps the run
+        check_run_dir(run_dir, resume)
+        save_config(cfg, run_dir)
     found = checkpoints(run_dir) if resume else []
     start = found[-1][0] + 1 if found else 0
-    torch.manual_seed(cfg.runner.seed + start)
-    env = make_env(cfg, robot, cfg.runner.seed + start)
-    runner = HiWalkRunner(env, cfg, robot, run_dir, run_name or run_dir.name)
+    seed = cfg.runner.seed + start + RANK_SEED_STRIDE * rank   # each process its own robots and draws
+    torch.manual_seed(seed)
+    env = make_env(cfg, robot, seed)
+    runner = HiWalkRunner(env, cfg, robot, run_dir if rank == 0 else None, run_name or run_dir.name)
     if found:
         runner.resume(found[-1][1])
     remaining = cfg.runner.max_iterations - start
@@ -309,7 +334,7 @@ def train(
         if remaining > 0:
             runner.learn(remaining, init_at_random_ep_len=True)
     except KeyboardInterrupt:
-        if runner.logger.iterations_logged:
+        if runner.logger.iterations_logged and rank == 0:
             it = runner.current_learning_iteration
             runner.save(str(run_dir / f"model_{it}.pt"))
             print(f"[{runner.logger.run_name}] interrupted: saved model_{it}.pt and {POLICY_FILE}",
@@ -317,4 +342,6 @@ def train(
         raise
     finally:
         runner.close()
+        if torch.distributed.is_initialized():
+            torch.distributed.destroy_process_group()
     return runner

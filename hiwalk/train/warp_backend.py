@@ -16,11 +16,13 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
 import mujoco
-import mujoco_warp as mjw
 import torch
 import warp as wp
 
-from hiwalk.train.backend import PhysicsBackend, control_history_slots
+wp.config.quiet = True   # before mujoco_warp initialises Warp: no line per kernel module loaded
+import mujoco_warp as mjw  # noqa: E402
+
+from hiwalk.train.backend import PhysicsBackend, control_history_slots  # noqa: E402
 
 # The model fields DomainRandomizer writes per simulation: each gets a row per world.
 RANDOMIZED_FIELDS = ("geom_friction", "geom_solref", "body_mass", "body_inertia", "body_ipos", "actuator_gainprm",
@@ -46,7 +48,6 @@ class MujocoWarpBackend(PhysicsBackend):
         self.model = model
         self.num_envs = num_envs
         self.device = torch.device(device)
-        wp.config.quiet = True   # no line per kernel module loaded
         wp.init()
         self._wp_device = wp.get_device(str(self.device))
         data = mujoco.MjData(model)
