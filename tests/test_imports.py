@@ -139,6 +139,16 @@ print(json.dumps(said))
                                  "pip install 'hiwalk[mock]'\n")
 
 
+def test_training_on_warp_without_mujoco_warp_says_to_install_the_gpu_extra():
+    result = run_without(("warp", "mujoco_warp"), """
+from hiwalk.train.cli import main
+main(["--backend", "warp", "--run-name", "x"])
+""")
+    assert result.returncode == 2
+    assert result.stderr == ("hiwalk-train: error: needs warp, mujoco_warp, not installed here: "
+                             "pip install 'hiwalk[gpu]'\n")
+
+
 def test_a_deploy_run_folder_is_scored_without_torch_or_mujoco(tmp_path):
     from .eval.test_suite import synthetic_run
 

@@ -57,6 +57,9 @@ class MujocoWarpBackend(PhysicsBackend):
                                                                      num_envs))
             # cfrc_ext is read every step; MuJoCo's CPU step computes it for the same reason (rne_postconstraint)
             self._m.opt.run_rne_postconstraint = True
+            # MuJoCo's CPU step stops its solver at (ls_)iterations silently; Warp would print a line per world
+            # each time. Its warnings of contacts or constraint rows that did not fit stay on.
+            self._m.opt.warn_overflow &= ~(mjw.OverflowType.ITERATIONS | mjw.OverflowType.LS_ITERATIONS)
             self._d = mjw.put_data(model, data, nworld=num_envs, nconmax=CONTACTS_PER_WORLD,
                                    njmax=CONSTRAINT_ROWS_PER_WORLD)
         self._qpos = wp.to_torch(self._d.qpos)
