@@ -4,10 +4,10 @@ Warp's CPU device.
 The state and the randomised model fields are Warp arrays that torch reads and writes in place (`wp.to_torch`
 shares their memory), so nothing crosses between host and device per step. Each randomised model field is given
 one row per world when the model is put on the device (`put_model(batch_sizes=...)`, as mjlab expands its
-randomised fields), so that writing a world's row changes that world only. On a CUDA device the `nsteps`
-physics steps of a policy step are captured once as a CUDA graph and replayed. MuJoCo Warp computes in float32,
-MuJoCo's CPU batch in float64: their trajectories agree within the tolerance docs/training.md states, not bit
-for bit.
+randomised fields), so that writing a world's row changes that world only. The `nsteps` physics steps of a
+policy step are captured once as a graph (a CUDA graph on a GPU, Warp's own on its CPU device) and replayed.
+MuJoCo Warp computes in float32, MuJoCo's CPU batch in float64: their trajectories agree within the tolerance
+docs/training.md states, not bit for bit.
 """
 
 from __future__ import annotations
@@ -80,14 +80,17 @@ class MujocoWarpBackend(PhysicsBackend):
 
     @contextmanager
     def _on_device(self) -> Iterator[None]:
-        """Warp's work on this device, ordered with torch's: on CUDA in torch's current stream, so that what
-        torch wrote before is there and what torch reads after waits for it."""
+        """Warp's work on this device, ordered with torch's: on CUDA, Warp's stream waits for what torch queued
+        before, and torch's stream waits for what Warp queued inside."""
         with wp.ScopedDevice(self._wp_device):
             if not self._wp_device.is_cuda:
                 yield
                 return
-            with wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream(self.device))):
-                yield
+            torch_stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
+            warp_stream = self._wp_device.stream
+            warp_stream.wait_stream(torch_stream)
+            yield
+            torch_stream.wait_stream(warp_stream)
 
     def _mask(self, env_ids: torch.Tensor) -> torch.Tensor:
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
@@ -129,15 +132,15 @@ class MujocoWarpBackend(PhysicsBackend):
 
     def step(self, nsteps: int) -> None:
         with self._on_device():
-            if self._wp_device.is_cuda and nsteps in self._compiled_steps:
-                graph = self._graphs.get(nsteps)
-                if graph is None:
-                    # torch's default stream cannot be captured: capture on Warp's own (capturing runs nothing)
-                    # and replay in torch's
-                    with wp.ScopedCapture(device=self._wp_device, stream=wp.Stream(self._wp_device)) as capture:
-                        self._step_eagerly(nsteps)
-                    graph = self._graphs[nsteps] = capture.graph
+            graph = self._graphs.get(nsteps)
+            if graph is not None:
                 wp.capture_launch(graph)
+            elif nsteps in self._compiled_steps:
+                # replaying the launches without Python is the point on a GPU, and 10x faster on Warp's CPU too
+                with wp.ScopedCapture() as capture:
+                    self._step_eagerly(nsteps)
+                self._graphs[nsteps] = capture.graph
+                wp.capture_launch(capture.graph)
             else:
                 # the first call compiles the kernels (a graph cannot capture a compile) and steps eagerly
                 self._step_eagerly(nsteps)
