@@ -74,10 +74,6 @@ class MujocoWarpBackend(PhysicsBackend):
         self._graphs: dict[int, wp.Graph] = {}
         self._compiled_steps: set[int] = set()
 
-    @property
-    def warp_model(self) -> mjw.Model:
-        return self._m
-
     @contextmanager
     def _on_device(self) -> Iterator[None]:
         """Warp's work on this device, ordered with torch's: on CUDA, Warp's stream waits for what torch queued
