@@ -19,7 +19,7 @@ import mujoco
 import torch
 import warp as wp
 
-wp.config.quiet = True   # before mujoco_warp initialises Warp: no line per kernel module loaded
+wp.config.log_level = wp.LOG_WARNING   # before mujoco_warp initialises Warp: no line per kernel module loaded
 import mujoco_warp as mjw  # noqa: E402
 
 from hiwalk.train.backend import PhysicsBackend, control_history_slots  # noqa: E402
