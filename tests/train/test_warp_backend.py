@@ -2,8 +2,9 @@
 trajectories from the same state and targets, the same randomised model fields, resets, pushes and restarts alike,
 and a short training with `hiwalk-train --backend warp`.
 
-Tolerances: Warp steps in float32, MuJoCo's batch in float64; over 1 s (200 physics steps) on hi.xml the two
-stay within 1e-5 m or rad of each other (measured), so the tests allow 1e-3 in positions and 1e-2 in velocities.
+Tolerances: Warp steps in float32, MuJoCo's batch in float64; over 1 s (200 physics steps) of random targets on
+randomised Hi robots the two stay within 2e-6 in positions and 1e-4 in velocities (measured by
+benchmarks/gpu_throughput.py), so the tests allow 1e-3 (m, rad) and 1e-2 (m/s, rad/s).
 """
 
 import pytest
