@@ -50,3 +50,20 @@ def test_two_torchrun_processes_train_to_the_same_parameters(tmp_path):
     assert sorted(p.name for p in (tmp_path / "run").glob("model_*.pt")) == ["model_0.pt", "model_1.pt"]
     saved = torch.load(tmp_path / "run" / "model_0.pt", weights_only=True)["actor_state_dict"]
     assert any(not torch.equal(saved[name], first[name]) for name in first)
+
+
+def test_under_torchrun_each_process_takes_its_own_gpu_and_only_rank_0_checks_the_run(tmp_path, monkeypatch):
+    from hiwalk.train import cli
+
+    (tmp_path / "walk").mkdir()   # rank 0 made it a moment ago
+    (tmp_path / "walk" / "model_0.pt").write_bytes(b"")
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    monkeypatch.setenv("RANK", "1")
+    monkeypatch.setenv("LOCAL_RANK", "1")
+    args = cli._train_parser().parse_args(["--device", "cuda", "--runs-dir", str(tmp_path), "--run-name", "walk"])
+    cfg, run_dir = cli._resolve_run(args)
+    assert cfg.runner.device == "cuda:1" and run_dir == tmp_path / "walk"
+    monkeypatch.setenv("RANK", "0")
+    monkeypatch.setenv("LOCAL_RANK", "0")
+    with pytest.raises(cli.ConfigError):   # rank 0 refuses to start a new run over an old one
+        cli._resolve_run(args)
