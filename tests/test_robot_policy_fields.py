@@ -4,23 +4,12 @@ malformed value refused with one line naming the field."""
 from __future__ import annotations
 
 import re
-import shutil
-from collections.abc import Callable
-from pathlib import Path
 
 import pytest
-import yaml
 
-from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot
+from hiwalk.robot import RobotConfigError, load_robot
 
-
-def _copy_with(tmp_path: Path, edit: Callable[[dict], None]) -> Path:
-    directory = tmp_path / "hi"
-    shutil.copytree(DEFAULT_ROBOT_DIR, directory)
-    data = yaml.safe_load((directory / "robot.yaml").read_text())
-    edit(data)
-    (directory / "robot.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    return directory
+from .test_robot_config_errors import _broken_copy
 
 
 def test_the_shipped_description_states_its_command_limits_and_pins_nothing():
@@ -31,7 +20,7 @@ def test_the_shipped_description_states_its_command_limits_and_pins_nothing():
 
 def test_pinned_digests_are_read(tmp_path):
     digests = ["0" * 64, "ab" * 32]
-    directory = _copy_with(tmp_path, lambda d: d.update(policy_digests=digests))
+    directory = _broken_copy(tmp_path, lambda d: d.update(policy_digests=digests))
     assert load_robot(directory, check_models=False).policy_digests == tuple(digests)
 
 
@@ -48,7 +37,7 @@ def test_pinned_digests_are_read(tmp_path):
     (lambda d: d.update(policy_digests=["ABC"]), "policy_digests[0]: expected a sha256 in 64 lowercase hex digits"),
 ])
 def test_a_bad_field_is_one_line(tmp_path, edit, message):
-    directory = _copy_with(tmp_path, edit)
+    directory = _broken_copy(tmp_path, edit)
     with pytest.raises(RobotConfigError, match=re.escape(message)) as caught:
         load_robot(directory, check_models=False)
     assert str(caught.value).startswith(str(directory / "robot.yaml")) and "\n" not in str(caught.value)
