@@ -15,6 +15,8 @@ import pytest
 
 from hiwalk.deploy.cli import EXIT_CODES
 from hiwalk.deploy.cli import main as deploy_main
+from hiwalk.deploy.loop import STATES
+from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_cycles, read_meta
 from hiwalk.hal.bus import JointCommand, MotorBus, open_can_channel, socketcan_missing
 from hiwalk.hal.errors import HalError
@@ -133,4 +135,5 @@ def test_hiwalk_mock_and_hiwalk_deploy_walk_in_two_processes_over_udp(tmp_path):
     assert [t[1] for t in meta["transitions"]] == ["passive", "ramp", "stand", "walk", "stop", "sit", "rest", "damp"]
     assert meta["bus_stats"]["lost"] == 0 and meta["bus_stats"]["decode_errors"] == 0
     cycles = read_cycles(folder)
-    assert cycles["tilt"].max() < 0.3  # walked, upright
+    # walked and came to rest upright; released at once (--rest-time 0), a braked Hi falls, so DAMP is left out
+    assert cycles["tilt"][cycles["state"] != STATES.index(State.DAMP)].max() < 0.3
