@@ -235,7 +235,7 @@ class HiWalkRunner(OnPolicyRunner):
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True,
              map_location: str | None = None) -> dict:
-        """rsl-rl's load, through `load_checkpoint` instead of its `torch.load(weights_only=False)`."""
+        """rsl-rl's load, through `load_checkpoint` instead of its unrestricted unpickling (`weights_only=False`)."""
         loaded = load_checkpoint(path, map_location)
         try:
             load_iteration = self.alg.load(loaded, load_cfg, strict)
