@@ -22,6 +22,7 @@ import io
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -74,31 +75,30 @@ def randomised_backends(cfg: TrainConfig, robot: Robot, with_batch: bool
     return warp, batch, held
 
 
+def _rate(step: Callable[[], None], device: str, warmups: int, steps: int, envs: int) -> float:
+    """env-steps/s of `step()` over `steps` calls after `warmups`, the device synchronised around the timing."""
+    for _ in range(warmups):
+        step()
+    synchronize(device)
+    start = time.perf_counter()
+    for _ in range(steps):
+        step()
+    synchronize(device)
+    return steps * envs / (time.perf_counter() - start)
+
+
 def physics_rate(cfg: TrainConfig, robot: Robot, steps: int) -> float:
     warp, _, held = randomised_backends(cfg, robot, with_batch=False)
     decimation = control_timing(cfg.env, robot).decimation
     warp.set_ctrl(held.float().to(warp.device))
-    for _ in range(2):   # the first compiles, the second captures the graph
-        warp.step(decimation)
-    synchronize(warp.device)
-    start = time.perf_counter()
-    for _ in range(steps):
-        warp.step(decimation)
-    synchronize(warp.device)
-    return steps * cfg.env.num_envs / (time.perf_counter() - start)
+    # two warm-ups: the first compiles, the second captures the graph
+    return _rate(lambda: warp.step(decimation), warp.device, 2, steps, cfg.env.num_envs)
 
 
 def env_rate(cfg: TrainConfig, robot: Robot, steps: int) -> float:
     env = HiWalkEnv(cfg, robot, device=cfg.runner.device)
     actions = torch.zeros(env.num_envs, env.num_actions, device=env.device)
-    for _ in range(3):
-        env.step(actions)
-    synchronize(env.device)
-    start = time.perf_counter()
-    for _ in range(steps):
-        env.step(actions)
-    synchronize(env.device)
-    return steps * env.num_envs / (time.perf_counter() - start)
+    return _rate(lambda: env.step(actions), env.device, 3, steps, env.num_envs)
 
 
 def ppo_rate(cfg: TrainConfig, robot: Robot, iterations: int) -> tuple[float, float, float]:
