@@ -180,8 +180,8 @@ class CommandConfig(_Table):
     lin_vel_x: tuple[float, float] = _field((-0.4, 0.8), interval())   # m/s, base frame
     lin_vel_y: tuple[float, float] = _field((-0.3, 0.3), interval())   # m/s
     ang_vel_z: tuple[float, float] = _field((-0.8, 0.8), interval())   # rad/s
-    resample_interval_s: float = _field(8.0, number(positive=True))
-    standing_fraction: float = _field(0.1, number(lo=0.0, hi=1.0))      # share of zero (standing) commands
+    resample_interval_s: float = _field(5.0, number(positive=True))
+    standing_fraction: float = _field(0.2, number(lo=0.0, hi=1.0))      # share of zero (standing) commands
 
 
 @dataclass
@@ -212,8 +212,8 @@ class RandomizationConfig(_Table):
     contact_timeconst: tuple[float, float] = _field((0.01, 0.04), interval(0.001))  # s, solref[0], every geom
     contact_dampratio: tuple[float, float] = _field((1.0, 2.0), interval(0.01))     # solref[1], every geom
     torsional_friction: tuple[float, float] = _field((0.005, 0.2), interval(0.0))  # m, the feet (condim 4)
-    push_interval_s: float = _field(4.0, number(positive=True))
-    push_lin_vel: float = _field(0.5, number(lo=0.0))        # m/s, max xy kick of the base
+    push_interval_s: float = _field(5.0, number(positive=True))
+    push_lin_vel: float = _field(1.0, number(lo=0.0))        # m/s, max xy kick of the base
     push_ang_vel: float = _field(0.4, number(lo=0.0))        # rad/s, max kick about each base axis
     init_joint_pos: float = _field(0.1, number(lo=0.0))      # rad, around the default pose
     init_joint_vel: float = _field(0.1, number(lo=0.0))      # rad/s

@@ -153,8 +153,10 @@ def feet_contact_number(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> 
 
 
 def feet_air_time(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
-    """sum over feet touching down now of min(air time, air_time_max)."""
-    return torch.sum(s.feet_air_time.clamp(0.0, c.feet_air_time_max) * s.first_contact, dim=1)
+    """sum over feet touching down now of min(air time, air_time_max), while walking: a standing robot that
+    steps in place earns nothing for it."""
+    touchdowns = torch.sum(s.feet_air_time.clamp(0.0, c.feet_air_time_max) * s.first_contact, dim=1)
+    return touchdowns * _walking(s)
 
 
 def foot_slip(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
@@ -188,12 +190,13 @@ def joint_pos(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tens
 
 
 def default_joint_pos(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
-    """exp(-100 max(sum_legs |dq_splay| - 0.1 - a |cmd_wz|, 0)) - 0.01 |dq|, dq = q - q_default, dq_splay a
-    leg's hip roll and yaw, a = splay_turn_allowance: keeps the legs from splaying or twisting, except as much
-    as a commanded turn needs."""
+    """exp(-100 max(sum_legs |dq_splay| - 0.1 - a |cmd_wz| - b |cmd_vy|, 0)) - 0.01 |dq|, dq = q - q_default,
+    dq_splay a leg's hip roll and yaw, a = splay_turn_allowance, b = splay_side_allowance: keeps the legs from
+    splaying or twisting, except as much as a commanded turn or sideways step needs."""
     offset = s.joint_pos - s.default_joint_pos
     splay = torch.linalg.vector_norm(offset[:, g.splay_joints], dim=-1).sum(dim=1)
-    allowed = 0.1 + c.splay_turn_allowance * s.command[:, 2].abs()
+    allowed = (0.1 + c.splay_turn_allowance * s.command[:, 2].abs()
+               + c.splay_side_allowance * s.command[:, 1].abs())
     return torch.exp(-100.0 * (splay - allowed).clamp(0.0, 50.0)) - 0.01 * torch.linalg.vector_norm(offset, dim=1)
 
 

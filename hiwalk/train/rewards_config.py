@@ -15,7 +15,7 @@ COORDINATION_FORMS = ("intent", "literal")
 
 # Humanoid-Gym's XBot-L locomotion weights (feet_contact_forces included) and legged_gym's joint-limit terms.
 LOCOMOTION_WEIGHTS: dict[str, float] = {
-    "joint_pos": 1.6,
+    "joint_pos": 1.2,
     "feet_clearance": 1.0,
     "feet_contact_number": 1.2,
     "feet_air_time": 1.0,
@@ -96,7 +96,10 @@ class RewardsConfig:
     splay_joints: tuple[tuple[str, ...], ...] = (("l_hip_roll", "l_hip_yaw"), ("r_hip_roll", "r_hip_yaw"))
     # A turn is made with the hip yaw: at |wz| rad/s each step turns |wz| T/2 (gait cycle T), which the splay
     # allowance grows by (s); without it the splay term outweighs yaw tracking and the policy never turns.
-    splay_turn_allowance: float = _number(0.25, minimum=0.0)
+    splay_turn_allowance: float = _number(0.4, minimum=0.0)
+    # A sideways step of |vy| m/s moves each foot |vy| T/2 across, with hip roll at both legs: about 1 rad per
+    # m/s on the Hi's 0.4 m legs at the 0.5 s cycle; without it the policy side-steps at half the command.
+    splay_side_allowance: float = _number(1.0, minimum=0.0)     # s/m
 
     # The paper's Eq. 1-2: hand speed band and optimum. At the 0.5 s gait cycle a shoulder swing of
     # amplitude A moves the hand (0.267 m from the axis) at an RMS speed of 0.267 * A * 2 pi / 0.5 / sqrt 2:
