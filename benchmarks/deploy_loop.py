@@ -51,7 +51,7 @@ import numpy as np
 
 from hiwalk.deploy.cli import DEFAULT_POLICY, Session, SessionOptions
 from hiwalk.deploy.clock import RealTimeClock
-from hiwalk.deploy.loop import STATES, LoopConfig
+from hiwalk.deploy.loop import STATES, CycleTimes, LoopConfig
 from hiwalk.deploy.safety import SafetyConfig
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_cycles
@@ -140,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         mock_time: list[float] = []
         try:
             session.open()
+            session.loop.times = CycleTimes(keep_samples=True)  # cycle by cycle, to pick the walking ones
             if session.mock is not None:
                 advance = session.mock.advance
 
@@ -166,13 +167,13 @@ def main(argv: list[str] | None = None) -> int:
 
     walking = cycles["state"] == STATES.index(State.WALK)
     times = loop.times
-    ms = {name: np.asarray(getattr(times, name))[walking] * 1e3
+    ms = {name: np.asarray(getattr(times, name).samples)[walking] * 1e3
           for name in ("work", "response", "request", "send", "receive", "flush", "lateness")}
     # Per cycle: the rest of the previous period (none before the first), then one step before the replies.
     pairs = np.asarray([0.0, *mock_time])
     per_cycle = pairs[: 2 * (len(pairs) // 2)].reshape(-1, 2).sum(axis=1)[: len(walking)] * 1e3
     mock_ms = per_cycle[walking[: len(per_cycle)]]
-    inference = np.asarray(times.inference) * 1e3
+    inference = np.asarray(times.inference.samples) * 1e3
     misses = int(cycles["missed"][walking].sum())
     walked_s = walking.sum() / load_robot().policy_rate_hz
     cause = next((t.cause for t in reversed(loop.machine.history) if t.target is State.DAMP), "")
@@ -185,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     print(row("own work", ms["work"]))
     print(row("response", ms["response"]))
     print(row("inference", inference))
-    print(row("warm-up", np.asarray(times.warm) * 1e3))
+    print(row("warm-up", np.asarray(times.warm.samples) * 1e3))
     print(row("request", ms["request"]))
     print(row("bus send", ms["send"]))
     print(row("bus receive", ms["receive"]))

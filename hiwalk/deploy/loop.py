@@ -24,7 +24,7 @@ import math
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -90,34 +90,71 @@ def cycle_fields(joints: int, actions: int) -> dict[str, tuple[tuple[int, ...], 
     }
 
 
-@dataclass
-class CycleTimes:
-    """Per-cycle timings (s), kept whole for the summary."""
+class DurationStats:
+    """Count, maximum and percentiles of durations (s) in a fixed amount of memory, however long a session runs.
 
-    work: list[float] = field(default_factory=list)  # own work, recording the row included
-    response: list[float] = field(default_factory=list)  # replies in -> command on the bus
-    request: list[float] = field(default_factory=list)
-    send: list[float] = field(default_factory=list)
-    receive: list[float] = field(default_factory=list)
-    warm: list[float] = field(default_factory=list)  # walking cycles only
-    flush: list[float] = field(default_factory=list)  # telemetry written after the command is out
-    lateness: list[float] = field(default_factory=list)
-    inference: list[float] = field(default_factory=list)  # walking cycles only
-    missed: int = 0
+    A log-binned histogram (HdrHistogram's idea): 240 bins a decade from 0.1 us to 100 s, so a percentile is
+    within 1 % of the exact one. Durations under 0.1 us count as 0; over 100 s, as the maximum. `samples`
+    keeps every value too, for a benchmark that needs them cycle by cycle (memory then grows with the session).
+    """
+
+    LOW_S, HIGH_S, BINS_PER_DECADE = 1e-7, 100.0, 240
+
+    def __init__(self, keep_samples: bool = False) -> None:
+        decades = math.log10(self.HIGH_S / self.LOW_S)
+        self._bins = round(decades * self.BINS_PER_DECADE)
+        self._counts = np.zeros(self._bins + 2, dtype=np.int64)  # [under LOW_S, bins..., over HIGH_S]
+        self.count = 0
+        self.max = -math.inf
+        self.samples: list[float] | None = [] if keep_samples else None
+
+    def add(self, seconds: float) -> None:
+        if seconds < self.LOW_S:
+            index = 0
+        else:
+            index = min(int(math.log10(seconds / self.LOW_S) * self.BINS_PER_DECADE) + 1, self._bins + 1)
+        self._counts[index] += 1
+        self.count += 1
+        self.max = max(self.max, seconds)
+        if self.samples is not None:
+            self.samples.append(seconds)
+
+    def quantile(self, q: float) -> float:
+        """The q-quantile (0..1) of the durations added: the geometric middle of its bin, at most the maximum."""
+        if self.count == 0:
+            return math.nan
+        index = int(np.searchsorted(np.cumsum(self._counts), max(1, math.ceil(q * self.count))))
+        if index == 0:
+            return 0.0
+        if index > self._bins:
+            return self.max
+        middle = self.LOW_S * 10.0 ** ((index - 0.5) / self.BINS_PER_DECADE)
+        return min(middle, self.max)
+
+
+_TIMED = ("work", "response", "request", "send", "receive", "flush", "lateness", "warm", "inference")
+
+
+class CycleTimes:
+    """Per-cycle timings (s), summarised as they come: own work (recording the row included), response
+    (replies in -> command on the bus), request, send, receive, flush (telemetry written after the command is
+    out), lateness; warm-up and inference on walking cycles only."""
+
+    def __init__(self, keep_samples: bool = False) -> None:
+        self.work, self.response, self.request, self.send, self.receive, self.flush, self.lateness, self.warm, \
+            self.inference = (DurationStats(keep_samples) for _ in _TIMED)
+        self.missed = 0
 
     def summary(self) -> dict[str, float]:
-        def stats(name: str, values: list[float]) -> dict[str, float]:
-            if not values:
+        def stats(name: str, values: DurationStats) -> dict[str, float]:
+            if not values.count:
                 return {}
-            array = np.asarray(values) * 1e3
-            return {f"{name}_p50_ms": float(np.percentile(array, 50)),
-                    f"{name}_p99_ms": float(np.percentile(array, 99)), f"{name}_max_ms": float(array.max())}
+            return {f"{name}_p50_ms": values.quantile(0.5) * 1e3, f"{name}_p99_ms": values.quantile(0.99) * 1e3,
+                    f"{name}_max_ms": values.max * 1e3}
 
-        return {"cycles": len(self.work), "deadline_misses": self.missed, **stats("work", self.work),
-                **stats("response", self.response), **stats("request", self.request),
-                **stats("send", self.send), **stats("receive", self.receive), **stats("flush", self.flush),
-                **stats("jitter", self.lateness), **stats("warm", self.warm),
-                **stats("inference", self.inference)}
+        names = {"lateness": "jitter"}
+        return {"cycles": self.work.count, "deadline_misses": self.missed,
+                **{k: v for name in _TIMED for k, v in stats(names.get(name, name), getattr(self, name)).items()}}
 
 
 @dataclass(frozen=True)
@@ -317,9 +354,9 @@ class DeployLoop:
         t6 = time.perf_counter()
         self.log.flush()  # slack time: the command is out
         # The summary's work includes recording the row; the row itself holds the part before the send.
-        self.times.work.append(t4 - t3 + t6 - t5)
-        self.times.response.append(t5 - t3)
-        self.times.flush.append(time.perf_counter() - t6)
+        self.times.work.add(t4 - t3 + t6 - t5)
+        self.times.response.add(t5 - t3)
+        self.times.flush.add(time.perf_counter() - t6)
         self.cycle_index += 1
         return not (self.machine.state is State.DAMP
                     and self.machine.time_in_state(now) >= self.config.damp_hold_s)
@@ -430,15 +467,15 @@ class DeployLoop:
     def _record(self, now: float, tick: Tick, state: JointState, imu: ImuSample | None, decision: Decision,
                 trip: Trip | None, split: CycleSplit) -> None:
         times = self.times
-        times.request.append(split.request)
-        times.send.append(split.send)
-        times.receive.append(split.receive)
+        times.request.add(split.request)
+        times.send.add(split.send)
+        times.receive.add(split.receive)
         if not math.isnan(split.warm):
-            times.warm.append(split.warm)
-        times.lateness.append(tick.lateness)
+            times.warm.add(split.warm)
+        times.lateness.add(tick.lateness)
         times.missed += tick.missed
         if decision.inference is not None:
-            times.inference.append(decision.inference)
+            times.inference.add(decision.inference)
         command = decision.command.command
         mit = command.mode is Mode.MIT
         if mit:

@@ -374,7 +374,7 @@ def test_walking_cycles_warm_the_policy_before_its_call_and_only_when_asked(open
         folder = session.folder
     # Each walking cycle after the first warms once, before its own call.
     assert policy.warm_calls == ([1, 2, 3, 4] if warm else [])
-    assert len(loop.times.warm) == len(policy.warm_calls)
+    assert loop.times.warm.count == len(policy.warm_calls)
     cycles = read_cycles(folder)
     walking = cycles["state"] == STATES.index(State.WALK)
     warmed = np.isfinite(cycles["warm"])
