@@ -24,6 +24,8 @@ from pydantic import AfterValidator, ConfigDict, Field, TypeAdapter, ValidationE
 from pydantic.dataclasses import dataclass
 from typing_extensions import TypedDict
 
+from hiwalk.schema import describe_validation_error
+
 METADATA_KEY = "hiwalk_policy"
 FORMAT = "hiwalk-policy/2"
 OLD_FORMATS = ("hiwalk-policy/1",)  # no network digest: hiwalk-export --restamp adds one
@@ -138,7 +140,16 @@ def parse_metadata(text: str, where: str | Path) -> PolicyMetadata:
             raise PolicyFileError(f"{where}: policy metadata in the old format {found!r}, which has no network "
                                   f"digest; if you trust this file, re-stamp it: hiwalk-export --restamp "
                                   f"{where}") from None
-        raise PolicyFileError(f"{where}: bad policy metadata: {_describe(exc, text)}") from None
+        problem = describe_validation_error(exc, _parsed(text))
+        raise PolicyFileError(f"{where}: bad policy metadata: {problem}") from None
+
+
+def _parsed(text: str) -> Any:
+    """The record as JSON data, for naming fields; None where it is not JSON (pydantic says why)."""
+    try:
+        return json.loads(text)
+    except (ValueError, RecursionError):
+        return None
 
 
 def _format_of(text: str) -> Any:
@@ -147,47 +158,6 @@ def _format_of(text: str) -> Any:
     except (ValueError, RecursionError):
         return None
     return data.get("format") if isinstance(data, dict) else None
-
-
-def _describe(error: ValidationError, text: str) -> str:
-    """pydantic's first error in the project's words: `field: expected ..., got ...`."""
-    first = error.errors(include_url=False)[0]
-    kind, message = first["type"], first["msg"]
-    if kind == "json_invalid":
-        return f"not valid JSON ({message.removeprefix('Invalid JSON: ')})"
-    loc = first["loc"]
-    path = _field_path(json.loads(text), loc)
-    if kind == "missing":
-        return f"{path}.{loc[-1]}: missing required field" if path else f"{loc[-1]}: missing required field"
-    if kind in ("extra_forbidden", "unexpected_keyword_argument"):
-        return f"{path}: unknown field"
-    if kind == "value_error":  # our own checks; the record-wide ones name their fields themselves
-        reason = message.removeprefix("Value error, ")
-        return f"{path}: {reason}" if path else reason
-    got = repr(first["input"])
-    got = got if len(got) <= 40 else got[:37] + "..."
-    context = first.get("ctx", {})
-    if kind == "string_pattern_mismatch":
-        return f"{path}: expected a string matching {context['pattern']}, got {got}"
-    if kind == "too_long":
-        return f"{path}: expected at most {context['max_length']} items, got {context['actual_length']}"
-    if kind == "too_short":
-        return f"{path}: expected at least {context['min_length']} items, got {context['actual_length']}"
-    if message.startswith("Input should be "):
-        return f"{path or '<record>'}: expected {message.removeprefix('Input should be ')}, got {got}"
-    return f"{path or '<record>'}: {message}, got {got}"
-
-
-def _field_path(data: Any, loc: tuple[int | str, ...]) -> str:
-    """`commands.lin_vel_x[1]` for a pydantic location, as far as it reaches into the data: the union member
-    names pydantic puts in a location, and a missing field, are not in it."""
-    path = ""
-    for key in loc:
-        if isinstance(data, list) and isinstance(key, int) and 0 <= key < len(data):
-            data, path = data[key], f"{path}[{key}]"
-        elif isinstance(data, dict) and str(key) in data:
-            data, path = data[str(key)], f"{path}.{key}" if path else str(key)
-    return path
 
 
 def network_digest(model: onnx.ModelProto) -> str:
