@@ -162,6 +162,16 @@ def test_joint_position_terms():
     # a commanded turn of 0.4 rad/s allows 0.25 * 0.4 = 0.1 rad more splay: the 0.2 rad hip roll is then free
     turning = replace(s, command=torch.tensor([[0.0, 0.0, 0.4], [0.0, 0.0, -0.4]]))
     close(R.default_joint_pos(turning, g, replace(CFG, splay_turn_allowance=0.25)), [1.0 - 0.005, 1.0 - 0.002])
+    # a sideways step of 0.1 m/s allows 1.0 * 0.1 rad more: the hip roll is free then, and only then
+    sideways = replace(s, command=torch.tensor([[0.0, 0.1, 0.0], [0.0, -0.1, 0.0]]))
+    free, none = replace(CFG, splay_side_allowance=1.0), replace(CFG, splay_side_allowance=0.0)
+    close(R.default_joint_pos(sideways, g, free), [1.0 - 0.005, 1.0 - 0.002])
+    close(R.default_joint_pos(sideways, g, none), [1.0 - 0.005, math.exp(-10.0) - 0.002])
+
+
+def test_a_standing_robot_earns_nothing_for_stepping_in_place():
+    touchdown = dict(feet_air_time=[[0.3, 0.3], [0.3, 0.3]], first_contact=[[1, 1], [1, 1]])
+    close(R.feet_air_time(state(standing=[1, 0], **touchdown), signals(), CFG), [0.0, 0.6])
 
 
 def test_effort_smoothness_and_collision_terms():
