@@ -213,7 +213,7 @@ class RandomizationConfig(_Table):
     contact_dampratio: tuple[float, float] = _field((1.0, 2.0), interval(0.01))     # solref[1], every geom
     torsional_friction: tuple[float, float] = _field((0.005, 0.2), interval(0.0))  # m, the feet (condim 4)
     push_interval_s: float = _field(5.0, number(positive=True))
-    push_lin_vel: float = _field(1.0, number(lo=0.0))        # m/s, max xy kick of the base
+    push_lin_vel: float = _field(0.5, number(lo=0.0))        # m/s, max xy kick of the base
     push_ang_vel: float = _field(0.4, number(lo=0.0))        # rad/s, max kick about each base axis
     init_joint_pos: float = _field(0.1, number(lo=0.0))      # rad, around the default pose
     init_joint_vel: float = _field(0.1, number(lo=0.0))      # rad/s
