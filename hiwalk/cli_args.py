@@ -7,7 +7,9 @@ A bad option is refused before anything opens or moves, as `prog: error: argumen
 from __future__ import annotations
 
 import argparse
+import logging
 import math
+import sys
 from collections.abc import Callable
 from typing import NoReturn, TypeVar
 
@@ -46,3 +48,24 @@ positive_int = checked(int, lambda v: v >= 1, "an integer >= 1")
 non_negative_int = checked(int, lambda v: v >= 0, "an integer >= 0")
 positive_seconds = checked(float, lambda v: math.isfinite(v) and v > 0, "a number of seconds > 0")
 finite_speed = checked(float, math.isfinite, "a finite speed in m/s")
+
+
+def add_verbosity(parser: argparse.ArgumentParser) -> None:
+    """-v / -q: the standard library's logging at DEBUG or WARNING instead of INFO (configure_logging)."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("-v", "--verbose", action="store_const", const=logging.DEBUG, dest="log_level",
+                       help="say more: debug messages too")
+    group.add_argument("-q", "--quiet", action="store_const", const=logging.WARNING, dest="log_level",
+                       help="say less: warnings and errors only")
+    parser.set_defaults(log_level=logging.INFO)
+
+
+def configure_logging(level: int) -> None:
+    """hiwalk's loggers print their messages as they are (no level or module prefix, as the commands always
+    did) on stdout, from `level` up; other libraries' loggers are left as they are."""
+    handler = logging.StreamHandler(sys.stdout)
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    root = logging.getLogger("hiwalk")
+    root.handlers[:] = [handler]
+    root.setLevel(level)
+    root.propagate = False
