@@ -1,33 +1,45 @@
 """The robot description: `robot.yaml` read, validated and cross-checked against the model files.
 
-Every other module gets joint order, limits, gains, CAN ids and the default pose from `Robot`.
-A malformed file raises `RobotConfigError` with one line naming the file and the field.
+Every other module gets joint order, limits, gains, CAN ids and the default pose from `Robot`. The file is
+validated by a pydantic schema (`_RobotFile`: every field typed, every check across fields); a malformed file
+raises `RobotConfigError` with one line naming the file and the field.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
 import re
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Literal
 
 import numpy as np
-import yaml
+from pydantic import AfterValidator, Field, Strict, field_validator, model_validator
 
 from hiwalk.hal.protocol import COMMAND_TIMEOUT_MS, FIRMWARE_TABLES
 from hiwalk.robot_error import RobotConfigError
+from hiwalk.schema import (
+    Finite,
+    Integer,
+    Name,
+    NonNegative,
+    Pair,
+    Positive,
+    Record,
+    Vector3,
+    invalid,
+    read_yaml,
+    validated,
+)
 from hiwalk.shipped import ROBOT_CONFIGS
 
 DEFAULT_ROBOT_DIR = ROBOT_CONFIGS / "hi"
-ROLES = ("policy", "held")
-IMU_SOURCES = ("yesense", "can")
-COMMAND_AXES = ("lin_vel_x", "lin_vel_y", "ang_vel_z")  # vx, vy (m/s), wz (rad/s): a velocity command's order
-_DIGEST = re.compile(r"[0-9a-f]{64}")
 MAX_POLICY_RATE_HZ = 1000.0  # a CAN-FD port carries at most about 1 kHz of state requests and commands
+_DIGEST = re.compile(r"[0-9a-f]{64}")
+Count = Annotated[int, Strict(), Field(ge=1)]
+Firmware = Literal[tuple(FIRMWARE_TABLES)]  # type: ignore[valid-type]
 
 
 @dataclass(frozen=True)
@@ -64,36 +76,41 @@ class Joint:
     motor: Motor
 
 
-@dataclass(frozen=True)
-class ParallelAnkle:
-    pitch: str
-    roll: str
+class ParallelAnkle(Record):
+    pitch: Name
+    roll: Name
 
 
-@dataclass(frozen=True)
-class ImuConfig:
-    source: str
-    device: str
-    baud: int
+class ImuConfig(Record):
+    source: Literal["yesense", "can"]
+    device: Name
+    baud: Count
 
 
-@dataclass(frozen=True)
-class CanConfig:
-    firmware: str
-    fd: bool
-    bitrate: int
-    data_bitrate: int
-    ports: tuple[str, ...]
-    command_timeout_ms: int
+class CanConfig(Record):
+    """The bus and the firmware table its motors speak, checked against what that table can carry."""
+
+    firmware: Firmware
+    fd: Annotated[bool, Strict()]
+    bitrate: Count
+    data_bitrate: Count
+    ports: Annotated[tuple[Name, ...], Field(min_length=1)]
+    command_timeout_ms: Annotated[int, Strict(), Field(ge=COMMAND_TIMEOUT_MS.start, le=COMMAND_TIMEOUT_MS.stop - 1)]
+
+    @model_validator(mode="after")
+    def _frames_fit(self) -> CanConfig:
+        if FIRMWARE_TABLES[self.firmware].fd and not self.fd:
+            raise invalid(f"firmware {self.firmware} speaks CAN-FD only (its MIT and state frames exceed 8 bytes): "
+                          "expected true", "fd")
+        return self
 
 
-@dataclass(frozen=True)
-class Links:
-    base: str
-    imu: str
-    feet: tuple[str, str]
-    hands: tuple[str, str]
-    knees: tuple[str, str]
+class Links(Record):
+    base: Name
+    imu: Name
+    feet: Annotated[tuple[Name, ...], Field(min_length=2, max_length=2)]
+    hands: Annotated[tuple[Name, ...], Field(min_length=2, max_length=2)]
+    knees: Annotated[tuple[Name, ...], Field(min_length=2, max_length=2)]
 
 
 @dataclass(frozen=True)
@@ -183,185 +200,185 @@ class Robot:
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """YAML's safe loader, refusing a key given twice in one mapping (plain YAML keeps the last silently)."""
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        seen = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            if key in seen:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"key {key!r} given twice in one mapping", key_node.start_mark)
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
+# robot.yaml's schema: the sections above that are file sections as they are, and these.
 
 
-class _Reader:
-    """Typed access to a YAML mapping that reports errors as `file: path.to.field: problem`."""
+class _Control(Record):
+    policy_rate_hz: Annotated[Positive, Field(le=MAX_POLICY_RATE_HZ)]
+    physics_timestep: Positive
 
-    def __init__(self, file: Path, data: Any, path: str = "") -> None:
-        self.file, self.data, self.path = file, data, path
+    @model_validator(mode="after")
+    def _whole_steps(self) -> _Control:
+        steps = 1.0 / (self.policy_rate_hz * self.physics_timestep)
+        if abs(steps - round(steps)) > 1e-6:
+            raise invalid(f"expected a whole number of physics steps per policy step, got {steps:.3f}",
+                          "physics_timestep")
+        return self
 
-    def error(self, message: str, key: str | None = None) -> RobotConfigError:
-        where = self._join(key) if key is not None else self.path or "<top level>"
-        return RobotConfigError(f"{self.file}: {where}: {message}")
 
-    def _join(self, key: str | int) -> str:
-        if isinstance(key, int):
-            return f"{self.path}[{key}]"
-        return f"{self.path}.{key}" if self.path else key
+class _MotorModelEntry(Record):
+    torque_limit: Positive
+    velocity_limit: Positive
+    armature: NonNegative
+    damping: NonNegative
+    frictionloss: NonNegative
 
-    def child(self, key: str | int, data: Any) -> _Reader:
-        return _Reader(self.file, data, self._join(key))
 
-    def mapping(self, allowed: set[str]) -> None:
-        if not isinstance(self.data, dict):
-            raise self.error(f"expected a mapping, got {type(self.data).__name__}")
-        unknown = sorted(set(self.data) - allowed)
-        if unknown:
-            raise self.error(f"unknown field {unknown[0]!r} (expected one of {', '.join(sorted(allowed))})")
+def _sign(direction: int) -> int:
+    if direction not in (-1, 1):
+        raise ValueError(f"expected 1 or -1, got {direction}")
+    return direction
 
-    def get(self, key: str) -> Any:
-        if not isinstance(self.data, dict) or key not in self.data:
-            raise self.error("missing required field", key)
-        return self.data[key]
 
-    def sub(self, key: str) -> _Reader:
-        return self.child(key, self.get(key))
+class _MotorEntry(Record):
+    port: Name
+    id: Annotated[int, Strict(), Field(ge=1, le=126)]
+    model: Name  # a key of motor_models
+    direction: Annotated[Integer, AfterValidator(_sign)]
+    zero_offset: Finite
 
-    def number(self, key: str, minimum: float | None = None, positive: bool = False) -> float:
-        value = self.get(key)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self.error(f"expected a finite number, got {value!r}", key)
-        if positive and value <= 0:
-            raise self.error(f"expected a number > 0, got {value!r}", key)
-        if minimum is not None and value < minimum:
-            raise self.error(f"expected a number >= {minimum}, got {value!r}", key)
-        return float(value)
 
-    def integer(self, key: str, lo: int | None = None, hi: int | None = None) -> int:
-        value = self.get(key)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(f"expected an integer, got {value!r}", key)
-        if (lo is not None and value < lo) or (hi is not None and value > hi):
-            raise self.error(f"expected an integer in [{lo}, {hi}], got {value}", key)
-        return value
+class _JointEntry(Record):
+    name: Name
+    role: Literal["policy", "held"]
+    policy_index: Annotated[int, Strict(), Field(ge=0)] | None = None
+    axis: Vector3
+    position_limits: Pair
+    velocity_limit: Positive
+    effort_limit: Positive
+    default_position: Finite
+    # A joint without stiffness or damping is not held: the robot folds at it, or PD oscillates.
+    kp: Positive
+    kd: Positive
+    motor: _MotorEntry
 
-    def string(self, key: str, choices: tuple[str, ...] | None = None) -> str:
-        value = self.get(key)
-        if not isinstance(value, str) or not value:
-            raise self.error(f"expected a non-empty string, got {value!r}", key)
-        if choices is not None and value not in choices:
-            raise self.error(f"expected one of {', '.join(choices)}, got {value!r}", key)
-        return value
+    @model_validator(mode="after")
+    def _consistent(self) -> _JointEntry:
+        if self.role == "policy" and self.policy_index is None:
+            raise invalid("missing required field", "policy_index")
+        if self.role == "held" and self.policy_index is not None:
+            raise invalid("a held joint has no policy_index", "policy_index")
+        if abs(np.linalg.norm(self.axis) - 1.0) > 1e-6:
+            raise invalid(f"expected a unit vector, got {list(self.axis)}", "axis")
+        lower, upper = self.position_limits
+        if lower > upper:
+            raise invalid(f"lower limit {lower} > upper limit {upper}", "position_limits")
+        if lower == upper:
+            raise invalid(f"an empty range [{lower}, {upper}]: the joint could not move", "position_limits")
+        if not lower <= self.default_position <= upper:
+            raise invalid(f"{self.default_position} is outside position_limits [{lower}, {upper}]",
+                          "default_position")
+        return self
 
-    def vector(self, key: str, length: int) -> tuple[float, ...]:
-        value = self.get(key)
-        if not isinstance(value, list) or len(value) != length:
-            raise self.error(f"expected a list of {length} numbers, got {value!r}", key)
-        items = self.child(key, dict(enumerate(value)))
-        return tuple(items.number(i) for i in range(length))  # type: ignore[arg-type]
 
-    def strings(self, key: str, length: int | None = None) -> tuple[str, ...]:
-        value = self.get(key)
-        if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
-            raise self.error(f"expected a list of names, got {value!r}", key)
-        if length is not None and len(value) != length:
-            raise self.error(f"expected {length} names, got {len(value)}", key)
-        return tuple(value)
+def _stoppable(limits: tuple[float, ...]) -> tuple[float, ...]:
+    low, high = limits
+    # A stop is a zero command: it must be one the robot may be given.
+    if not low <= 0.0 <= high or low == high:
+        raise ValueError(f"expected [low, high] with low <= 0 <= high and low < high, got [{low}, {high}]")
+    return limits
+
+
+class _CommandLimits(Record):
+    """What the operator allows the robot to be asked for, per velocity command axis."""
+
+    lin_vel_x: Annotated[Pair, AfterValidator(_stoppable)]  # m/s
+    lin_vel_y: Annotated[Pair, AfterValidator(_stoppable)]  # m/s
+    ang_vel_z: Annotated[Pair, AfterValidator(_stoppable)]  # rad/s
+
+
+COMMAND_AXES = tuple(_CommandLimits.model_fields)  # vx, vy (m/s), wz (rad/s): a velocity command's order
+
+
+def _sha256(digest: str) -> str:
+    if not _DIGEST.fullmatch(digest):
+        raise ValueError(f"expected a sha256 in 64 lowercase hex digits (hiwalk-deploy prints it), got {digest!r}")
+    return digest
+
+
+class _RobotFile(Record):
+    name: Name
+    kinematics: Name
+    mjcf: Name
+    urdf: Name
+    control: _Control
+    links: Links
+    imu: ImuConfig
+    can: CanConfig
+    motor_models: Annotated[dict[Name, _MotorModelEntry], Field(min_length=1)]
+    joints: Annotated[tuple[_JointEntry, ...], Field(min_length=1)]
+    parallel_ankles: tuple[ParallelAnkle, ...]
+    command_limits: _CommandLimits
+    policy_digests: tuple[Annotated[str, Strict(), AfterValidator(_sha256)], ...] | None = None  # None: no pin
+    rest_pose: dict[Name, Finite] = Field(default_factory=dict)
+
+    @field_validator("policy_digests")
+    @classmethod
+    def _pins_something(cls, digests: tuple[str, ...] | None) -> tuple[str, ...] | None:
+        if digests == ():
+            raise ValueError("expected at least one sha256 (leave the field out to allow any policy)")
+        return digests
+
+    @model_validator(mode="after")
+    def _wiring(self) -> _RobotFile:
+        used: dict[tuple[str, int], str] = {}
+        for i, joint in enumerate(self.joints):
+            motor = joint.motor
+            if any(other.name == joint.name for other in self.joints[:i]):
+                raise invalid(f"duplicate joint name {joint.name!r}", "joints", i, "name")
+            if motor.port not in self.can.ports:
+                raise invalid(f"unknown port {motor.port!r} (can.ports lists {', '.join(sorted(self.can.ports))})",
+                              "joints", i, "motor", "port")
+            if (motor.port, motor.id) in used:
+                raise invalid(f"CAN id {motor.id} on {motor.port} is already used by {used[motor.port, motor.id]}",
+                              "joints", i, "motor", "id")
+            used[motor.port, motor.id] = joint.name
+            if motor.model not in self.motor_models:
+                raise invalid(f"unknown motor model {motor.model!r} (motor_models lists "
+                              f"{', '.join(self.motor_models)})", "joints", i, "motor", "model")
+        indices = sorted(j.policy_index for j in self.joints if j.policy_index is not None)
+        if indices != list(range(len(indices))):
+            raise invalid(f"policy_index values must be 0..{len(indices) - 1} each once, got {indices}", "joints")
+        self._check_ankles()
+        joints = {j.name: j for j in self.joints}
+        for name, position in self.rest_pose.items():
+            if name not in joints:
+                raise invalid("unknown joint", "rest_pose", name)
+            lower, upper = joints[name].position_limits
+            if not lower <= position <= upper:
+                raise invalid(f"{position} is outside {name}'s position_limits [{lower}, {upper}]", "rest_pose", name)
+        return self
+
+    def _check_ankles(self) -> None:
+        joints = {j.name: j for j in self.joints}
+        linked: set[str] = set()
+        for i, ankle in enumerate(self.parallel_ankles):
+            for key in ("pitch", "roll"):
+                name = getattr(ankle, key)
+                if name not in joints:
+                    raise invalid(f"unknown joint {name!r}", "parallel_ankles", i, key)
+                if name in linked:
+                    raise invalid(f"joint {name!r} is already in a parallel ankle", "parallel_ankles", i, key)
+                linked.add(name)
+            pitch, roll = joints[ankle.pitch], joints[ankle.roll]
+            if pitch.motor.port != roll.motor.port:
+                raise invalid("both motors of a parallel ankle must be on one CAN port", "parallel_ankles", i)
+            # Equal motor gains give a diagonal joint stiffness only when pitch and roll ask for the same gains.
+            if (pitch.kp, pitch.kd) != (roll.kp, roll.kd):
+                raise invalid(f"pitch and roll need equal kp and kd (got {pitch.kp}/{pitch.kd} and "
+                              f"{roll.kp}/{roll.kd}): the linkage couples them", "parallel_ankles", i)
 
 
 def load_robot(directory: str | Path = DEFAULT_ROBOT_DIR, *, check_models: bool = True) -> Robot:
     """Read `<directory>/robot.yaml`, validate every field and, by default, cross-check both model files."""
     directory = Path(directory)
-    file = directory / "robot.yaml"
-    if not file.is_file():
-        raise RobotConfigError(f"{file}: no such file (expected a robot description directory)")
-    try:
-        data = yaml.load(file.read_text(), Loader=_UniqueKeyLoader)  # a SafeLoader: builds no Python objects
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RobotConfigError(f"{file}: cannot read it ({exc})") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f" line {mark.line + 1}" if mark is not None else ""
-        raise RobotConfigError(f"{file}:{line}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
-    top = _Reader(file, data)
-    top.mapping(
-        {
-            "name",
-            "kinematics",
-            "mjcf",
-            "urdf",
-            "control",
-            "links",
-            "imu",
-            "can",
-            "motor_models",
-            "parallel_ankles",
-            "joints",
-            "command_limits",
-            "policy_digests",
-            "rest_pose",
-        }
-    )
-
-    control = top.sub("control")
-    control.mapping({"policy_rate_hz", "physics_timestep"})
-    rate = control.number("policy_rate_hz", positive=True)
-    if rate > MAX_POLICY_RATE_HZ:
-        raise control.error(f"expected at most {MAX_POLICY_RATE_HZ:g} Hz, got {rate:g}", "policy_rate_hz")
-    timestep = control.number("physics_timestep", positive=True)
-    steps = 1.0 / (rate * timestep)
-    if abs(steps - round(steps)) > 1e-6:
-        raise control.error(
-            f"expected a whole number of physics steps per policy step, got {steps:.3f}", "physics_timestep"
-        )
-
-    links = _read_links(top.sub("links"))
-    imu = top.sub("imu")
-    imu.mapping({"source", "device", "baud"})
-    can_config = _read_can(top.sub("can"))
-
-    models = top.sub("motor_models")
-    if not isinstance(models.data, dict) or not models.data:
-        raise models.error("expected a mapping of motor model names to their limits")
-    motor_models = {}
-    for name in models.data:
-        entry = models.sub(name)
-        entry.mapping({"torque_limit", "velocity_limit", "armature", "damping", "frictionloss"})
-        motor_models[str(name)] = MotorModel(
-            str(name),
-            entry.number("torque_limit", positive=True),
-            entry.number("velocity_limit", positive=True),
-            entry.number("armature", 0),
-            entry.number("damping", 0),
-            entry.number("frictionloss", 0),
-        )
-
-    joints = _read_joints(top.sub("joints"), motor_models, set(can_config.ports))
-    ankles = _read_ankles(top.sub("parallel_ankles"), {j.name: j for j in joints})
-
-    robot = Robot(
-        name=top.string("name"),
-        directory=directory,
-        kinematics_path=directory / top.string("kinematics"),
-        mjcf_path=directory / top.string("mjcf"),
-        urdf_path=directory / top.string("urdf"),
-        policy_rate_hz=rate,
-        physics_timestep=timestep,
-        links=links,
-        imu=ImuConfig(imu.string("source", IMU_SOURCES), imu.string("device"), imu.integer("baud", 1)),
-        can=can_config,
-        motor_models=motor_models,
-        parallel_ankles=ankles,
-        joints=joints,
-        command_limits=_read_command_limits(top.sub("command_limits")),
-        policy_digests=_read_policy_digests(top),
-        rest_pose=_read_rest_pose(top, {j.name: j for j in joints}),
-    )
+    path = directory / "robot.yaml"
+    if not path.is_file():
+        raise RobotConfigError(f"{path}: no such file (expected a robot description directory)")
+    file = validated(_RobotFile, read_yaml(path, RobotConfigError), path, RobotConfigError, name_key="name")
+    robot = _robot(file, directory)
     if not robot.kinematics_path.is_file():
-        raise top.error(f"file {robot.kinematics_path} does not exist", "kinematics")
+        raise RobotConfigError(f"{path}: kinematics: file {robot.kinematics_path} does not exist")
     if check_models:
         from hiwalk.model_check import check_models as _check
 
@@ -369,190 +386,28 @@ def load_robot(directory: str | Path = DEFAULT_ROBOT_DIR, *, check_models: bool 
     return robot
 
 
-def _read_can(can: _Reader) -> CanConfig:
-    """The bus and the firmware table its motors speak, checked against what that table can carry."""
-    can.mapping({"firmware", "fd", "bitrate", "data_bitrate", "ports", "command_timeout_ms"})
-    table = FIRMWARE_TABLES[can.string("firmware", tuple(FIRMWARE_TABLES))]
-    fd = can.get("fd")
-    if not isinstance(fd, bool):
-        raise can.error(f"expected true or false, got {fd!r}", "fd")
-    if table.fd and not fd:
-        raise can.error(f"firmware {table.name} speaks CAN-FD only (its MIT and state frames exceed 8 bytes): "
-                        "expected true", "fd")
-    timeout = COMMAND_TIMEOUT_MS
-    return CanConfig(
-        firmware=table.name,
-        fd=fd,
-        bitrate=can.integer("bitrate", 1),
-        data_bitrate=can.integer("data_bitrate", 1),
-        ports=can.strings("ports"),
-        command_timeout_ms=can.integer("command_timeout_ms", timeout.start, timeout.stop - 1),
+def _robot(file: _RobotFile, directory: Path) -> Robot:
+    models = {name: MotorModel(name, **entry.model_dump()) for name, entry in file.motor_models.items()}
+    joints = tuple(
+        Joint(**entry.model_dump(exclude={"motor"}),
+              motor=Motor(**entry.motor.model_dump(exclude={"model"}), model=models[entry.motor.model]))
+        for entry in file.joints
     )
-
-
-def _read_links(links: _Reader) -> Links:
-    links.mapping({"base", "imu", "feet", "hands", "knees"})
-    return Links(
-        base=links.string("base"),
-        imu=links.string("imu"),
-        feet=links.strings("feet", 2),  # type: ignore[arg-type]
-        hands=links.strings("hands", 2),
-        knees=links.strings("knees", 2),  # type: ignore[arg-type]
+    return Robot(
+        name=file.name,
+        directory=directory,
+        kinematics_path=directory / file.kinematics,
+        mjcf_path=directory / file.mjcf,
+        urdf_path=directory / file.urdf,
+        policy_rate_hz=file.control.policy_rate_hz,
+        physics_timestep=file.control.physics_timestep,
+        links=file.links,
+        imu=file.imu,
+        can=file.can,
+        motor_models=models,
+        parallel_ankles=file.parallel_ankles,
+        joints=joints,
+        command_limits={axis: getattr(file.command_limits, axis) for axis in COMMAND_AXES},
+        policy_digests=file.policy_digests,
+        rest_pose=dict(file.rest_pose),
     )
-
-
-def _read_joints(joints: _Reader, motor_models: dict[str, MotorModel], ports: set[str]) -> tuple[Joint, ...]:
-    if not isinstance(joints.data, list) or not joints.data:
-        raise joints.error("expected a list of joints")
-    result: list[Joint] = []
-    seen_names: set[str] = set()
-    seen_ids: dict[tuple[str, int], str] = {}
-    for i, raw in enumerate(joints.data):
-        entry = joints.child(i, raw)
-        if isinstance(raw, dict) and isinstance(raw.get("name"), str):
-            entry.path = f"{joints.path}[{i}] ({raw['name']})"
-        entry.mapping(
-            {
-                "name",
-                "role",
-                "policy_index",
-                "axis",
-                "position_limits",
-                "velocity_limit",
-                "effort_limit",
-                "default_position",
-                "kp",
-                "kd",
-                "motor",
-            }
-        )
-        name = entry.string("name")
-        if name in seen_names:
-            raise entry.error(f"duplicate joint name {name!r}", "name")
-        seen_names.add(name)
-        role = entry.string("role", ROLES)
-        policy_index = entry.integer("policy_index", 0) if role == "policy" else None
-        if role == "held" and "policy_index" in raw:
-            raise entry.error("a held joint has no policy_index", "policy_index")
-        axis = entry.vector("axis", 3)
-        if abs(np.linalg.norm(axis) - 1.0) > 1e-6:
-            raise entry.error(f"expected a unit vector, got {list(axis)}", "axis")
-        lower, upper = entry.vector("position_limits", 2)
-        if lower > upper:
-            raise entry.error(f"lower limit {lower} > upper limit {upper}", "position_limits")
-        if lower == upper:
-            raise entry.error(f"an empty range [{lower}, {upper}]: the joint could not move", "position_limits")
-        default = entry.number("default_position")
-        if not lower <= default <= upper:
-            raise entry.error(f"{default} is outside position_limits [{lower}, {upper}]", "default_position")
-
-        motor = entry.sub("motor")
-        motor.mapping({"port", "id", "model", "direction", "zero_offset"})
-        port = motor.string("port")
-        if port not in ports:
-            raise motor.error(f"unknown port {port!r} (can.ports lists {', '.join(sorted(ports))})", "port")
-        motor_id = motor.integer("id", 1, 126)
-        if (port, motor_id) in seen_ids:
-            raise motor.error(
-                f"CAN id {motor_id} on {port} is already used by {seen_ids[port, motor_id]}", "id"
-            )
-        seen_ids[port, motor_id] = name
-        model = motor.string("model")
-        if model not in motor_models:
-            raise motor.error(
-                f"unknown motor model {model!r} (motor_models lists {', '.join(motor_models)})", "model"
-            )
-        direction = motor.integer("direction")
-        if direction not in (-1, 1):
-            raise motor.error(f"expected 1 or -1, got {direction}", "direction")
-
-        result.append(
-            Joint(
-                name=name,
-                role=role,
-                policy_index=policy_index,
-                axis=axis,  # type: ignore[arg-type]
-                position_limits=(lower, upper),
-                velocity_limit=entry.number("velocity_limit", positive=True),
-                effort_limit=entry.number("effort_limit", positive=True),
-                default_position=default,
-                # A joint without stiffness or damping is not held: the robot folds at it, or PD oscillates.
-                kp=entry.number("kp", positive=True),
-                kd=entry.number("kd", positive=True),
-                motor=Motor(port, motor_id, motor_models[model], direction, motor.number("zero_offset")),
-            )
-        )
-    indices = sorted(j.policy_index for j in result if j.policy_index is not None)
-    if indices != list(range(len(indices))):
-        raise joints.error(f"policy_index values must be 0..{len(indices) - 1} each once, got {indices}")
-    return tuple(result)
-
-
-def _read_rest_pose(top: _Reader, joints: dict[str, Joint]) -> dict[str, float]:
-    if "rest_pose" not in top.data:
-        return {}
-    pose = top.sub("rest_pose")
-    pose.mapping(set(joints))
-    result = {}
-    for name in pose.data:
-        lower, upper = joints[name].position_limits
-        value = pose.number(name)
-        if not lower <= value <= upper:
-            raise pose.error(f"{value} is outside {name}'s position_limits [{lower}, {upper}]", name)
-        result[name] = value
-    return result
-
-
-def _read_ankles(ankles: _Reader, joints: dict[str, Joint]) -> tuple[ParallelAnkle, ...]:
-    if not isinstance(ankles.data, list):
-        raise ankles.error("expected a list of {pitch, roll} joint pairs")
-    result = []
-    linked: set[str] = set()
-    for i, raw in enumerate(ankles.data):
-        entry = ankles.child(i, raw)
-        entry.mapping({"pitch", "roll"})
-        pair = ParallelAnkle(entry.string("pitch"), entry.string("roll"))
-        for key in ("pitch", "roll"):
-            name = getattr(pair, key)
-            if name not in joints:
-                raise entry.error(f"unknown joint {name!r}", key)
-            if name in linked:
-                raise entry.error(f"joint {name!r} is already in a parallel ankle", key)
-            linked.add(name)
-        pitch, roll = joints[pair.pitch], joints[pair.roll]
-        if pitch.motor.port != roll.motor.port:
-            raise entry.error("both motors of a parallel ankle must be on one CAN port")
-        # Equal motor gains give a diagonal joint stiffness only when pitch and roll ask for the same gains.
-        if (pitch.kp, pitch.kd) != (roll.kp, roll.kd):
-            raise entry.error(
-                f"pitch and roll need equal kp and kd (got {pitch.kp}/{pitch.kd} and "
-                f"{roll.kp}/{roll.kd}): the linkage couples them"
-            )
-        result.append(pair)
-    return tuple(result)
-
-
-def _read_command_limits(limits: _Reader) -> dict[str, tuple[float, float]]:
-    limits.mapping(set(COMMAND_AXES))
-    result = {}
-    for axis in COMMAND_AXES:
-        low, high = limits.vector(axis, 2)
-        # A stop is a zero command: it must be one the robot may be given.
-        if not low <= 0.0 <= high or low == high:
-            raise limits.error(f"expected [low, high] with low <= 0 <= high and low < high, got [{low}, {high}]",
-                               axis)
-        result[axis] = (low, high)
-    return result
-
-
-def _read_policy_digests(top: _Reader) -> tuple[str, ...] | None:
-    if "policy_digests" not in top.data:  # optional: no pin
-        return None
-    digests = top.strings("policy_digests")
-    if not digests:
-        raise top.error("expected at least one sha256 (leave the field out to allow any policy)", "policy_digests")
-    for i, digest in enumerate(digests):
-        if not _DIGEST.fullmatch(digest):
-            raise top.child("policy_digests", digests).error(
-                f"expected a sha256 in 64 lowercase hex digits (hiwalk-deploy prints it), got {digest!r}", i)
-    return digests

@@ -34,7 +34,7 @@ CASES = {
     ),
     "unknown field": (
         lambda d: _joint(d, "l_knee").update(stifness=3.0),
-        r"joints\[3\] \(l_knee\): unknown field 'stifness'",
+        r"joints\[3\] \(l_knee\)\.stifness: unknown field",
     ),
     "unknown joint": (
         lambda d: d["parallel_ankles"][0].update(pitch="l_ankle_pitchh"),
@@ -54,7 +54,7 @@ CASES = {
     ),
     "wrong type": (
         lambda d: d["control"].update(policy_rate_hz="fast"),
-        r"control\.policy_rate_hz: expected a finite number, got 'fast'",
+        r"control\.policy_rate_hz: expected a valid number, got 'fast'",
     ),
     "unknown motor model": (
         lambda d: _joint(d, "l_knee")["motor"].update(model="9999"),
@@ -62,7 +62,7 @@ CASES = {
     ),
     "unknown firmware (the removed hybrid table)": (
         lambda d: d["can"].update(firmware="hightorque-new-protocol"),
-        r"can\.firmware: expected one of hightorque-v0\.3\.3, got 'hightorque-new-protocol'",
+        r"can\.firmware: expected 'hightorque-v0\.3\.3', got 'hightorque-new-protocol'",
     ),
     "an FD firmware on classic CAN": (
         lambda d: d["can"].update(fd=False),
@@ -70,19 +70,19 @@ CASES = {
     ),
     "a command timeout the wire cannot carry": (
         lambda d: d["can"].update(command_timeout_ms=60000),
-        r"can\.command_timeout_ms: expected an integer in \[1, 32767\], got 60000",
+        r"can\.command_timeout_ms: expected less than or equal to 32767, got 60000",
     ),
     "a command timeout of 0 (undocumented)": (
         lambda d: d["can"].update(command_timeout_ms=0),
-        r"can\.command_timeout_ms: expected an integer in \[1, 32767\], got 0",
+        r"can\.command_timeout_ms: expected greater than or equal to 1, got 0",
     ),
     "no stiffness": (
         lambda d: _joint(d, "l_knee").update(kp=0.0),
-        r"joints\[3\] \(l_knee\)\.kp: expected a number > 0, got 0.0",
+        r"joints\[3\] \(l_knee\)\.kp: expected greater than 0, got 0.0",
     ),
     "no damping": (
         lambda d: _joint(d, "l_knee").update(kd=0.0),
-        r"joints\[3\] \(l_knee\)\.kd: expected a number > 0, got 0.0",
+        r"joints\[3\] \(l_knee\)\.kd: expected greater than 0, got 0.0",
     ),
     "a limit range that is empty": (
         lambda d: _joint(d, "l_hip_yaw").update(position_limits=[0.5, 0.5], default_position=0.5),
@@ -90,7 +90,7 @@ CASES = {
     ),
     "a rate no bus carries": (
         lambda d: d["control"].update(policy_rate_hz=2000, physics_timestep=0.0005),
-        r"control\.policy_rate_hz: expected at most 1000 Hz, got 2000",
+        r"control\.policy_rate_hz: expected less than or equal to 1000, got 2000",
     ),
     "a joint in two ankles": (
         lambda d: d["parallel_ankles"][1].update(pitch="l_ankle_pitch"),
@@ -100,9 +100,25 @@ CASES = {
         lambda d: d["rest_pose"].update(l_knee=2.5),
         r"rest_pose\.l_knee: 2.5 is outside l_knee's position_limits \[0.0, 2.23\]",
     ),
+    "a policy joint without its index": (
+        lambda d: _joint(d, "l_knee").pop("policy_index"),
+        r"joints\[3\] \(l_knee\)\.policy_index: missing required field",
+    ),
+    "a held joint with an index": (
+        lambda d: _joint(d, "waist_yaw").update(policy_index=14),
+        r"joints\[12\] \(waist_yaw\)\.policy_index: a held joint has no policy_index",
+    ),
+    "ports that are not a list": (
+        lambda d: d["can"].update(ports="can0"),
+        r"can\.ports: expected a list, got 'can0'",
+    ),
+    "a motor direction of 2": (
+        lambda d: _joint(d, "l_knee")["motor"].update(direction=2),
+        r"joints\[3\] \(l_knee\)\.motor\.direction: expected 1 or -1, got 2",
+    ),
     "rest pose of no joint": (
         lambda d: d["rest_pose"].update(l_kne=1.0),
-        r"rest_pose: unknown field 'l_kne'",
+        r"rest_pose\.l_kne: unknown joint",
     ),
 }
 

@@ -27,7 +27,7 @@ def test_pinned_digests_are_read(tmp_path):
 @pytest.mark.parametrize(("edit", "message"), [
     (lambda d: d.pop("command_limits"), "command_limits: missing required field"),
     (lambda d: d["command_limits"].pop("ang_vel_z"), "command_limits.ang_vel_z: missing required field"),
-    (lambda d: d["command_limits"].update(lin_vel_z=[0, 1]), "command_limits: unknown field 'lin_vel_z'"),
+    (lambda d: d["command_limits"].update(lin_vel_z=[0, 1]), "command_limits.lin_vel_z: unknown field"),
     (lambda d: d["command_limits"].update(lin_vel_x=[0.8, -0.5]),
      "command_limits.lin_vel_x: expected [low, high] with low <= 0 <= high and low < high, got [0.8, -0.5]"),
     (lambda d: d["command_limits"].update(lin_vel_x=[0.2, 0.8]), "command_limits.lin_vel_x: expected [low, high]"),
