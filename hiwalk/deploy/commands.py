@@ -7,7 +7,6 @@ the operator's state requests (ramp, walk, stand, end), and a script may end the
 from __future__ import annotations
 
 import csv
-import math
 import os
 import select
 import sys
@@ -15,12 +14,13 @@ import termios
 import tty
 from abc import ABC, abstractmethod
 from pathlib import Path
-from typing import ClassVar
+from typing import Annotated, ClassVar
 
 import numpy as np
-import yaml
+from pydantic import Field, TypeAdapter, ValidationError, model_validator
 
 from hiwalk.deploy.state_machine import Event
+from hiwalk.schema import Finite, Record, read_yaml, validated
 
 SCRIPT_COLUMNS = ("time", "vx", "vy", "wz")
 
@@ -53,10 +53,11 @@ class FixedCommand(CommandSource):
     @classmethod
     def parse(cls, text: str) -> FixedCommand:
         """`--command vx,vy,wz`, e.g. "0.3,0,0"."""
-        values = _numbers(text.split(","), f"--command {text!r}", text=True)
-        if len(values) != 3:
-            raise CommandError(f"--command {text!r}: expected three numbers vx,vy,wz (e.g. 0.3,0,0)")
-        return cls(*values)
+        try:
+            vx, vy, wz = _TEXT_NUMBERS.validate_python(text.split(","))
+        except (ValidationError, ValueError):  # not numbers, or not three
+            raise CommandError(f"--command {text!r}: expected three finite numbers vx,vy,wz (e.g. 0.3,0,0)") from None
+        return cls(vx, vy, wz)
 
     def command(self, walk_time_s: float) -> np.ndarray:
         return self._command.copy()
@@ -84,20 +85,19 @@ class ScriptedCommand(CommandSource):
         except (OSError, UnicodeDecodeError) as exc:
             raise CommandError(f"{path}: cannot read the command script ({exc})") from None
         first = 2 if csv_file else 1  # the row number of the first data row (a CSV has its header first)
-        ends = [number for number, row in enumerate(rows) if len(row) == 1]
+        ends = [number for number, row in enumerate(rows) if row.model_fields_set == {"time"}]
         if ends and ends[0] != len(rows) - 1:
             raise CommandError(f"{path}: row {first + ends[0]}: a time alone ends the script, so it must be the "
                                "last row")
-        end_s = rows.pop()[0] if ends else None
+        end_s = rows.pop().time if ends else None
         if not rows:
             raise CommandError(f"{path}: no command rows (expected rows of time, vx, vy, wz)")
-        times = np.array([row[0] for row in rows] + ([end_s] if end_s is not None else []))
+        times = np.array([row.time for row in rows] + ([end_s] if end_s is not None else []))
         bad = np.flatnonzero(np.diff(times) <= 0)
         if times[0] < 0 or bad.size:
             row = first if times[0] < 0 else first + int(bad[0]) + 1
             raise CommandError(f"{path}: row {row}: times must start >= 0 and increase, got {times.tolist()}")
-        table = np.array(rows, dtype=float)
-        return cls(table[:, 0], table[:, 1:], end_s)
+        return cls(times[: len(rows)], np.array([[row.vx, row.vy, row.wz] for row in rows]), end_s)
 
     def command(self, walk_time_s: float) -> np.ndarray:
         row = int(np.searchsorted(self.times, walk_time_s, side="right")) - 1
@@ -107,21 +107,37 @@ class ScriptedCommand(CommandSource):
         return self.end_s is not None and walk_time_s >= self.end_s
 
 
-def _numbers(items: list, where: str, text: bool = False) -> list[float]:
-    """Numbers as YAML writes them (no booleans, no quoted strings), or with `text` as CSV text."""
-    kinds = (str,) if text else (int, float)
-    if any(isinstance(v, bool) or not isinstance(v, kinds) for v in items):
-        raise CommandError(f"{where}: expected numbers, got {items!r}")
-    try:
-        values = [float(v) for v in items]
-    except ValueError:
-        raise CommandError(f"{where}: expected numbers, got {items!r}") from None
-    if not all(math.isfinite(v) for v in values):
-        raise CommandError(f"{where}: expected finite numbers, got {items!r}")
-    return values
+class _Row(Record):
+    """A script row: the command from `time` on, or a time alone: the end."""
+
+    time: Finite
+    vx: Finite = 0.0
+    vy: Finite = 0.0
+    wz: Finite = 0.0
+
+    @model_validator(mode="after")
+    def _whole(self) -> _Row:
+        if self.model_fields_set not in (set(SCRIPT_COLUMNS), {"time"}):
+            raise ValueError(f"expected keys {', '.join(SCRIPT_COLUMNS)} (or time alone: the end), got "
+                             f"{[key for key in SCRIPT_COLUMNS if key in self.model_fields_set]}")
+        return self
 
 
-def _csv_rows(path: Path) -> list[list[float]]:
+_ROW = TypeAdapter(_Row)
+_TEXT_NUMBERS = TypeAdapter(list[Annotated[float, Field(allow_inf_nan=False)]])  # lax: text is parsed
+
+
+def _row(values: object, where: str, csv_text: bool = False) -> _Row:
+    """A row given as a mapping, a list in column order or (`csv_text`) a CSV line's fields."""
+    if isinstance(values, list) and len(values) in (1, len(SCRIPT_COLUMNS)):
+        values = dict(zip(SCRIPT_COLUMNS, values, strict=False))  # a time alone: the first column
+    if not isinstance(values, dict):
+        raise CommandError(f"{where}: expected {{time, vx, vy, wz}} or [time, vx, vy, wz] (or a time alone: the "
+                           f"end), got {values!r}")
+    return validated(_ROW, values, where, CommandError, strings=csv_text)
+
+
+def _csv_rows(path: Path) -> list[_Row]:
     with path.open(newline="") as file:
         reader = csv.reader(file)
         header = [h.strip() for h in next(reader, [])]
@@ -134,30 +150,15 @@ def _csv_rows(path: Path) -> list[list[float]]:
             if len(row) not in (1, len(SCRIPT_COLUMNS)):
                 raise CommandError(f"{path}: row {number}: expected 4 values (time, vx, vy, wz) or a time alone "
                                    f"(the end), got {row}")
-            rows.append(_numbers(row, f"{path}: row {number}", text=True))
+            rows.append(_row(row, f"{path}: row {number}", csv_text=True))
     return rows
 
 
-def _yaml_rows(path: Path) -> list[list[float]]:
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise CommandError(f"{path}: not valid YAML ({getattr(exc, 'problem', exc)})") from None
+def _yaml_rows(path: Path) -> list[_Row]:
+    data = read_yaml(path, CommandError)
     if not isinstance(data, list):
         raise CommandError(f"{path}: expected a list of rows {{time, vx, vy, wz}}, got {type(data).__name__}")
-    rows = []
-    for number, row in enumerate(data, start=1):
-        where = f"{path}: row {number}"
-        if isinstance(row, dict):
-            if set(row) not in (set(SCRIPT_COLUMNS), {"time"}):
-                raise CommandError(f"{where}: expected keys {', '.join(SCRIPT_COLUMNS)} (or time alone: the end), "
-                                   f"got {sorted(row, key=str)}")
-            row = [row[key] for key in SCRIPT_COLUMNS if key in row]
-        if not isinstance(row, list) or len(row) not in (1, len(SCRIPT_COLUMNS)):
-            raise CommandError(f"{where}: expected {{time, vx, vy, wz}} or [time, vx, vy, wz] (or a time alone: "
-                               f"the end), got {row!r}")
-        rows.append(_numbers(row, where))
-    return rows
+    return [_row(row, f"{path}: row {number}") for number, row in enumerate(data, start=1)]
 
 
 class KeyboardCommand(CommandSource):

@@ -50,7 +50,11 @@ def test_csv_script_reads_the_same_as_yaml(tmp_path):
     ("bad.csv", "time,vx,vy,wz\n0,0,0\n", "row 2: expected 4 values"),
     ("bad.csv", "time,vx,vy,wz\n1,0,0,0\n0.5,0,0,0\n", "row 3: times must start >= 0 and increase"),
     ("bad.yaml", "- {time: 0, vx: 0, vy: 0}\n", "row 1: expected keys"),
-    ("bad.yaml", "- {time: 0, vx: fast, vy: 0, wz: 0}\n", "row 1: expected numbers"),
+    ("bad.yaml", "- {time: 0, vx: fast, vy: 0, wz: 0}\n", "row 1: vx: expected a valid number, got 'fast'"),
+    ("bad.yaml", "- {time: 0, vx: 0.3, vy: 0, wz: 0, vz: 0}\n", "row 1: vz: unknown field"),
+    ("bad.yaml", "- {vx: 0.3, vy: 0, wz: 0}\n", "row 1: time: missing required field"),
+    ("bad.yaml", "- {time: 0, vx: 0.3, vx: 0.5, vy: 0, wz: 0}\n", "line 1: not valid YAML \\(key 'vx' given twice"),
+    ("bad.csv", "time,vx,vy,wz\n0,0,nan,0\n", "row 2: vy: expected a finite number, got 'nan'"),
     ("bad.yaml", "time: 0\n", "expected a list of rows"),
 ])
 def test_a_bad_script_names_file_and_row(tmp_path, name, text, expected):
@@ -104,8 +108,8 @@ def test_a_time_alone_ends_the_script(tmp_path, name, text):
     ("- {time: 1}\n- {time: 2, vx: 0, vy: 0, wz: 0}\n", "row 1: a time alone ends the script"),
     ("- {time: 2, vx: 0, vy: 0, wz: 0}\n- {time: 1}\n", "row 2: times must start >= 0 and increase"),
     ("- {time: 1}\n", "no command rows"),
-    ("- {time: 0, vx: true, vy: 0, wz: 0}\n", "row 1: expected numbers"),
-    ("- {time: 0, vx: '0.3', vy: 0, wz: 0}\n", "row 1: expected numbers"),
+    ("- {time: 0, vx: true, vy: 0, wz: 0}\n", "row 1: vx: expected a valid number, got True"),
+    ("- {time: 0, vx: '0.3', vy: 0, wz: 0}\n", "row 1: vx: expected a valid number, got '0.3'"),
 ])
 def test_a_bad_end_or_value_names_the_row(tmp_path, text, expected):
     path = tmp_path / "bad.yaml"
