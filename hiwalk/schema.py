@@ -12,10 +12,8 @@ from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, Strict, TypeAdapter, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
 from pydantic_core import PydanticCustomError
-
-T = TypeVar("T")
 
 # Field types of YAML files, strict: YAML's `true` is no number and `"0.3"` no number (pydantic's lax mode would
 # take both); an integer is taken for a float.
@@ -35,7 +33,11 @@ _LOCATED = "located"  # the error type of `invalid`: its context says which fiel
 class Record(BaseModel):
     """A section of a file: its fields only, read-only once validated."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # Built on first use, not on import: a command's --help pays nothing for the schemas.
+    model_config = ConfigDict(extra="forbid", frozen=True, defer_build=True)
+
+
+R = TypeVar("R", bound=Record)
 
 
 def invalid(message: str, *at: int | str) -> PydanticCustomError:
@@ -69,13 +71,12 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
-def validated(schema: TypeAdapter[T] | type[T], data: Any, where: str | Path, error: type[Exception], *,
-              name_key: str | None = None, strings: bool = False) -> T:
+def validated(schema: type[R], data: Any, where: str | Path, error: type[Exception], *,
+              name_key: str | None = None, strings: bool = False) -> R:
     """`data` validated by `schema`, or `error` with `where: field: what was expected` (see
     describe_validation_error for `name_key`); `strings`: the values are text to be parsed (CSV)."""
-    adapter = schema if isinstance(schema, TypeAdapter) else TypeAdapter(schema)
     try:
-        return adapter.validate_strings(data) if strings else adapter.validate_python(data)
+        return schema.model_validate_strings(data) if strings else schema.model_validate(data)
     except ValidationError as exc:
         raise error(f"{where}: {describe_validation_error(exc, data, name_key=name_key)}") from None
 

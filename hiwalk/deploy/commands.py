@@ -123,7 +123,6 @@ class _Row(Record):
         return self
 
 
-_ROW = TypeAdapter(_Row)
 _TEXT_NUMBERS = TypeAdapter(list[Annotated[float, Field(allow_inf_nan=False)]])  # lax: text is parsed
 
 
@@ -134,7 +133,7 @@ def _row(values: object, where: str, csv_text: bool = False) -> _Row:
     if not isinstance(values, dict):
         raise CommandError(f"{where}: expected {{time, vx, vy, wz}} or [time, vx, vy, wz] (or a time alone: the "
                            f"end), got {values!r}")
-    return validated(_ROW, values, where, CommandError, strings=csv_text)
+    return validated(_Row, values, where, CommandError, strings=csv_text)
 
 
 def _csv_rows(path: Path) -> list[_Row]:
