@@ -315,7 +315,7 @@ class _RobotFile(Record):
     @field_validator("policy_digests")
     @classmethod
     def _pins_something(cls, digests: tuple[str, ...] | None) -> tuple[str, ...] | None:
-        if digests == ():
+        if not digests:  # None here was written (`policy_digests:`), not left out: no pin is no field
             raise ValueError("expected at least one sha256 (leave the field out to allow any policy)")
         return digests
 

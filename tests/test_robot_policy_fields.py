@@ -34,6 +34,7 @@ def test_pinned_digests_are_read(tmp_path):
     (lambda d: d["command_limits"].update(lin_vel_y=[-0.4, float("inf")]),
      "command_limits.lin_vel_y[1]: expected a finite number, got inf"),
     (lambda d: d.update(policy_digests=[]), "policy_digests: expected at least one sha256"),
+    (lambda d: d.update(policy_digests=None), "policy_digests: expected at least one sha256"),
     (lambda d: d.update(policy_digests=["ABC"]), "policy_digests[0]: expected a sha256 in 64 lowercase hex digits"),
 ])
 def test_a_bad_field_is_one_line(tmp_path, edit, message):
