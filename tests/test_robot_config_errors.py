@@ -112,6 +112,10 @@ CASES = {
         lambda d: d["can"].update(ports="can0"),
         r"can\.ports: expected a list, got 'can0'",
     ),
+    "motor models that are not a mapping": (
+        lambda d: d.update(motor_models=["5047_36"]),
+        r"motor_models: expected a mapping, got \['5047_36'\]",
+    ),
     "a motor direction of 2": (
         lambda d: _joint(d, "l_knee")["motor"].update(direction=2),
         r"joints\[3\] \(l_knee\)\.motor\.direction: expected 1 or -1, got 2",
