@@ -27,13 +27,14 @@ def test_pinned_digests_are_read(tmp_path):
 @pytest.mark.parametrize(("edit", "message"), [
     (lambda d: d.pop("command_limits"), "command_limits: missing required field"),
     (lambda d: d["command_limits"].pop("ang_vel_z"), "command_limits.ang_vel_z: missing required field"),
-    (lambda d: d["command_limits"].update(lin_vel_z=[0, 1]), "command_limits: unknown field 'lin_vel_z'"),
+    (lambda d: d["command_limits"].update(lin_vel_z=[0, 1]), "command_limits.lin_vel_z: unknown field"),
     (lambda d: d["command_limits"].update(lin_vel_x=[0.8, -0.5]),
      "command_limits.lin_vel_x: expected [low, high] with low <= 0 <= high and low < high, got [0.8, -0.5]"),
     (lambda d: d["command_limits"].update(lin_vel_x=[0.2, 0.8]), "command_limits.lin_vel_x: expected [low, high]"),
     (lambda d: d["command_limits"].update(lin_vel_y=[-0.4, float("inf")]),
      "command_limits.lin_vel_y[1]: expected a finite number, got inf"),
     (lambda d: d.update(policy_digests=[]), "policy_digests: expected at least one sha256"),
+    (lambda d: d.update(policy_digests=None), "policy_digests: expected at least one sha256"),
     (lambda d: d.update(policy_digests=["ABC"]), "policy_digests[0]: expected a sha256 in 64 lowercase hex digits"),
 ])
 def test_a_bad_field_is_one_line(tmp_path, edit, message):
