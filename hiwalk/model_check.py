@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hiwalk.robot_error import RobotConfigError
+from hiwalk.visuals import VISUAL_GROUP
 
 if TYPE_CHECKING:
     from hiwalk.robot import Robot
@@ -69,6 +70,13 @@ def check_mjcf(robot: Robot) -> None:
                 "position_limits",
                 model.jnt_range[jid].tolist(),
                 list(joint.position_limits),
+            )
+    for g in range(model.ngeom):
+        # the shapes drawn for a viewer must not touch anything: physics sees only the collision boxes
+        if model.geom_group[g] == VISUAL_GROUP and (model.geom_contype[g] or model.geom_conaffinity[g]):
+            raise RobotConfigError(
+                f"{path}: geom {model.geom(g).name or g} is in the visual group {VISUAL_GROUP} but collides "
+                "(expected contype=0 conaffinity=0; regenerate with python -m hiwalk.description)"
             )
     for body in (
         robot.links.base,

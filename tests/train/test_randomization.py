@@ -235,8 +235,10 @@ def test_a_stiffer_contact_lowers_floor_penetration() -> None:
 
 def test_torsional_friction_resists_the_feet_turning_on_the_floor() -> None:
     env = make_env(4, randomization={"torsional_friction": (0.0, 0.3)})
-    feet = [env.backend.model.geom(g).id for g in range(env.backend.model.ngeom)
-            if env.backend.model.geom_bodyid[g] in {env.backend.model.body(b).id for b in ROBOT.links.feet}]
+    model = env.backend.model
+    feet = [g for g in range(model.ngeom)  # the colliding ones: the shapes drawn for a viewer touch nothing
+            if model.geom_bodyid[g] in {model.body(b).id for b in ROBOT.links.feet} and model.geom_contype[g]]
+    assert feet
     assert all(env.backend.model.geom_condim[g] == 4 for g in feet)
     for _ in range(10):
         env.step(torch.zeros(4, 14))
