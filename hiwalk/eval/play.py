@@ -1,12 +1,15 @@
 """hiwalk-play: one simulated Hi (nominal model) walks a command sequence under a policy; metrics, plots, video.
 
-    hiwalk-play POLICY [--commands "0.4,0,0@5;0,0,0.5@5"] [--seconds S] [--video out.gif|out.mp4] [--output DIR]
+    hiwalk-play POLICY [--commands "0.4,0,0@5;0,0,0.5@5"] [--seconds S] [--video out.gif|out.mp4 | --viewer]
+                [--output DIR]
 
 Each `vx,vy,wz@seconds` segment (m/s, m/s, rad/s, base frame) holds for its seconds; with --seconds the last
 command holds on (or the sequence is cut). Prints the gait metrics of hiwalk-eval, writes its PNG plots to DIR
-(default: beside the policy, <policy stem>_play/) and, with --video, renders the run offscreen (320x240, 25 fps,
-camera following the base): MP4 through ffmpeg when it is installed, otherwise a GIF (Pillow). POLICY is an
-exported .onnx file, or a run's checkpoint (runs/NAME/model_<it>.pt), exported on the fly.
+(default: beside the policy, <policy stem>_play/) and, with --video, renders the run offscreen (a 640x480 view
+from a camera following the pelvis beside a panel with the command and the arm-leg phase, 25 fps): MP4 through
+ffmpeg when it is installed, otherwise a GIF (Pillow). --viewer instead shows the run in MuJoCo's interactive
+viewer as it walks, in real time (where a display exists). POLICY is an exported .onnx file, or a run's
+checkpoint (runs/NAME/model_<it>.pt), exported on the fly.
 """
 
 from __future__ import annotations
@@ -14,7 +17,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -41,6 +43,8 @@ from hiwalk.eval.suite import (
     tracking_metrics,
     tracking_traces,
 )
+from hiwalk.eval.video import VIDEO_FPS, Track, VideoError, render_frames, write_video
+from hiwalk.eval.viewer import LiveViewer, ViewerError, display_missing
 from hiwalk.extras import missing_extra
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, load_robot
 from hiwalk.train.cli import export_main
@@ -51,16 +55,10 @@ if TYPE_CHECKING:
     import mujoco
 
 DEFAULT_COMMANDS = "0.4,0,0@10"
-VIDEO_SIZE = (320, 240)  # width, height
-VIDEO_FPS = 25
 GL_BACKENDS = ("egl", "osmesa")
 # each candidate backend is tried in a child process: a failed one cannot be undone in this one
 _GL_PROBE = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"1\"/>"
              "</worldbody></mujoco>'); mujoco.Renderer(m, 8, 8).render()")
-
-
-class VideoError(RuntimeError):
-    """The video cannot be made here; the message is one line."""
 
 
 @dataclass
@@ -69,6 +67,7 @@ class PlayRun:
     model: mujoco.MjModel           # the nominal model, for rendering
     base_body: str                  # the body the camera follows
     video_qpos: np.ndarray          # (frames, nq): the state at VIDEO_FPS, up to a fall
+    track: Track                    # what the video's panel shows, frame by frame
 
 
 @dataclass(frozen=True)
@@ -146,51 +145,6 @@ def onnx_policy(path: Path) -> Iterator[Path]:
         yield exported
 
 
-def render_frames(model: mujoco.MjModel, qpos: np.ndarray, base_body: str) -> list[np.ndarray]:
-    """One RGB frame per row of qpos, seen by a camera that follows the base."""
-    import mujoco
-
-    width, height = VIDEO_SIZE
-    data = mujoco.MjData(model)
-    camera = mujoco.MjvCamera()
-    camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-    camera.trackbodyid = model.body(base_body).id
-    camera.distance, camera.elevation, camera.azimuth = 1.6, -15.0, 135.0
-    try:
-        renderer = mujoco.Renderer(model, height, width)
-    except Exception as exc:  # each GL backend fails its own way (ImportError, GL errors, FatalError)
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise VideoError(f"no video: MUJOCO_GL={os.environ.get('MUJOCO_GL', '')} does not render ({reason})") \
-            from None
-    frames = []
-    with renderer:
-        for row in qpos:
-            data.qpos[:] = row
-            mujoco.mj_forward(model, data)
-            renderer.update_scene(data, camera)
-            frames.append(renderer.render().copy())
-    return frames
-
-
-def write_video(frames: list[np.ndarray], path: Path) -> Path:
-    """MP4 through ffmpeg when asked for and installed, else a GIF beside it; returns the file written."""
-    ffmpeg = shutil.which("ffmpeg")
-    if path.suffix == ".mp4" and ffmpeg:
-        width, height = VIDEO_SIZE
-        subprocess.run([ffmpeg, "-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24",
-                        "-s", f"{width}x{height}", "-r", str(VIDEO_FPS), "-i", "-", "-pix_fmt", "yuv420p",
-                        str(path)], input=np.stack(frames).tobytes(), check=True)
-        return path
-    from PIL import Image
-
-    gif = path.with_suffix(".gif")
-    if path.suffix != ".gif":
-        print(f"hiwalk-play: no MP4 writer (ffmpeg) here: writing {gif} instead")
-    images = [Image.fromarray(frame) for frame in frames]
-    images[0].save(gif, save_all=True, append_images=images[1:], duration=round(1000 / VIDEO_FPS), loop=0)
-    return gif
-
-
 def parser() -> OneLineParser:
     p = OneLineParser(prog="hiwalk-play", description=__doc__.split("\n")[0].split(": ", 1)[1],
                       formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -199,7 +153,9 @@ def parser() -> OneLineParser:
     p.add_argument("--commands", type=parse_commands, default=parse_commands(DEFAULT_COMMANDS),
                    help=f"vx,vy,wz@seconds segments separated by ';' (default {DEFAULT_COMMANDS})")
     p.add_argument("--seconds", type=positive_seconds, help="run length (default: the sequence's)")
-    p.add_argument("--video", type=Path, help="out.gif or out.mp4")
+    shown = p.add_mutually_exclusive_group()
+    shown.add_argument("--video", type=Path, help="out.gif or out.mp4")
+    shown.add_argument("--viewer", action="store_true", help="watch it walk in MuJoCo's viewer (needs a display)")
     p.add_argument("--output", type=Path, metavar="DIR", help="where the plots go")
     p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
     return p
@@ -212,6 +168,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--video {args.video}: expected a .gif or .mp4 file name")
     if missing := missing_extra("train"):
         p.exit(2, f"hiwalk-play: error: {missing}\n")
+    if args.viewer and (reason := display_missing()):
+        p.exit(2, f"hiwalk-play: error: --viewer: {reason}\n")
     backend = choose_gl_backend() if args.video is not None else None
     if args.video is not None and backend is None:
         print(f"hiwalk-play: no OpenGL backend renders here (tried MUJOCO_GL={', '.join(GL_BACKENDS)}): "
@@ -220,13 +178,13 @@ def main(argv: list[str] | None = None) -> int:
         os.environ["MUJOCO_GL"] = backend
     with onnx_policy(args.policy) as path:
         try:
-            run = play(path, args.commands, args.seconds, load_robot(args.robot))
-        except USER_ERRORS as exc:
+            run = play(path, args.commands, args.seconds, load_robot(args.robot), watch=args.viewer)
+        except (*USER_ERRORS, ViewerError) as exc:
             p.exit(2, f"hiwalk-play: error: {exc}\n")
     report, frames = run.report, []
     if backend is not None:
         try:
-            frames = render_frames(run.model, run.video_qpos, run.base_body)
+            frames = render_frames(run.model, run.video_qpos, run.base_body, run.track)
         except VideoError as exc:
             print(f"hiwalk-play: {exc}")
     output = args.output or args.policy.with_name(f"{args.policy.stem}_play")
@@ -243,8 +201,9 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def play(policy_path: Path, segments: list[Segment], seconds: float | None, robot: Robot) -> PlayRun:
-    """Run the sequence on one robot."""
+def play(policy_path: Path, segments: list[Segment], seconds: float | None, robot: Robot,
+         watch: bool = False) -> PlayRun:
+    """Run the sequence on one robot; `watch`: in MuJoCo's viewer, in real time."""
     import torch
 
     policy = load_policy(policy_path, robot, batch_size=1)
@@ -261,10 +220,20 @@ def play(policy_path: Path, segments: list[Segment], seconds: float | None, robo
     randomization, _ = randomization_settings("off", policy_path)
     env = make_env(env_config(metadata, 1, duration, randomization, commands=commands), robot, seed=0)
 
+    viewer = LiveViewer(dt) if watch else None
+    if viewer is not None:
+        viewer.open(env.backend.model, robot.links.base)
+
     def set_command(k: int, alive: np.ndarray) -> None:
         env.commands.command[0] = torch.from_numpy(schedule[k])
+        if viewer is not None:
+            viewer.show(env.backend.read("qpos")[0].numpy())
 
-    data = rollout(env, policy, steps, before_step=set_command, keep_qpos=True)
+    try:
+        data = rollout(env, policy, steps, before_step=set_command, keep_qpos=True)
+    finally:
+        if viewer is not None:
+            viewer.close()
     moving = np.abs(data.command[:, 0]).max(1) > 0
     rows = np.flatnonzero(data.valid[:, 0] & moving & (data.time >= GAIT_SETTLE_S))
     metrics = {"fall_rate": float(data.fell[0]), **tracking_metrics(data, metadata.cycle_time),
@@ -277,7 +246,10 @@ def play(policy_path: Path, segments: list[Segment], seconds: float | None, robo
     report = EvalReport(str(policy_path), metrics, details, None, traces)
     stride = max(1, round(metadata.policy_rate_hz / VIDEO_FPS))
     until = int(np.argmin(data.valid[:, 0])) if data.fell[0] else steps
-    return PlayRun(report, env.backend.model, robot.links.base, data.qpos[:until:stride, 0].astype(np.float64))
+    frames = slice(None, until, stride)
+    track = Track(data.time[frames], data.command[frames, 0], data.shoulder_pitch[frames, 0],
+                  data.hip_pitch[frames, 0])
+    return PlayRun(report, env.backend.model, robot.links.base, data.qpos[frames, 0].astype(np.float64), track)
 
 
 if __name__ == "__main__":

@@ -1,18 +1,21 @@
-"""hiwalk-play: the command sequence reaches the robot, metrics and plots come out, the offscreen video, a
-checkpoint played through its export, and one-line errors for bad input."""
+"""hiwalk-play: the command sequence reaches the robot, metrics and plots come out, the offscreen video with its
+panel, the live viewer (and its one line where there is no display), a checkpoint played through its export, and
+one-line errors for bad input."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
 
-from hiwalk.eval import play
+from hiwalk.eval import play, video
 from hiwalk.train import cli as train_cli
 
 from ..deploy.conftest import ROBOT, policy_path  # noqa: F401 (a fixture)
@@ -40,6 +43,8 @@ def test_the_robot_gets_the_sequence_and_the_gait_is_scored(policy_path, tmp_pat
     run = play.play(policy_path, segments, None, ROBOT)
     report = run.report
     assert run.video_qpos.shape[0] == 63  # 2.5 s at 25 fps (every second policy step), no fall
+    assert run.track.command.shape == (63, 3) and np.allclose(run.track.command[-1], [0, 0, 0.4])
+    assert np.allclose(run.track.time[:3], [0.02, 0.06, 0.10]) and run.track.shoulder_pitch.shape == (63, 2)
     vx_command = report.traces.tracking["vx (m/s)"][1]
     wz_command = report.traces.tracking["yaw rate (rad/s)"][1]
     assert vx_command.size == 125
@@ -58,7 +63,7 @@ def test_a_video_is_rendered_offscreen(policy_path, tmp_path):  # noqa: F811
     # a child process: MuJoCo takes its GL backend at its first import, which this process has done already
     wanted = tmp_path / "walk.mp4"
     result = subprocess.run([sys.executable, "-m", "hiwalk.eval.play", str(policy_path), "--commands",
-                             "0.3,0,0@1", "--video", str(wanted), "--output", str(tmp_path / "out")],
+                             "0.3,0,0@0.4", "--video", str(wanted), "--output", str(tmp_path / "out")],
                             capture_output=True, text=True, timeout=300, env={**os.environ}, check=False)
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "out" / "tracking.png").is_file()
@@ -71,8 +76,68 @@ def test_a_video_is_rendered_offscreen(policy_path, tmp_path):  # noqa: F811
 
     assert "writing" in result.stdout and not wanted.exists()
     with Image.open(wanted.with_suffix(".gif")) as gif:
-        assert gif.size == play.VIDEO_SIZE
-        assert gif.n_frames == play.VIDEO_FPS  # one second
+        assert gif.size == video.VIDEO_SIZE
+        assert gif.n_frames == 10  # 0.4 s at 25 fps
+        view = np.asarray(gif.convert("RGB"))[:, :video.VIEW_SIZE[0]].astype(int)
+    # the visual geometry is drawn: both sides' colours are in the view (the collision boxes are grey)
+    for colour in (video.LEFT, video.RIGHT):
+        assert (np.abs(view - colour).max(axis=2) < 60).sum() > 200, colour
+
+
+def test_the_panel_shows_the_command_and_each_arm_against_the_opposite_leg():
+    time = np.arange(50) * 0.04
+    swing = 0.4 * np.sin(2 * np.pi * time / 0.8)
+    track = video.Track(time, np.tile([0.4, 0.0, 0.0], (50, 1)), np.stack([swing, -swing], 1),
+                        np.stack([-swing, swing], 1))
+    panel = video.side_panel(track, 49)
+    assert panel.shape == (video.VIEW_SIZE[1], video.PANEL_WIDTH, 3)
+    for colour in (video.LEFT, video.RIGHT):
+        assert (panel == colour).all(axis=2).sum() > 100  # an arm trace and a leg trace in each side's colour
+    turning = video.Track(time, np.tile([0.0, 0.0, 0.5], (50, 1)), track.shoulder_pitch, track.hip_pitch)
+    assert (video.side_panel(turning, 49) != panel).any()
+    assert (video.side_panel(track, 10) != panel).any()  # the traces and the clock move on
+
+
+def test_the_viewer_is_shown_every_step_in_real_time(policy_path, monkeypatch):  # noqa: F811
+    import mujoco.viewer
+
+    class Window:  # what launch_passive returns, without a display
+        def __init__(self, model, data, **_):
+            self.m, self.d, self.cam, self.shown, self.closed = model, data, mujoco.MjvCamera(), [], False
+
+        def lock(self):
+            return contextlib.nullcontext()
+
+        def sync(self):
+            self.shown.append((self.d.qpos.copy(), time.perf_counter()))
+
+        def is_running(self):
+            return not self.closed
+
+        def close(self):
+            self.closed = True
+
+    windows = []
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", lambda *a, **k: windows.append(Window(*a, **k)) or windows[-1])
+    run = play.play(policy_path, play.parse_commands("0.3,0,0@0.5"), None, ROBOT, watch=True)
+    (window,) = windows
+    assert len(window.shown) == 25 and window.closed
+    assert window.cam.trackbodyid == window.m.body(ROBOT.links.base).id
+    # before step k the window shows the state after step k - 1; the video keeps every second step's
+    np.testing.assert_allclose(window.shown[23][0], run.video_qpos[11], atol=1e-6)
+    assert window.shown[-1][1] - window.shown[0][1] >= 24 * 0.02 - 0.005  # no faster than real time
+
+
+def test_the_viewer_without_a_display_is_one_line(policy_path, monkeypatch, capsys):  # noqa: F811
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(play, "play", lambda *a, **k: pytest.fail("ran the policy although nothing can show it"))
+    with pytest.raises(SystemExit) as exit_info:
+        play.main([str(policy_path), "--viewer"])
+    assert exit_info.value.code == 2
+    error = capsys.readouterr().err
+    assert error == ("hiwalk-play: error: --viewer: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set): "
+                     "use --video to render offscreen\n")
 
 
 def test_a_checkpoint_is_played_through_its_export(tmp_path, capsys, null_training_env):
@@ -90,6 +155,7 @@ def test_a_checkpoint_is_played_through_its_export(tmp_path, capsys, null_traini
     (["--commands", "0.4,0@5"], "--commands: segment '0.4,0@5': expected vx,vy,wz@seconds"),
     (["--commands", "2,0,0@1"], "--commands: lin_vel_x 2 is outside the policy's trained range"),
     (["--video", "walk.avi"], "--video walk.avi: expected a .gif or .mp4"),
+    (["--viewer", "--video", "walk.gif"], "argument --video: not allowed with argument --viewer"),
     (["--seconds", "0"], "--seconds: expected a number of seconds > 0"),
     (["MISSING"], "missing.onnx: no such file"),
 ])
