@@ -13,11 +13,13 @@ kinematics.yaml gives it). A description without visuals.yaml renders its collis
         - {type: sphere, radius: 0.02, pos: [x, y, z], color: joint}
         - {type: cylinder, radius: 0.03, fromto: [...], color: joint}
 
-Lengths are in metres in the link's frame.
+Lengths are in metres in the link's frame. The URDF gets the same shapes as <visual> elements; URDF has no
+capsule, so a capsule there is a cylinder between two spheres.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -117,3 +119,21 @@ def mjcf_geom(shape: Box | Sphere | Segment) -> dict[str, str]:
     else:
         attributes |= {"size": fmt((shape.radius,)), "fromto": fmt(shape.fromto)}
     return attributes
+
+
+def urdf_shapes(shape: Box | Sphere | Segment) -> list[tuple[Vector, Vector, str, dict[str, float | Vector]]]:
+    """The URDF visuals of one shape: (origin xyz, origin rpy, geometry element, its attributes) each."""
+    if isinstance(shape, Box):
+        return [(shape.pos, (0.0, 0.0, 0.0), "box", {"size": shape.size})]
+    if isinstance(shape, Sphere):
+        return [(shape.pos, (0.0, 0.0, 0.0), "sphere", {"radius": shape.radius})]
+    start, end = shape.fromto[:3], shape.fromto[3:]
+    axis = [b - a for a, b in zip(start, end, strict=True)]
+    length = math.sqrt(sum(v * v for v in axis))
+    middle = tuple((a + b) / 2 for a, b in zip(start, end, strict=True))
+    # a URDF cylinder lies along its z axis: pitch it from z towards the segment, then yaw it round
+    rpy = (0.0, math.acos(max(-1.0, min(1.0, axis[2] / length))), math.atan2(axis[1], axis[0]))
+    parts = [(middle, rpy, "cylinder", {"radius": shape.radius, "length": length})]
+    if shape.type == "capsule":
+        parts += [(end_point, (0.0, 0.0, 0.0), "sphere", {"radius": shape.radius}) for end_point in (start, end)]
+    return parts

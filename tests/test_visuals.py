@@ -104,3 +104,31 @@ def test_a_malformed_visuals_file_is_a_one_line_error(tmp_path, edit, message):
     with pytest.raises(RobotConfigError, match=message) as error:
         read_visuals(tmp_path, [link.name for link in LINKS])
     assert str(error.value).startswith(f"{tmp_path / VISUALS_FILE}: ") and "\n" not in str(error.value)
+
+
+def test_the_urdf_draws_the_same_shapes_where_the_mjcf_does():
+    import pinocchio as pin
+
+    model = mujoco.MjModel.from_xml_path(str(ROBOT.mjcf_path))
+    data = mujoco.MjData(model)
+    pose = np.linspace(-0.4, 0.4, len(ROBOT.joint_names))
+    data.qpos[:7] = (0, 0, 0.6, 1, 0, 0, 0)
+    data.qpos[7:] = pose
+    mujoco.mj_kinematics(model, data)
+    shown = [g for g in range(model.ngeom) if model.geom_group[g] == VISUAL_GROUP]
+    drawn, drawn_z = data.geom_xpos[shown], data.geom_xmat[shown].reshape(-1, 3, 3)[:, :, 2]
+
+    pin_model = pin.buildModelFromUrdf(str(ROBOT.urdf_path), pin.JointModelFreeFlyer())
+    visuals = pin.buildGeomFromUrdf(pin_model, str(ROBOT.urdf_path), pin.GeometryType.VISUAL)
+    pin_data, geometry_data = pin_model.createData(), pin.GeometryData(visuals)
+    pin.updateGeometryPlacements(pin_model, pin_data, visuals, geometry_data,
+                                 np.concatenate([[0, 0, 0.6, 0, 0, 0, 1], pose]))
+    centres = np.array([placement.translation for placement in geometry_data.oMg])
+    z_axes = np.array([placement.rotation[:, 2] for placement in geometry_data.oMg])
+    # a capsule is a cylinder and two spheres there: every MJCF shape's centre has a URDF shape on it, its axis
+    # along the same line
+    assert len(centres) > len(drawn)
+    distance = np.linalg.norm(drawn[:, None] - centres[None], axis=2)
+    assert distance.min(axis=1).max() < 1e-6
+    match = distance.argmin(axis=1)
+    np.testing.assert_allclose(np.abs((drawn_z * z_axes[match]).sum(axis=1)), 1.0, atol=1e-6)
