@@ -12,6 +12,7 @@ import os
 import shutil
 import subprocess
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -21,7 +22,7 @@ from hiwalk.eval.metrics import correlation
 
 if TYPE_CHECKING:
     import mujoco
-    from PIL import ImageDraw
+    from PIL import ImageDraw, ImageFont
 
 VIEW_SIZE = (640, 480)      # width, height of the 3-D view
 PANEL_WIDTH = 320
@@ -30,7 +31,9 @@ VIDEO_FPS = 25
 # a three-quarter view from the front right, far enough back to keep the feet and the head in the frame
 CAMERA_DISTANCE, CAMERA_ELEVATION, CAMERA_AZIMUTH = 1.9, -12.0, 140.0
 WINDOW_S = 2.0              # the panel's trace window
-LEFT, RIGHT = (230, 115, 51), (51, 128, 230)
+TRACE_DEG = 60.0            # the traces' half height
+LEFT, RIGHT = (230, 115, 51), (51, 128, 230)   # visuals.yaml's left and right colours
+SIDE_COLOURS = (LEFT, RIGHT)
 INK, FAINT, PAPER = (235, 235, 240), (120, 125, 135), (24, 27, 33)
 
 
@@ -84,11 +87,11 @@ def render_frames(model: mujoco.MjModel, qpos: np.ndarray, base_body: str, track
 
 def side_panel(track: Track, k: int) -> np.ndarray:
     """(height, PANEL_WIDTH, 3): the time, the command of frame k, and the arm-leg traces up to it."""
-    from PIL import Image, ImageDraw, ImageFont
+    from PIL import Image, ImageDraw
 
     panel = Image.new("RGB", (PANEL_WIDTH, VIEW_SIZE[1]), PAPER)
     draw = ImageDraw.Draw(panel)
-    big, small = ImageFont.load_default(size=18), ImageFont.load_default(size=13)
+    big, small = _font(18), _font(13)
     vx, vy, wz = track.command[k]
     draw.text((16, 12), f"t = {track.time[k]:5.2f} s", font=big, fill=INK)
     draw.text((16, 44), "command", font=small, fill=FAINT)
@@ -104,21 +107,28 @@ def side_panel(track: Track, k: int) -> np.ndarray:
         box = (16, top + 20, PANEL_WIDTH - 16, top + 130)
         draw.rectangle(box, outline=FAINT)
         times = track.time[shown]
-        colours = (LEFT, RIGHT)
-        _trace(draw, box, times, track.time[k], leg_trace, colours[leg], 1)
-        _trace(draw, box, times, track.time[k], arm_trace, colours[arm], 3)
-    draw.text((16, VIEW_SIZE[1] - 24), "thick: arm   thin: leg   (last 2 s, +-60 deg)", font=small, fill=FAINT)
+        _trace(draw, box, times, track.time[k], leg_trace, SIDE_COLOURS[leg], 1)
+        _trace(draw, box, times, track.time[k], arm_trace, SIDE_COLOURS[arm], 3)
+    draw.text((16, VIEW_SIZE[1] - 24), f"thick: arm   thin: leg   (last {WINDOW_S:g} s, +-{TRACE_DEG:g} deg)",
+              font=small, fill=FAINT)
     return np.asarray(panel)
+
+
+@cache
+def _font(size: int) -> ImageFont.FreeTypeFont:
+    from PIL import ImageFont
+
+    return ImageFont.load_default(size=size)
 
 
 def _trace(draw: ImageDraw.ImageDraw, box: tuple[int, int, int, int], times: np.ndarray, now: float,
            angle: np.ndarray, colour: tuple[int, int, int], width: int) -> None:
-    """A trace of angles (rad) in the box: the last WINDOW_S seconds ending at `now`, +-60 degrees high."""
+    """A trace of angles (rad) in the box: the last WINDOW_S seconds ending at `now`, +-TRACE_DEG high."""
     if len(times) < 2:
         return
     left, top, right, bottom = box
     x = right - (now - times) / WINDOW_S * (right - left)
-    y = (top + bottom) / 2 - np.clip(np.degrees(angle) / 60.0, -1, 1) * (bottom - top) / 2
+    y = (top + bottom) / 2 - np.clip(np.degrees(angle) / TRACE_DEG, -1, 1) * (bottom - top) / 2
     draw.line(list(zip(x.tolist(), y.tolist(), strict=True)), fill=colour, width=width)
 
 
