@@ -61,11 +61,16 @@ def add_verbosity(parser: argparse.ArgumentParser) -> None:
 
 
 def configure_logging(level: int) -> None:
-    """hiwalk's loggers print their messages as they are (no level or module prefix, as the commands always
-    did) on stdout, from `level` up; other libraries' loggers are left as they are."""
-    handler = logging.StreamHandler(sys.stdout)
-    handler.setFormatter(logging.Formatter("%(message)s"))
-    root = logging.getLogger("hiwalk")
-    root.handlers[:] = [handler]
-    root.setLevel(level)
-    root.propagate = False
+    """hiwalk's loggers print their messages as they are, with no level or module prefix, as the commands always
+    did: progress and results on stdout from `level` up, warnings and errors on stderr always (-q keeps them).
+    Other libraries' loggers are left as they are."""
+    results = logging.StreamHandler(sys.stdout)
+    results.addFilter(lambda record: record.levelno < logging.WARNING)
+    problems = logging.StreamHandler(sys.stderr)
+    problems.setLevel(logging.WARNING)
+    logger = logging.getLogger("hiwalk")
+    for handler in (results, problems):
+        handler.setFormatter(logging.Formatter("%(message)s"))
+    logger.handlers[:] = [results, problems]
+    logger.setLevel(level)
+    logger.propagate = False

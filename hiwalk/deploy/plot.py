@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import sys
 from pathlib import Path
@@ -16,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hiwalk.cli_args import OneLineParser
+from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging
 from hiwalk.deploy.telemetry import CYCLES_DIR, META_FILE, RunFolderError, read_run
 from hiwalk.observation import quat_to_rpy
 from hiwalk.plotting import pyplot
@@ -24,6 +25,7 @@ from hiwalk.plotting import pyplot
 if TYPE_CHECKING:
     import matplotlib.pyplot as plt
 
+log = logging.getLogger(__name__)
 STATE_COLOURS = {"passive": "#dddddd", "ramp": "#fde2b3", "stand": "#cfe8cf", "walk": "#cfe0f5",
                  "damp": "#f5c6c6"}
 ARM_LEG_PAIRS = (("l_shoulder_pitch", "r_hip_pitch"), ("r_shoulder_pitch", "l_hip_pitch"))
@@ -158,16 +160,18 @@ def plot_run(folder: str | Path) -> list[Path]:
 def main(argv: list[str] | None = None) -> int:
     parser = OneLineParser(prog="hiwalk-plot", description="PNG plots of a deploy run folder.")
     parser.add_argument("run", type=Path, help="a run folder, e.g. runs/deploy/20250101-120000")
+    add_verbosity(parser)
     args = parser.parse_args(argv)
+    configure_logging(args.log_level)
     try:
         paths = plot_run(args.run)
     except PlotError as exc:
-        print(f"hiwalk-plot: {exc}", file=sys.stderr)
+        log.error(f"hiwalk-plot: {exc}")
         return 2
     except OSError as exc:
-        print(f"hiwalk-plot: {args.run / 'plots'}: cannot write the plots ({exc.strerror or exc})", file=sys.stderr)
+        log.error(f"hiwalk-plot: {args.run / 'plots'}: cannot write the plots ({exc.strerror or exc})")
         return 2
-    print("\n".join(str(p) for p in paths))
+    log.info("\n".join(str(p) for p in paths))
     return 0
 
 

@@ -3,18 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import signal
 import sys
 import threading
 
-from hiwalk.cli_args import OneLineParser, checked, positive_seconds
+from hiwalk.cli_args import OneLineParser, add_verbosity, checked, configure_logging, positive_seconds
 from hiwalk.extras import missing_extra
 from hiwalk.hal.bus import INTERFACES, expand_channels, socketcan_missing
 from hiwalk.hal.errors import HalError
 from hiwalk.mock.poses import INITIAL_POSES
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
 
+log = logging.getLogger(__name__)
 MIN_PHYSICS_DT_S = 1e-4  # finer steps only slow the simulation down
 
 
@@ -33,6 +35,7 @@ def parser() -> OneLineParser:
     p.add_argument("--imu-rate", type=checked(float, lambda v: math.isfinite(v) and v > 0, "a rate in Hz > 0"),
                    default=500.0, help="IMU frames per second (at most one per physics step)")
     p.add_argument("--seconds", type=positive_seconds, default=None, help="stop after this long (default: Ctrl-C)")
+    add_verbosity(p)
     return p
 
 
@@ -49,13 +52,14 @@ def check_timing(p: OneLineParser, args: argparse.Namespace, robot: Robot) -> No
 def main(argv: list[str] | None = None) -> int:
     p = parser()
     args = p.parse_args(argv)
+    configure_logging(args.log_level)
     if missing := missing_extra("mock"):
-        print(f"hiwalk-mock: {missing}", file=sys.stderr)
+        log.error(f"hiwalk-mock: {missing}")
         return 2
     try:
         robot = load_robot(args.robot)
     except RobotConfigError as error:
-        print(f"hiwalk-mock: {error}", file=sys.stderr)
+        log.error(f"hiwalk-mock: {error}")
         return 2
     check_timing(p, args, robot)
     from hiwalk.mock.robot import MockRobot  # MuJoCo loads here, after the arguments
@@ -69,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
                          physics_dt=args.physics_dt, initial=args.initial, imu_rate_hz=args.imu_rate)
         mock.open()
     except (HalError, ValueError) as error:
-        print(f"hiwalk-mock: {error}", file=sys.stderr)
+        log.error(f"hiwalk-mock: {error}")
         return 2
 
     stop = threading.Event()
@@ -79,11 +83,11 @@ def main(argv: list[str] | None = None) -> int:
     if timer is not None:
         timer.start()
     wiring = ", ".join(f"{port}={channel}" for port, channel in mock.channels.items())
-    print(f"hiwalk-mock: {robot.name} ({args.initial}) answering on {args.interface} {wiring}; Ctrl-C stops")
+    log.info(f"hiwalk-mock: {robot.name} ({args.initial}) answering on {args.interface} {wiring}; Ctrl-C stops")
     try:
         # A robot standing with its motors off falls within a second: it is held until a host speaks.
         if mock.wait_for_host(stop):
-            print(f"hiwalk-mock: a host spoke; simulating from {mock.sim_time:.2f} s")
+            log.info(f"hiwalk-mock: a host spoke; simulating from {mock.sim_time:.2f} s")
             mock.run_realtime(stop)
     finally:
         mock.close()
@@ -91,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
             timer.cancel()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
-    print(f"hiwalk-mock: stopped at {mock.sim_time:.2f} s simulated; {mock.stats}")
+    log.info(f"hiwalk-mock: stopped at {mock.sim_time:.2f} s simulated; {mock.stats}")
     return 0
 
 
