@@ -49,10 +49,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hiwalk.deploy.cli import DEFAULT_POLICY, Session, SessionOptions
 from hiwalk.deploy.clock import RealTimeClock
 from hiwalk.deploy.loop import STATES, CycleTimes, LoopConfig
 from hiwalk.deploy.safety import SafetyConfig
+from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionOptions
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_cycles
 from hiwalk.policy import OnnxPolicy

@@ -23,8 +23,9 @@ import tempfile
 from pathlib import Path
 
 from hiwalk.cli_args import OneLineParser, positive_seconds
-from hiwalk.deploy.cli import DEFAULT_POLICY, Session, SessionOptions, SignalRoute
+from hiwalk.deploy.cli import SignalRoute
 from hiwalk.deploy.loop import LoopConfig
+from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionOptions
 from hiwalk.deploy.state_machine import Event, State
 from hiwalk.robot import load_robot
 

@@ -32,9 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hiwalk.deploy.cli import DEFAULT_POLICY, Session, SessionOptions
 from hiwalk.deploy.commands import CommandSource, command_source
 from hiwalk.deploy.loop import LoopConfig
+from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionOptions
 from hiwalk.deploy.state_machine import EndReason, Event, State
 from hiwalk.deploy.telemetry import read_cycles, read_events, read_meta
 from hiwalk.hal.protocol import Fault

@@ -15,8 +15,9 @@ HEAVY = ("torch", "tensordict", "rsl_rl", "mujoco")
 ROBOT_SIDE = (
     "hiwalk.robot", "hiwalk.model_check", "hiwalk.observation", "hiwalk.policy",
     "hiwalk.hal.bus", "hiwalk.hal.imu", "hiwalk.hal.protocol", "hiwalk.hal.transmission", "hiwalk.hal.yesense",
-    "hiwalk.deploy.cli", "hiwalk.deploy.loop", "hiwalk.deploy.safety", "hiwalk.deploy.telemetry",
-    "hiwalk.deploy.commands", "hiwalk.deploy.clock", "hiwalk.deploy.state_machine", "hiwalk.deploy.plot",
+    "hiwalk.deploy.cli", "hiwalk.deploy.session", "hiwalk.deploy.loop", "hiwalk.deploy.safety",
+    "hiwalk.deploy.telemetry", "hiwalk.deploy.commands", "hiwalk.deploy.clock", "hiwalk.deploy.state_machine",
+    "hiwalk.deploy.plot",
 )
 
 
@@ -69,7 +70,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 def test_hiwalk_imports_have_no_cycle():
     graph = module_imports()
-    assert graph["hiwalk.deploy.cli"] >= {"hiwalk.robot", "hiwalk.policy"}  # the scan sees imports at all
+    assert graph["hiwalk.deploy.session"] >= {"hiwalk.robot", "hiwalk.policy"}  # the scan sees imports at all
     assert find_cycle(graph) is None, " -> ".join(find_cycle(graph))
 
 
@@ -84,7 +85,7 @@ def test_the_robot_side_imports_neither_torch_nor_mujoco():
 import importlib
 for name in {ROBOT_SIDE!r}:
     importlib.import_module(name)
-from hiwalk.deploy.cli import Session, SessionOptions
+from hiwalk.deploy.session import Session, SessionOptions
 session = Session(SessionOptions())
 print(session.robot.name, session.policy.metadata.arch)
 """)

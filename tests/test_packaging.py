@@ -43,7 +43,7 @@ def test_the_installed_package_finds_its_robot_and_policy_inside_itself(wheel, t
     site = tmp_path / "site-packages"
     zipfile.ZipFile(wheel).extractall(site)
     result = subprocess.run(
-        [sys.executable, "-c", "from hiwalk.deploy.cli import DEFAULT_POLICY\n"
+        [sys.executable, "-c", "from hiwalk.deploy.session import DEFAULT_POLICY\n"
                                "from hiwalk.robot import load_robot\n"
                                "print(load_robot().directory, DEFAULT_POLICY, sep='\\n')"],
         capture_output=True, text=True, cwd=tmp_path, env={"PYTHONPATH": str(site)}, timeout=120)

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hiwalk.deploy.cli import DEFAULT_POLICY
+from hiwalk.deploy.session import DEFAULT_POLICY
 from hiwalk.policy import OnnxPolicy
 from hiwalk.policy_file import (
     FORMAT,

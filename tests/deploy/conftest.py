@@ -14,8 +14,8 @@ import numpy as np
 import onnx
 import pytest
 
-from hiwalk.deploy.cli import Session, SessionOptions
 from hiwalk.deploy.loop import LoopConfig
+from hiwalk.deploy.session import Session, SessionOptions
 from hiwalk.deploy.state_machine import State
 from hiwalk.export import export_untrained_lstm
 from hiwalk.policy_file import METADATA_KEY

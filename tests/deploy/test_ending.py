@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from hiwalk.deploy.cli import DEFAULT_POLICY, Session
 from hiwalk.deploy.loop import LoopConfig
+from hiwalk.deploy.session import DEFAULT_POLICY, Session
 from hiwalk.deploy.state_machine import Event, State
 
 from .conftest import ROBOT, all_braking, quick_options

@@ -6,8 +6,9 @@ from __future__ import annotations
 import pytest
 
 from hiwalk.deploy import cli
-from hiwalk.deploy.cli import EXIT_CODES, run_session
+from hiwalk.deploy.cli import run_session
 from hiwalk.deploy.loop import LoopConfig
+from hiwalk.deploy.session import EXIT_CODES
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_events, read_meta
 from hiwalk.hal.protocol import Version, VersionLayout

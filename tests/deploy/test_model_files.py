@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from hiwalk.deploy.cli import Session, SessionError, SessionOptions
+from hiwalk.deploy.session import Session, SessionError, SessionOptions
 from hiwalk.robot import DEFAULT_ROBOT_DIR
 
 LOWER_LIMIT = {"hi.xml": ('range="-1.6 ', 'range="-1.5 '), "hi.urdf": ('lower="-1.6"', 'lower="-1.5"')}

@@ -14,8 +14,9 @@ import numpy as np
 import onnx
 import pytest
 
-from hiwalk.deploy.cli import DEFAULT_POLICY, EXIT_CODES, main
+from hiwalk.deploy.cli import main
 from hiwalk.deploy.loop import STATES, LoopConfig
+from hiwalk.deploy.session import DEFAULT_POLICY, EXIT_CODES
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_cycles, read_meta
 from hiwalk.policy_file import METADATA_KEY, read_policy_file

@@ -14,10 +14,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from hiwalk.deploy.cli import EXIT_CODES, Session, SessionError, main
+from hiwalk.deploy.cli import main
 from hiwalk.deploy.loop import STATES, TRIP_CAUSES, LoopConfig
 from hiwalk.deploy.plot import plot_run
 from hiwalk.deploy.safety import SafetyConfig, TripCause
+from hiwalk.deploy.session import EXIT_CODES, Session, SessionError
 from hiwalk.deploy.state_machine import EndReason, Event, State
 from hiwalk.deploy.telemetry import read_cycles, read_events, read_meta
 from hiwalk.hal.protocol import Fault, Mode

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hiwalk.deploy.cli import DEFAULT_POLICY
 from hiwalk.deploy.loop import LoopConfig
+from hiwalk.deploy.session import DEFAULT_POLICY
 from hiwalk.deploy.state_machine import EndReason, State
 from hiwalk.policy import OnnxPolicy, check_compatible
 
@@ -24,7 +24,7 @@ def test_the_shipped_policy_fits_the_robot_description() -> None:
 
 
 def test_the_shipped_policy_walks_forward_on_the_mock_without_a_trip(tmp_path) -> None:
-    from hiwalk.deploy.cli import Session
+    from hiwalk.deploy.session import Session
 
     walk_s = 12.0   # the demo's first segment: forward at 0.4 m/s
     options = quick_options(DEFAULT_POLICY, tmp_path / "runs", command=str(DEMO_COMMANDS),

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from hiwalk.deploy.cli import DEFAULT_POLICY, Session
 from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.safety import TripCause
+from hiwalk.deploy.session import DEFAULT_POLICY, Session
 from hiwalk.deploy.state_machine import EndReason, State
 from hiwalk.deploy.telemetry import read_cycles
 

@@ -13,9 +13,9 @@ import time
 import numpy as np
 import pytest
 
-from hiwalk.deploy.cli import EXIT_CODES
 from hiwalk.deploy.cli import main as deploy_main
 from hiwalk.deploy.loop import STATES
+from hiwalk.deploy.session import EXIT_CODES
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_cycles, read_meta
 from hiwalk.hal.bus import JointCommand, MotorBus, open_can_channel, socketcan_missing

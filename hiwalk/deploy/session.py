@@ -1,0 +1,301 @@
+"""One deploy session, composed in the order it needs its parts: the robot description and the policy checked,
+the run folder, the bus (and the mock, with --mock only), the probe, the loop, and the closing into damping.
+
+`hiwalk-deploy` (hiwalk.deploy.cli) parses the command line into SessionOptions, routes the signals and turns
+the session's outcome into its exit code and summary line; benchmarks and tests drive a Session directly.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from hiwalk.deploy.clock import ControlClock, LockstepClock, RealTimeClock
+from hiwalk.deploy.commands import CommandError, CommandSource, command_source
+from hiwalk.deploy.loop import MODES, STATES, TRIP_CAUSES, DeployLoop, LoopConfig, PolicyDriver, cycle_fields
+from hiwalk.deploy.safety import SafeBus, SafetyConfig, SafetyLayer
+from hiwalk.deploy.state_machine import EndReason, Schedule
+from hiwalk.deploy.telemetry import (
+    CAN_LOG_FILE,
+    DEFAULT_RUNS_DIR,
+    CanTrafficLog,
+    RunLog,
+    new_run_folder,
+    write_meta,
+)
+from hiwalk.extras import missing_extra
+from hiwalk.hal.bus import INTERFACES, REPLY_WINDOW_S, UDP_REPLY_TIMEOUT_S, MotorBus, expand_channels
+from hiwalk.hal.errors import HalError
+from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
+from hiwalk.model_check import check_mjcf, check_urdf
+from hiwalk.observation import ObservationSpec
+from hiwalk.policy import OnnxPolicy, PolicyFileError, PolicyMismatchError, check_deployable
+from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
+from hiwalk.shipped import POLICIES
+
+if TYPE_CHECKING:  # the mock loads MuJoCo: imported with --mock only, never on the robot
+    from hiwalk.mock.firmware import FirmwareIdentity
+    from hiwalk.mock.robot import MockFaults, MockRobot
+
+DEFAULT_POLICY = POLICIES / "hi_lstm.onnx"
+# How a session ended -> the process's exit status; the session records both in meta.json, the CLI exits with it.
+EXIT_CODES = {"finished": 0, "error": 1, "usage": 2, "refused": 3, "hardware": 4, "safety": 5,
+              "interrupt": 130, "terminate": 143}
+_END_CODES = {EndReason.FINISHED: "finished", EndReason.SAFETY: "safety", EndReason.INTERRUPT: "interrupt",
+              EndReason.TERMINATE: "terminate", EndReason.ERROR: "error"}
+IMU_WAIT_S = 0.5  # the first IMU sample must come within this
+
+
+class SessionError(Exception):
+    """A session that cannot start; `code` is a key of EXIT_CODES."""
+
+    def __init__(self, code: str, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+@dataclass
+class SessionOptions:
+    policy: Path = DEFAULT_POLICY
+    robot: Path = DEFAULT_ROBOT_DIR
+    can: str | None = None  # --can text; None: robot.yaml's port names
+    interface: str | None = None  # None: virtual with the mock, else socketcan
+    imu: str | None = None  # None: the mock's CAN frames with the mock or on UDP, else robot.yaml's
+    command: str = "0,0,0"
+    mock: bool = False
+    lockstep: bool = False
+    one_to_many: bool = False
+    passive_time: float | None = Schedule.passive_s
+    stand_time: float | None = Schedule.stand_s
+    rest_time: float | None = Schedule.rest_s
+    runs: Path = DEFAULT_RUNS_DIR
+    policy_digest: str | None = None  # --policy-digest: the network sha256 this session may run
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    mock_faults: MockFaults | None = None  # None: none injected
+    mock_initial: str = "standing"
+    mock_identities: dict[str, FirmwareIdentity] = field(default_factory=dict)  # joint -> what its motor reports
+    seed: int = 0
+    accept_unidentified_motors: bool = False  # motors whose firmware reports no version or model may move
+
+
+def _simulated_stamp(timestamp: float) -> float:
+    """The in-process mock stamps its frames with simulated time, the clock the session runs on."""
+    return timestamp
+
+
+def check_policy(policy: OnnxPolicy, robot: Robot, pinned: str | None = None) -> ObservationSpec:
+    """The record agrees with the robot description, its command ranges lie within robot.yaml's limits and
+    its digest is one this robot (and --policy-digest) allows (check_deployable); the observation spec it
+    builds."""
+    check_deployable(policy.metadata, robot, policy.path, pinned)
+    return ObservationSpec.from_dict(policy.metadata.observation)
+
+
+class Session:
+    """One deploy session: everything `hiwalk-deploy` builds, in the order it needs it.
+
+    `Session(options)` loads and checks (nothing opened yet); `open()` makes the run folder and opens the
+    mock, the bus and the IMU; `connect()` probes the motors and starts the loop in PASSIVE; `loop.step()` or
+    `run()` drive it; `close()` releases everything. Each step raises SessionError on a refusal.
+    """
+
+    def __init__(self, options: SessionOptions) -> None:
+        self.options = options
+        if options.mock and (missing := missing_extra("mock")):
+            raise SessionError("usage", f"--mock {missing}")
+        try:
+            # The robot's computer runs Pinocchio on hi.urdf; hi.xml is checked where MuJoCo runs it.
+            self.robot = load_robot(options.robot, check_models=False)
+            check_urdf(self.robot)
+            if options.mock:
+                check_mjcf(self.robot)
+        except RobotConfigError as exc:
+            raise SessionError("refused", str(exc)) from None
+        try:
+            self.policy = OnnxPolicy(options.policy)
+            self.spec = check_policy(self.policy, self.robot, options.policy_digest)
+        except (PolicyFileError, PolicyMismatchError) as exc:
+            raise SessionError("refused", str(exc)) from None
+        try:
+            self.safety = SafetyLayer(self.robot, 1.0 / self.robot.policy_rate_hz, options.safety)
+        except (RobotConfigError, ValueError) as exc:
+            raise SessionError("refused", f"safety layer: {exc}") from None
+        try:
+            self.channels = (expand_channels(self.robot, options.can) if options.can is not None
+                             else {port: port for port in self.robot.can.ports})
+        except HalError as exc:
+            raise SessionError("usage", str(exc)) from None
+        self.interface = options.interface or ("virtual" if options.mock else "socketcan")
+        if self.interface not in INTERFACES:
+            raise SessionError("usage", f"--interface {self.interface}: expected one of "
+                                        f"{', '.join(INTERFACES)}")
+        self.mock: MockRobot | None = None
+        self.bus: MotorBus | None = None
+        self.imu: ImuSource | None = None
+        self.commands: CommandSource | None = None
+        self.log: RunLog | None = None
+        self.loop: DeployLoop | None = None
+        self.clock: ControlClock | None = None
+        self.folder: Path | None = None
+        self.infos: dict[str, Any] = {}
+        self._meta: dict[str, Any] = {}
+
+    # ----------------------------------------------------------------------------------------------------
+    def open(self) -> None:
+        options, robot = self.options, self.robot
+        try:
+            self.commands = command_source(options.command)
+        except CommandError as exc:
+            raise SessionError("usage", str(exc)) from None
+        try:
+            self.folder = new_run_folder(options.runs)
+        except OSError as exc:
+            raise SessionError("usage", f"--runs {options.runs}: cannot make a run folder ({exc})") from None
+        self.log = RunLog(self.folder, cycle_fields(len(robot.joints), len(robot.policy_joints)))
+        self._meta = {
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "robot": robot.name,
+            "robot_dir": robot.directory, "description_hash": robot.description_hash,
+            "policy": options.policy, "policy_sha256": self.policy.metadata.network_sha256,
+            "policy_metadata": asdict(self.policy.metadata),
+            "options": {"can": options.can, "interface": self.interface, "channels": self.channels,
+                        "command": options.command, "mock": options.mock, "lockstep": options.lockstep,
+                        "one_to_many": options.one_to_many,
+                        "accept_unidentified_motors": options.accept_unidentified_motors},
+            "safety": asdict(options.safety), "loop": asdict(options.loop),
+            "joint_names": robot.joint_names, "policy_joint_names": robot.policy_joint_names,
+            "states": [s.value for s in STATES], "modes": [m.value for m in MODES],
+            "trip_causes": [None if c is None else c.value for c in TRIP_CAUSES],
+        }
+        write_meta(self.folder, self._meta)
+        period = 1.0 / robot.policy_rate_hz
+        if options.mock:
+            from hiwalk.mock.robot import MockRobot
+
+            self.mock = MockRobot(robot, interface=self.interface, channels=self.channels,
+                                  faults=options.mock_faults, seed=options.seed, initial=options.mock_initial,
+                                  identities=options.mock_identities)
+        if options.lockstep:
+            if self.mock is None:
+                raise SessionError("usage", "--lockstep needs --mock (it steps the simulated robot)")
+            self.clock = LockstepClock(self.mock, period)
+        else:
+            timeout = UDP_REPLY_TIMEOUT_S if self.interface == "udp_multicast" else RealTimeClock.reply_timeout_s
+            self.clock = RealTimeClock(period, reply_timeout_s=timeout, simulator=self.mock)
+        mock_imu = options.mock or self.interface == "udp_multicast"  # only the mock speaks UDP
+        if (options.imu or ("can" if mock_imu else robot.imu.source)) == "can":
+            self.imu = CanImu(clock=self.clock.now)
+        else:
+            self.imu = YesenseImu(robot.imu.device, baud=robot.imu.baud, clock=self.clock.now)
+        self.bus = MotorBus(robot, interface=self.interface, channels=self.channels, clock=self.clock.now,
+                            imu=self.imu if isinstance(self.imu, CanImu) else None,
+                            one_to_many=options.one_to_many, wait=self.clock.bus_wait,
+                            reply_window_s=max(REPLY_WINDOW_S, self.clock.reply_timeout_s),
+                            stamp=None if self.mock is None else _simulated_stamp)
+        try:
+            self.bus.open()
+            if self.mock is not None:
+                self.mock.open()
+            self.imu.open()
+            self.log.can_log = CanTrafficLog(self.folder / CAN_LOG_FILE, self.interface,
+                                             list(self.channels.values()), robot.can.fd)
+        except HalError as exc:
+            raise SessionError("hardware", str(exc)) from None
+        schedule = Schedule(passive_s=options.passive_time, stand_s=options.stand_time, rest_s=options.rest_time)
+        driver = PolicyDriver(robot, self.policy, self.spec)
+        self.loop = DeployLoop(robot, driver, SafeBus(self.bus), self.imu, self.safety, self.clock,
+                               self.commands, self.log, schedule, options.loop)
+
+    def connect(self) -> None:
+        """Every motor answers, none reports a fault or a temperature over the limit, the IMU delivers;
+        then the command timeout is set and the loop starts in PASSIVE."""
+        assert self.bus is not None and self.clock is not None and self.log is not None
+        assert self.imu is not None and self.loop is not None
+        bus, clock, log = self.bus, self.clock, self.log
+        try:
+            self.infos = bus.probe(accept_unidentified=self.options.accept_unidentified_motors)
+        except HalError as exc:
+            raise SessionError("hardware", str(exc)) from None
+        log.event(0.0, "probe", motors={name: {"port": i.port, "id": i.motor_id, "model": i.model,
+                                               "firmware": str(i.firmware), "hardware": str(i.hardware),
+                                               "identified": i.identified, "fault": i.fault,
+                                               "temperature": i.temperature}
+                                        for name, i in self.infos.items()})
+        unidentified = [name for name, info in self.infos.items() if not info.identified]
+        if unidentified:
+            # The operator's override, on record where the run is judged later.
+            log.event(0.0, "unidentified_motors_accepted", joints=unidentified)
+            self._meta["unidentified_motors_accepted"] = unidentified
+            assert self.folder is not None
+            write_meta(self.folder, self._meta)
+        faulted = [f"{name}: {info.fault_text}" for name, info in self.infos.items() if info.fault]
+        if faulted:
+            raise SessionError("hardware", f"motor faults before start: {'; '.join(faulted)}; clear them "
+                                           "(power-cycle or reboot the motors) before deploying")
+        limit = self.options.safety.max_temperature_c
+        hot = [f"{name} {info.temperature:.1f} C" for name, info in self.infos.items()
+               if info.temperature > limit]
+        if hot:
+            raise SessionError("hardware", f"motors over {limit:g} C before start: {', '.join(hot)}")
+        bus.set_command_timeout(self.robot.can.command_timeout_ms)
+        waited = 0.0
+        while self.imu.latest() is None and waited < IMU_WAIT_S:
+            clock.sleep(clock.period_s)
+            bus.receive(0.0)  # the CAN IMU's frames are read by the bus
+            waited += clock.period_s
+        if self.imu.latest() is None:
+            raise SessionError("hardware", f"IMU: no sample within {IMU_WAIT_S:g} s (robot.yaml imu: "
+                                           f"{self.robot.imu.source} {self.robot.imu.device})")
+        # Compile the policy's kernels now, not in the first walking cycle.
+        self.policy(np.zeros(self.policy.metadata.obs_dim, np.float32))
+        self.policy.reset()
+        self.loop.begin()
+
+    def run(self) -> str:
+        """Cycles until the session ends; the EXIT_CODES key for how it ended."""
+        assert self.loop is not None
+        return _END_CODES[self.loop.run()]
+
+    def close(self, code: str | None = None, message: str | None = None) -> None:
+        """Release everything; meta.json gets how the session ended. Safe after a partial open; a part that
+        fails to close does not keep the others, or the run folder, from closing."""
+        failures = []
+        for part in (self.commands, self.imu, self.bus, self.mock):
+            try:
+                if part is not None:
+                    part.close()
+            except Exception as exc:
+                failures.append(f"{type(part).__name__}.close: {exc!r}")
+        if self.log is not None:
+            for failure in failures:
+                self.log.event(0.0, "close_failed", detail=failure)
+            if message is not None:
+                started = math.nan if self.loop is None else self.loop.started_at
+                elapsed = 0.0 if math.isnan(started) else self.loop.clock.now() - started
+                self.log.event(elapsed, "refused" if code in ("refused", "hardware", "usage") else "ended",
+                               code=code, detail=message)
+            self.log.close()
+        if self.folder is not None:
+            self._meta.update(ended=time.strftime("%Y-%m-%dT%H:%M:%S%z"), exit=code,
+                              exit_code=EXIT_CODES.get(code or ""), message=message)
+            if self.loop is not None:
+                transitions = [[t.source.value, t.target.value, t.event.value, t.time, t.cause]
+                               for t in self.loop.machine.history]
+                self._meta.update(timing=self.timing(), bus_stats=asdict(self.loop.bus.stats),
+                                  transitions=transitions)
+            if self.mock is not None:
+                self._meta["mock_stats"] = asdict(self.mock.stats)
+            write_meta(self.folder, self._meta)
+
+    def timing(self) -> dict[str, Any]:
+        """The loop's timing summary; with the real-time mock also how far it fell behind the wall clock."""
+        assert self.loop is not None
+        summary: dict[str, Any] = self.loop.times.summary()
+        if isinstance(self.clock, RealTimeClock) and self.mock is not None:
+            summary["mock_behind_s"] = self.clock.stretched_s
+        return summary
