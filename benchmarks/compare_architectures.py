@@ -370,9 +370,9 @@ Evaluator = Callable[[Path, int], dict[str, float]]
 
 
 def load_evaluator() -> Evaluator:
-    """hiwalk.eval.suite, imported only when gait metrics are asked for."""
+    """hiwalk.eval.trials, imported only when gait metrics are asked for."""
     try:
-        from hiwalk.eval.suite import EvalConfig, evaluate
+        from hiwalk.eval.trials import EvalConfig, evaluate
     except ImportError as exc:
         raise UsageError(f"--eval-episodes: the evaluation suite is not available ({exc}); use --eval-episodes 0"
                          ) from None

@@ -21,7 +21,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from hiwalk.eval.cli import non_negative_int, positive_int
-from hiwalk.eval.suite import EvalConfig, EvalError, EvalReport, evaluate
+from hiwalk.eval.errors import EvalError
+from hiwalk.eval.trials import EvalConfig, EvalReport, evaluate
 from hiwalk.export import ExportParityError
 from hiwalk.policy import PolicyFileError, PolicyMismatchError
 from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot

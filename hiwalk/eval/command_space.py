@@ -1,5 +1,5 @@
 """What the grid, standing and coordination trials score: the whole command space, standing still, the walk's
-feet and motors. Pure functions over a `Rollout` (hiwalk.eval.suite) and the metrics in hiwalk.eval.metrics.
+feet and motors. Pure functions over a `Rollout` (hiwalk.eval.rollout) and the metrics in hiwalk.eval.metrics.
 
 The grid holds steady commands at the edges and middles of the trained ranges: each axis alone (its edges, half
 edges and middle, each unless zero), forward with each edge of the turn and of the
@@ -29,7 +29,7 @@ from hiwalk.eval.metrics import (
 )
 
 if TYPE_CHECKING:
-    from hiwalk.eval.suite import Rollout
+    from hiwalk.eval.rollout import Rollout
 
 AXES = ("vx", "vy", "yaw_rate")
 

@@ -8,7 +8,16 @@ correlation of each shoulder's pitch with the opposite hip's pitch.
 
 from __future__ import annotations
 
+import math
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from hiwalk.eval.rollout import Rollout
+
+TRACKING_SETTLE_S = 1.0   # tracking is scored this long after the start and after each command change
+GAIT_SETTLE_S = 2.0       # the gait is scored this long after walking starts
 
 
 def fall_rate(fell: np.ndarray) -> float:
@@ -160,3 +169,77 @@ def mechanical_power(torque: np.ndarray, joint_speed: np.ndarray) -> np.ndarray:
 def cost_of_transport(power_w: float, mass_kg: float, speed_m_s: float) -> float:
     """Dimensionless P / (m g v); NaN when the robot does not move."""
     return float(power_w / (mass_kg * 9.81 * abs(speed_m_s))) if abs(speed_m_s) > 1e-6 else float("nan")
+
+
+# ----------------------------------------------------------------------------------------------------------
+# over a rollout or a run: settling, tracking and the gait
+
+def steps_since_change(signal: np.ndarray) -> np.ndarray:
+    """(T, N, ...) -> (T, N): policy steps since the signal last changed (0 at the first sample and at each
+    change; NaN counts as a change, so a NaN stretch restarts the count when it ends)."""
+    changed = np.ones(signal.shape[:2], dtype=bool)
+    difference = signal[1:] != signal[:-1]
+    changed[1:] = difference.reshape(*difference.shape[:2], -1).any(-1)
+    index = np.where(changed, np.arange(signal.shape[0])[:, None], 0)
+    return np.arange(signal.shape[0])[:, None] - np.maximum.accumulate(index, axis=0)
+
+
+def tracking_mask(valid: np.ndarray, command: np.ndarray, dt: float) -> np.ndarray:
+    """Samples scored for tracking: valid, and at least TRACKING_SETTLE_S after the start and each command
+    change."""
+    settle = round(TRACKING_SETTLE_S / dt)
+    since_start = np.arange(1, valid.shape[0] + 1)[:, None]
+    return valid & (since_start >= settle) & (steps_since_change(command) >= settle)
+
+
+def mean_tracking_error(actual: np.ndarray, commanded: np.ndarray, dt: float, mask: np.ndarray) -> float:
+    """The mean absolute error over the samples of `mask`; NaN when there are none."""
+    if not mask.any():
+        return math.nan
+    return tracking_error(actual, commanded, dt, settle_s=0.0, valid=mask)
+
+
+def tracking_metrics(data: Rollout, cycle_time: float) -> dict[str, float]:
+    """Mean absolute error of the gait-cycle mean velocity. The settling time (TRACKING_SETTLE_S) is longer
+    than a cycle, so every scored window lies within one command and before any fall."""
+    mask = tracking_mask(data.valid, data.command, data.dt)
+    window = steps_of(cycle_time, data.dt)
+    return {"vx_tracking_error": mean_tracking_error(cycle_mean(data.vx, window), data.command[..., 0],
+                                                     data.dt, mask),
+            "yaw_rate_tracking_error": mean_tracking_error(cycle_mean(data.yaw_rate, window),
+                                                           data.command[..., 2], data.dt, mask)}
+
+
+GAIT_METRICS = ("arm_leg_correlation_left", "arm_leg_correlation_right", "swing_amplitude_deg_left",
+                "swing_amplitude_deg_right")
+
+
+def gait_metrics(shoulder_pitch: np.ndarray, hip_pitch: np.ndarray, foot_contact: np.ndarray | None) -> \
+        dict[str, float]:
+    """Coordination of one walk, (T, 2) each (left, right); without foot contact the symmetry index is the hip
+    swing's alone (`hip_swing_symmetry_index`)."""
+    r_left, r_right = arm_leg_correlation(shoulder_pitch, hip_pitch)
+    metrics = dict(zip(GAIT_METRICS, (r_left, r_right, swing_amplitude_deg(shoulder_pitch[:, 0]),
+                                      swing_amplitude_deg(shoulder_pitch[:, 1])), strict=True))
+    if foot_contact is None:
+        metrics["hip_swing_symmetry_index"] = symmetry_index(swing_amplitude_deg(hip_pitch[:, 0]),
+                                                             swing_amplitude_deg(hip_pitch[:, 1]))
+    else:
+        metrics["gait_symmetry_index"] = gait_symmetry_index(hip_pitch, foot_contact)
+    return metrics
+
+
+def gait_metrics_over(data: Rollout, rows: np.ndarray, robots: np.ndarray, min_samples: int) -> dict[str, float]:
+    """Gait metrics of each robot in `robots` over the time rows `rows`, averaged over the robots; NaN when
+    there are none or fewer than `min_samples` rows."""
+    names = (*GAIT_METRICS, "gait_symmetry_index")
+    if robots.size == 0 or rows.size < min_samples:
+        return dict.fromkeys(names, math.nan)
+    per_robot = [gait_metrics(data.shoulder_pitch[rows, i], data.hip_pitch[rows, i], data.foot_contact[rows, i])
+                 for i in robots]
+    return {name: float(np.mean([m[name] for m in per_robot])) for name in names}
+
+
+def steps_of(seconds: float, dt: float) -> int:
+    """Whole policy steps of `dt` in `seconds`, at least one."""
+    return max(1, round(seconds / dt))

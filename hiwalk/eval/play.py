@@ -26,21 +26,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hiwalk.eval.cli import USER_ERRORS, OneLineParser, format_table, positive_seconds, write_plots
-from hiwalk.eval.suite import (
-    GAIT_SETTLE_S,
-    EvalError,
-    EvalReport,
-    Traces,
-    env_config,
-    gait_metrics_over,
-    load_policy,
-    make_env,
-    randomization_settings,
-    rollout,
-    tracking_metrics,
-    tracking_traces,
-)
+from hiwalk.eval.cli import USER_ERRORS, OneLineParser, positive_seconds
+from hiwalk.eval.errors import EvalError
+from hiwalk.eval.metrics import GAIT_SETTLE_S, gait_metrics_over, tracking_metrics
+from hiwalk.eval.report import format_table, write_plots
+from hiwalk.eval.rollout import env_config, load_policy, make_env, randomization_settings, rollout
+from hiwalk.eval.trials import EvalReport, Traces, tracking_traces
 from hiwalk.extras import missing_extra
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, load_robot
 from hiwalk.train.cli import export_main

@@ -20,7 +20,8 @@ from hiwalk.eval.metrics import (
     start_time,
     stop_time,
 )
-from hiwalk.eval.suite import FLOORS, EvalReport, Rollout
+from hiwalk.eval.rollout import Rollout
+from hiwalk.eval.trials import FLOORS, EvalReport
 
 DT, CYCLE = 0.02, 0.5
 CYCLE_STEPS = round(CYCLE / DT)

@@ -18,18 +18,9 @@ from hiwalk.deploy.loop import STATES, cycle_fields
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import CycleLog, EventLog, write_meta
 from hiwalk.eval import cli
-from hiwalk.eval.suite import (
-    FLOORS,
-    EvalConfig,
-    env_config,
-    evaluate,
-    evaluate_run,
-    hold_commands,
-    load_policy,
-    make_env,
-    randomization_settings,
-    rollout,
-)
+from hiwalk.eval.report import evaluate_run
+from hiwalk.eval.rollout import env_config, hold_commands, load_policy, make_env, randomization_settings, rollout
+from hiwalk.eval.trials import FLOORS, EvalConfig, evaluate
 from hiwalk.policy import PolicyMismatchError
 
 from ..deploy.conftest import ROBOT, doctored_policy, policy_path, quick_options  # noqa: F401 (a fixture)
@@ -278,7 +269,8 @@ def test_the_command_scores_a_real_lockstep_session(policy_path, tmp_path, capsy
 
 
 def test_tracking_scores_the_cycle_mean_velocity_not_the_sway_within_a_step():
-    from hiwalk.eval.suite import Rollout, tracking_metrics
+    from hiwalk.eval.metrics import tracking_metrics
+    from hiwalk.eval.rollout import Rollout
 
     dt, cycle, steps = 0.02, 0.5, 300
     t = dt * np.arange(1, steps + 1)[:, None]
