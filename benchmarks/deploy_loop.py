@@ -60,7 +60,7 @@ from hiwalk.robot import load_robot
 
 
 def untrained_policy(folder: Path) -> Path:
-    from hiwalk.export import export_untrained_lstm
+    from hiwalk.train.export import export_untrained_lstm
 
     return export_untrained_lstm(load_robot(), folder / "untrained_lstm.onnx")
 

@@ -7,6 +7,11 @@ bounded; a bad record is one line, `file: field: what was expected`. The network
 model (graph, weights, opsets, every other metadata entry) serialised without the record itself, so the
 record can carry it: the exporter stamps it, and `read_policy_file` recomputes it and refuses a file whose
 network is not the one the record was stamped for. Nothing here imports torch.
+
+Formats: `hiwalk-policy/3` (what hiwalk-export writes) adds what evaluation reads back, the gait reference's
+joints and the training randomisation ranges; `hiwalk-policy/2` (the network digest, without them) is still
+read, deployed and evaluated, evaluation falling back to its defaults; `hiwalk-policy/1` (no digest) is refused
+with the command that re-stamps it as `hiwalk-policy/2`.
 """
 
 from __future__ import annotations
@@ -27,8 +32,11 @@ from typing_extensions import TypedDict
 from hiwalk.schema import describe_validation_error
 
 METADATA_KEY = "hiwalk_policy"
-FORMAT = "hiwalk-policy/2"
+FORMAT = "hiwalk-policy/3"
+DIGEST_FORMAT = "hiwalk-policy/2"  # the network digest without the gait joints and randomisation: still read
+FORMATS = (DIGEST_FORMAT, FORMAT)
 OLD_FORMATS = ("hiwalk-policy/1",)  # no network digest: hiwalk-export --restamp adds one
+EVALUATION_FIELDS = ("gait", "randomization")  # in a FORMAT record, not in a DIGEST_FORMAT one
 MAX_RECORD_CHARS = 1 << 16  # the shipped record is 2 kB
 MAX_POLICY_BYTES = 1 << 28  # 256 MB; the shipped policy is 0.65 MB
 # The gait clock: sampled at least twice per cycle (else its phase aliases), and a cycle slower than this is
@@ -56,6 +64,7 @@ def _rising(pair: list[float]) -> list[float]:
 
 
 Range = Annotated[list[Finite], Field(min_length=2, max_length=2), AfterValidator(_rising)]
+Pair = Annotated[list[int | Finite], Field(min_length=2, max_length=2)]  # [x, x] fixes a randomised value
 
 
 class ObservationRecord(TypedDict):
@@ -81,6 +90,21 @@ class CommandRecord(TypedDict):
     standing_fraction: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
 
 
+class GaitRecord(TypedDict):
+    """`GaitConfig`'s joints as trained: each leg's hip, knee and ankle pitch, and the shoulder pitches the arms
+    swing with; evaluation scores the gait on these joints."""
+
+    __pydantic_config__ = ConfigDict(extra="forbid", strict=True)  # type: ignore[misc]
+    left_leg: tuple[Name, Name, Name]
+    right_leg: tuple[Name, Name, Name]
+    arms: tuple[Name, Name]
+
+
+# `RandomizationConfig` as trained, a table of flags, numbers and [low, high] pairs; what each entry means is
+# the training config's to check when evaluation rebuilds the environment from it.
+RandomizationRecord = Annotated[dict[Name, bool | int | Finite | Pair], Field(max_length=64)]
+
+
 @dataclass(frozen=True, config=ConfigDict(strict=True, extra="forbid"))
 class PolicyMetadata:
     """What a policy needs from the deployment to act as it did in training. Validated on construction
@@ -104,7 +128,9 @@ class PolicyMetadata:
     iteration: Count
     env_steps: Count
     network_sha256: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
-    format: Literal["hiwalk-policy/2"] = FORMAT
+    gait: GaitRecord | None = None  # FORMAT only: the gait reference's joints
+    randomization: RandomizationRecord | None = None  # FORMAT only: the training randomisation ranges
+    format: Literal["hiwalk-policy/2", "hiwalk-policy/3"] = FORMAT
 
     @model_validator(mode="after")
     def _consistent(self) -> PolicyMetadata:
@@ -118,10 +144,25 @@ class PolicyMetadata:
         if not shortest <= self.cycle_time <= MAX_CYCLE_TIME_S:
             raise ValueError(f"cycle_time: expected a gait cycle of {shortest:g} s (two policy steps) to "
                              f"{MAX_CYCLE_TIME_S:g} s, got {self.cycle_time:g}")
+        carried = [name for name in EVALUATION_FIELDS if getattr(self, name) is not None]
+        if self.format == FORMAT and len(carried) < len(EVALUATION_FIELDS):
+            missing = next(name for name in EVALUATION_FIELDS if name not in carried)
+            raise ValueError(f"{missing}: missing required field (format {FORMAT})")
+        if self.format == DIGEST_FORMAT and carried:
+            raise ValueError(f"{carried[0]}: not a field of format {DIGEST_FORMAT} (it came with {FORMAT})")
         return self
 
+    @property
+    def carries_evaluation_fields(self) -> bool:
+        """Whether the record says how it was trained (gait joints, randomisation), or evaluation must guess."""
+        return self.format == FORMAT
+
     def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+        record = dataclasses.asdict(self)
+        for name in EVALUATION_FIELDS:  # a DIGEST_FORMAT record is written as it was, without them
+            if record[name] is None:
+                del record[name]
+        return json.dumps(record, sort_keys=True)
 
 
 _METADATA = TypeAdapter(PolicyMetadata)
@@ -220,7 +261,7 @@ def stamp(model: onnx.ModelProto, record: dict[str, Any], where: str | Path) -> 
     kept = [entry for entry in model.metadata_props if entry.key != METADATA_KEY]
     del model.metadata_props[:]
     model.metadata_props.extend(kept)
-    text = json.dumps({**record, "network_sha256": network_digest(model), "format": FORMAT})
+    text = json.dumps({"format": FORMAT, **record, "network_sha256": network_digest(model)})
     metadata = parse_metadata(text, where)
     entry = model.metadata_props.add()
     entry.key, entry.value = METADATA_KEY, metadata.to_json()
@@ -228,19 +269,23 @@ def stamp(model: onnx.ModelProto, record: dict[str, Any], where: str | Path) -> 
 
 
 def restamp(source: str | Path, target: str | Path) -> PolicyMetadata:
-    """An old-format policy in the current format, with its digest, the network untouched; written to
-    `target` atomically (it may be `source`). Stamping vouches for the network: only for files you trust."""
+    """An old-format policy with its network digest (DIGEST_FORMAT: the old record carries no gait joints or
+    randomisation), the network untouched; a file in a readable format is verified and kept in its format.
+    Written to `target` atomically (it may be `source`). Stamping vouches for the network: only for files you
+    trust."""
     source, target = Path(source), Path(target)
     model, _ = _read_model(source)
     text = _record_of(model, source)
     found = _format_of(text)
-    if found == FORMAT:
+    if found in FORMATS:
         read_policy_file(source)  # a current file is only ever copied as it is, and only if it verifies
     elif found not in OLD_FORMATS:
         raise PolicyFileError(f"{source}: policy metadata format {found!r}, expected one of "
-                              f"{', '.join((*OLD_FORMATS, FORMAT))}")
+                              f"{', '.join((*OLD_FORMATS, *FORMATS))}")
     record = json.loads(text)
     record.pop("network_sha256", None)
+    if found in OLD_FORMATS:
+        record["format"] = DIGEST_FORMAT
     metadata = stamp(model, record, source)
     partial = target.with_name(f".{target.name}.partial")
     try:

@@ -74,6 +74,18 @@ def test_hiwalk_imports_have_no_cycle():
     assert find_cycle(graph) is None, " -> ".join(find_cycle(graph))
 
 
+def test_no_module_calls_a_command_line_and_export_lives_with_training():
+    """A command line (a `cli` module) is an entry point only: what another part needs from it is a function
+    elsewhere (playback exports a checkpoint through hiwalk.train.checkpoint_export, not hiwalk-export)."""
+    graph = module_imports()
+    callers = {module: sorted(d for d in dependencies if d.rsplit(".", 1)[-1] == "cli")
+               for module, dependencies in graph.items()}
+    assert {module: clis for module, clis in callers.items() if clis} == {}
+    assert "hiwalk.train.export" in graph["hiwalk.train.runner"] and "hiwalk.export" not in graph
+    assert not {d for d in graph["hiwalk.train.export"] if not d.startswith("hiwalk.train.")} - {
+        "hiwalk.policy", "hiwalk.policy_file", "hiwalk.robot"}
+
+
 def test_the_cycle_finder_finds_one():
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
 

@@ -10,7 +10,6 @@ import onnx
 import pytest
 from rsl_rl.runners import OnPolicyRunner
 
-from hiwalk.export import export_policy
 from hiwalk.policy import (
     OnnxPolicy,
     PolicyFileError,
@@ -22,6 +21,7 @@ from hiwalk.policy import (
 from hiwalk.policy_file import METADATA_KEY, stamp
 from hiwalk.robot import load_robot
 from hiwalk.train.config import apply_overrides, preset
+from hiwalk.train.export import export_policy
 from hiwalk.train.null_env import null_env_for
 from hiwalk.train.runner import build_train_cfg
 

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 from hiwalk.deploy.session import DEFAULT_POLICY
 from hiwalk.policy import OnnxPolicy
 from hiwalk.policy_file import (
+    DIGEST_FORMAT,
     FORMAT,
     METADATA_KEY,
     PolicyFileError,
@@ -48,8 +49,39 @@ def _refused(text: str, match: str) -> str:
 
 def test_the_shipped_record_parses_and_round_trips(record):
     metadata = parse_metadata(json.dumps(record), "p.onnx")
-    assert metadata.format == FORMAT and metadata.joint_names[0] == "l_hip_pitch"
+    assert metadata.format == DIGEST_FORMAT and metadata.joint_names[0] == "l_hip_pitch"
     assert parse_metadata(metadata.to_json(), "p.onnx") == metadata
+    assert json.loads(metadata.to_json()) == record  # written back as it was: no fields of the newer format
+    assert (metadata.gait, metadata.randomization, metadata.carries_evaluation_fields) == (None, None, False)
+
+
+GAIT = {"left_leg": ["l_hip_pitch", "l_knee", "l_ankle_pitch"], "right_leg": ["r_hip_pitch", "r_knee", "r_ankle_pitch"],
+        "arms": ["l_shoulder_pitch", "r_shoulder_pitch"]}
+RANDOMIZATION = {"enabled": True, "friction": [0.3, 1.5], "action_latency_physics_steps": [0, 4], "push_lin_vel": 1.0}
+
+
+def test_the_newer_record_carries_what_evaluation_needs_and_round_trips(record):
+    newer = {**record, "format": FORMAT, "gait": GAIT, "randomization": RANDOMIZATION}
+    metadata = parse_metadata(json.dumps(newer), "p.onnx")
+    assert metadata.carries_evaluation_fields and metadata.randomization == RANDOMIZATION
+    assert metadata.gait["arms"] == tuple(GAIT["arms"])
+    assert parse_metadata(metadata.to_json(), "p.onnx") == metadata
+    assert type(metadata.randomization["action_latency_physics_steps"][0]) is int  # integer steps stay integers
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"format": FORMAT, "gait": GAIT}, r"p\.onnx: bad policy metadata: randomization: missing required field"),
+    ({"format": FORMAT, "randomization": RANDOMIZATION}, r"gait: missing required field"),
+    ({"gait": GAIT, "randomization": RANDOMIZATION}, r"gait: not a field of format hiwalk-policy/2"),
+    ({"format": FORMAT, "gait": {**GAIT, "arms": ["l_shoulder_pitch"]}, "randomization": RANDOMIZATION},
+     r"gait\.arms"),
+    ({"format": FORMAT, "gait": GAIT, "randomization": {"friction": [0.3, float("nan")]}},
+     r"randomization\.friction"),
+    ({"format": FORMAT, "gait": GAIT, "randomization": {"friction": "wide"}}, r"randomization\.friction"),
+])
+def test_the_newer_fields_come_together_with_their_format_and_are_checked(record, change, message):
+    message_text = _refused(json.dumps({**record, **change}), message)
+    assert message_text.count(":") >= 2  # file: field: what was expected
 
 
 def _set(path: str, value):
@@ -80,7 +112,8 @@ def _set(path: str, value):
     (_set("observation.extra", 1), r"observation\.extra: unknown field"),
     (_set("surprise", 1), r"surprise: unknown field"),
     (lambda r: r.pop("kd"), r"kd: missing required field"),
-    (_set("format", "hiwalk-policy/9"), r"format: expected 'hiwalk-policy/2', got 'hiwalk-policy/9'"),
+    (_set("format", "hiwalk-policy/9"),
+     r"format: expected 'hiwalk-policy/2' or 'hiwalk-policy/3', got 'hiwalk-policy/9'"),
 ])
 def test_a_bad_record_is_one_line_naming_the_field(record, change, message):
     bad = json.loads(json.dumps(record))
@@ -214,7 +247,7 @@ def test_an_old_format_file_says_how_to_restamp_it_and_restamping_keeps_its_netw
     new = tmp_path / "new.onnx"
     assert export_main(["--restamp", str(old), "--output", str(new)]) == 0
     digest = read_policy_file(new).metadata.network_sha256
-    assert f"new.onnx: {FORMAT}, network sha256 {digest}" in capsys.readouterr().out
+    assert f"new.onnx: {DIGEST_FORMAT}, network sha256 {digest}" in capsys.readouterr().out
     assert _raw_actions(new).tobytes() == _raw_actions(old).tobytes()  # bit-identical
     assert digest == read_policy_file(DEFAULT_POLICY).metadata.network_sha256
     OnnxPolicy(new)
@@ -223,7 +256,7 @@ def test_an_old_format_file_says_how_to_restamp_it_and_restamping_keeps_its_netw
 def test_restamping_in_place_and_what_it_refuses(tmp_path):
     old = _old_format(DEFAULT_POLICY, tmp_path / "old.onnx")
     restamp(old, old)
-    assert read_policy_file(old).metadata.format == FORMAT
+    assert read_policy_file(old).metadata.format == DIGEST_FORMAT  # the old record says nothing of its gait
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old.onnx"]  # no partial file left
     with pytest.raises(PolicyFileError, match="digest"):  # a stamped file that no longer verifies stays refused
         restamp(_flip_middle(DEFAULT_POLICY, tmp_path / "bad.onnx"), tmp_path / "out.onnx")

@@ -17,18 +17,14 @@ import sys
 from pathlib import Path
 
 from hiwalk.cli_args import OneLineParser, checked, finite_speed, non_negative_int, positive_int, positive_seconds
-from hiwalk.deploy.telemetry import RunFolderError, read_run
-from hiwalk.eval.errors import EvalError
+from hiwalk.deploy.telemetry import read_run
+from hiwalk.eval.errors import USER_ERRORS
 from hiwalk.eval.metrics import GAIT_SETTLE_S
 from hiwalk.eval.report import evaluate_run, format_grid, format_push_curve, format_table, write_plots, write_report
 from hiwalk.eval.rollout import RANDOMIZATION_LEVELS
 from hiwalk.eval.trials import TRIALS, EvalConfig, evaluate
 from hiwalk.extras import missing_extra
-from hiwalk.policy import PolicyFileError, PolicyMismatchError
-from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot
-
-USER_ERRORS = (EvalError, PolicyFileError, PolicyMismatchError, RobotConfigError, RunFolderError)
-
+from hiwalk.robot import DEFAULT_ROBOT_DIR, load_robot
 
 grid_seconds = checked(float, lambda v: math.isfinite(v) and v > GAIT_SETTLE_S,
                        f"a number of seconds > {GAIT_SETTLE_S:g} (the settling time)")

@@ -12,6 +12,7 @@ exported .onnx file, or a run's checkpoint (runs/NAME/model_<it>.pt), exported o
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import os
 import shutil
@@ -26,21 +27,21 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hiwalk.eval.cli import USER_ERRORS, OneLineParser, positive_seconds
-from hiwalk.eval.errors import EvalError
+from hiwalk.cli_args import OneLineParser, positive_seconds
+from hiwalk.eval.errors import USER_ERRORS, EvalError
 from hiwalk.eval.metrics import GAIT_SETTLE_S, gait_metrics_over, tracking_metrics
 from hiwalk.eval.report import format_table, write_plots
-from hiwalk.eval.rollout import env_config, load_policy, make_env, randomization_settings, rollout
+from hiwalk.eval.rollout import env_config, fallback_notice, load_policy, make_env, randomization_settings, rollout
 from hiwalk.eval.trials import EvalReport, Traces, tracking_traces
 from hiwalk.extras import missing_extra
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, load_robot
-from hiwalk.train.cli import export_main
 
 # Nothing above imports MuJoCo (it picks its GL backend when first imported, and main() chooses one first) or
 # torch (--help and a usage error stay quick).
 if TYPE_CHECKING:
     import mujoco
 
+log = logging.getLogger(__name__)
 DEFAULT_COMMANDS = "0.4,0,0@10"
 VIDEO_SIZE = (320, 240)  # width, height
 VIDEO_FPS = 25
@@ -123,17 +124,20 @@ def choose_gl_backend() -> str | None:
 
 
 @contextmanager
-def onnx_policy(path: Path) -> Iterator[Path]:
-    """The .onnx file itself, or a checkpoint exported (and parity-checked) into a temporary file."""
+def onnx_policy(path: Path, robot: Robot) -> Iterator[Path]:
+    """The .onnx file itself, or a checkpoint exported (and parity-checked) into a temporary file; EvalError
+    (one line, naming the file) when the checkpoint cannot be exported."""
     if path.suffix != ".pt":
         yield path
         return
+    from hiwalk.train.checkpoint_export import EXPORT_ERRORS, export_checkpoint, pick_checkpoint  # torch
+
     with tempfile.TemporaryDirectory(prefix="hiwalk-play-") as directory:
         exported = Path(directory) / f"{path.stem}.onnx"
         try:
-            export_main([str(path.parent), "--checkpoint", path.name, "--output", str(exported)])
-        except SystemExit as exc:  # export_main has printed its one-line error
-            raise SystemExit(2) from exc
+            export_checkpoint(path.parent, pick_checkpoint(path.parent, path.name), exported, robot)
+        except EXPORT_ERRORS as exc:
+            raise EvalError(str(exc)) from None
         yield exported
 
 
@@ -209,11 +213,12 @@ def main(argv: list[str] | None = None) -> int:
               "no video, plots only")
     if backend is not None:
         os.environ["MUJOCO_GL"] = backend
-    with onnx_policy(args.policy) as path:
-        try:
-            run = play(path, args.commands, args.seconds, load_robot(args.robot))
-        except USER_ERRORS as exc:
-            p.exit(2, f"hiwalk-play: error: {exc}\n")
+    try:
+        robot = load_robot(args.robot)
+        with onnx_policy(args.policy, robot) as path:
+            run = play(path, args.commands, args.seconds, robot)
+    except USER_ERRORS as exc:
+        p.exit(2, f"hiwalk-play: error: {exc}\n")
     report, frames = run.report, []
     if backend is not None:
         try:
@@ -249,7 +254,9 @@ def play(policy_path: Path, segments: list[Segment], seconds: float | None, robo
     # the env draws the first command (so its first observation holds it) and never redraws
     commands = {**metadata.commands, "lin_vel_x": [first[0]] * 2, "lin_vel_y": [first[1]] * 2,
                 "ang_vel_z": [first[2]] * 2, "standing_fraction": 0.0, "resample_interval_s": 2.0 * duration}
-    randomization, _ = randomization_settings("off", policy_path)
+    randomization, source = randomization_settings("off", metadata, policy_path)
+    if notice := fallback_notice(metadata, policy_path, source):
+        log.warning(notice)
     env = make_env(env_config(metadata, 1, duration, randomization, commands=commands), robot, seed=0)
 
     def set_command(k: int, alive: np.ndarray) -> None:

@@ -9,6 +9,7 @@ measurements allow: it needs numpy only, no torch or MuJoCo.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 from pathlib import Path
@@ -35,6 +36,7 @@ from hiwalk.train.config import GaitConfig
 if TYPE_CHECKING:
     import matplotlib.pyplot as plt
 
+log = logging.getLogger(__name__)
 REPORT_FILE = "eval.json"
 GAIT_CYCLES_SHOWN = 4
 PASS_COLOUR, FAIL_COLOUR, FLOOR_COLOUR = "#4c9a4c", "#c84c4c", "#dcefdc"
@@ -221,13 +223,19 @@ def evaluate_run(folder: Path) -> EvalReport:
         policy = meta["policy_metadata"]
         dt, cycle_time = 1.0 / policy["policy_rate_hz"], policy["cycle_time"]
         walking = cycles["state"] == states.index("walk")
-        gait = GaitConfig()
-        shoulder = cycles["position"][:, [joints.index(j) for j in gait.arms]].astype(float)
-        hip = cycles["position"][:, [joints.index(gait.left_leg[0]), joints.index(gait.right_leg[0])]].astype(float)
+        gait = policy.get("gait")
+        if gait is None:  # a hiwalk-policy/2 record: the joints the training defaults swing
+            defaults = GaitConfig()
+            gait = {"arms": defaults.arms, "left_leg": defaults.left_leg, "right_leg": defaults.right_leg}
+            log.warning(f"{folder}: the run's policy record ({policy.get('format')}) carries no gait joints: "
+                        f"the gait is scored on the training defaults' joints")
+        shoulder = cycles["position"][:, [joints.index(j) for j in gait["arms"]]].astype(float)
+        hip = cycles["position"][:, [joints.index(gait["left_leg"][0]),
+                                     joints.index(gait["right_leg"][0])]].astype(float)
         command = cycles["command"].astype(float)
         gyro_z = cycles["imu_gyro"][:, 2].astype(float)
         time = cycles["time"].astype(float)
-    except (KeyError, TypeError, ValueError, ZeroDivisionError) as exc:
+    except (AttributeError, KeyError, TypeError, ValueError, ZeroDivisionError) as exc:
         raise EvalError(f"{folder}: not a deploy run this version can read (missing or bad {exc})") from None
 
     trips = [e for e in events if e.get("kind") == "trip"]

@@ -3,8 +3,11 @@ one batch of robots run through one OnnxPolicy, and what the trials score record
 
 An episode is one environment from its start to its first fall or the end of the run: the environment resets
 a fallen robot itself (as in training), and what it does after that is not recorded. The environment is
-configured from the policy's metadata (observation spec, rate, gait cycle, action scale and clip, command
-ranges), so the policy acts as it did in training.
+configured from the policy's metadata (observation spec, rate, gait cycle and joints, action scale and clip,
+command ranges, randomisation ranges), so the policy acts as it did in training. A record of the older format
+(hiwalk-policy/2) carries no gait joints or randomisation ranges: evaluation falls back to the training
+defaults' joints and to the run's config.yaml beside the file, or the training defaults, and says so
+(`fallback_notice`).
 """
 
 from __future__ import annotations
@@ -43,7 +46,8 @@ def env_config(metadata: PolicyMetadata, num_envs: int, duration_s: float, rando
         "env": {"num_envs": num_envs, "episode_length_s": 2.0 * duration_s, "num_threads": 1,
                 "policy_rate_hz": metadata.policy_rate_hz, "action_scale": metadata.action_scale,
                 "action_clip": metadata.action_clip},
-        "gait": {"cycle_time": metadata.cycle_time},
+        "gait": {"cycle_time": metadata.cycle_time,
+                 **{key: list(joints) for key, joints in (metadata.gait or {}).items()}},
         "commands": commands if commands is not None else metadata.commands,
         "randomization": randomization,
     }
@@ -56,14 +60,17 @@ def env_config(metadata: PolicyMetadata, num_envs: int, duration_s: float, rando
     return cfg
 
 
-def randomization_settings(level: str, policy_path: Path) -> tuple[dict[str, Any], str]:
+def randomization_settings(level: str, metadata: PolicyMetadata, policy_path: Path) -> tuple[dict[str, Any], str]:
     """The randomisation table for `level`, with training's random pushes off, and where its ranges come from.
 
-    The metadata does not carry the ranges: a policy exported into its run directory takes them from the run's
-    config.yaml, any other the training defaults.
+    The ranges are the policy's record's; a record without them (hiwalk-policy/2) takes them from the run's
+    config.yaml when the policy was exported into its run directory, else from the training defaults.
     """
     if level == "off":
         return {"enabled": False}, "off (nominal model)"
+    if metadata.randomization is not None:
+        return {**metadata.randomization, "enabled": True, "push_lin_vel": 0.0, "push_ang_vel": 0.0}, \
+            "policy metadata"
     run_config = policy_path.parent / RUN_CONFIG_FILE
     table: dict[str, Any] = {}
     source = "training defaults"
@@ -74,6 +81,15 @@ def randomization_settings(level: str, policy_path: Path) -> tuple[dict[str, Any
             raise EvalError(f"{run_config}: not a training config ({exc})") from None
         source = str(run_config)
     return {**table, "enabled": True, "push_lin_vel": 0.0, "push_ang_vel": 0.0}, source
+
+
+def fallback_notice(metadata: PolicyMetadata, where: str | Path, randomization_source: str) -> str | None:
+    """One line saying what evaluation assumes for a record without gait joints or randomisation ranges."""
+    if metadata.carries_evaluation_fields:
+        return None
+    return (f"{where}: a {metadata.format} record carries no gait joints or randomisation ranges: the gait is "
+            f"scored on the training defaults' joints, randomisation {randomization_source} (re-export the "
+            f"checkpoint with hiwalk-export for a record that says)")
 
 
 def load_policy(policy_path: Path, robot: Robot, batch_size: int) -> OnnxPolicy:

@@ -15,6 +15,7 @@ Five trials, each one batch of environments run once through one OnnxPolicy:
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -36,6 +37,7 @@ from hiwalk.eval.rollout import (
     RANDOMIZATION_LEVELS,
     Rollout,
     env_config,
+    fallback_notice,
     hold_commands,
     load_policy,
     make_env,
@@ -49,6 +51,7 @@ from hiwalk.train.config import GaitConfig
 if TYPE_CHECKING:
     from hiwalk.train.env import HiWalkEnv
 
+log = logging.getLogger(__name__)
 TRIALS = ("random", "push", "coordination", "grid", "standing")
 PUSH_AT_S = 3.0                      # the push comes at a random gait phase in the cycle after this
 PUSH_WINDOW_S = 3.0
@@ -327,7 +330,9 @@ def evaluate(policy_path: Path, cfg: EvalConfig, robot: Robot | None = None) -> 
     if not walk_range[0] <= cfg.walk_speed <= walk_range[1]:
         raise EvalError(f"walk_speed: {cfg.walk_speed:g} m/s is outside the policy's trained forward range "
                         f"[{walk_range[0]:g}, {walk_range[1]:g}]")
-    randomization, randomization_source = randomization_settings(cfg.randomization, policy_path)
+    randomization, randomization_source = randomization_settings(cfg.randomization, metadata, policy_path)
+    if notice := fallback_notice(metadata, policy_path, randomization_source):
+        log.warning(notice)
     traces = Traces(gait_cycle_s=metadata.cycle_time)
     trials = _Trials(policy_path, metadata, robot, cfg, randomization, traces)
     runs = {"random": ("random_commands", trials.random_commands), "push": ("push", trials.push),

@@ -13,12 +13,9 @@ as data only (hiwalk.train.runner.load_checkpoint): one whose pickle would run c
 from __future__ import annotations
 
 import argparse
-import contextlib
 import datetime
 import functools
-import io
 import os
-import pickle
 import signal
 import subprocess
 import sys
@@ -29,7 +26,7 @@ from typing import TYPE_CHECKING
 from hiwalk.cli_args import OneLineParser, non_negative_int
 from hiwalk.extras import missing_extra
 from hiwalk.policy import PolicyFileError
-from hiwalk.policy_file import FORMAT, restamp
+from hiwalk.policy_file import DIGEST_FORMAT, restamp
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
 from hiwalk.train.config import ARCHS, PRESETS, ConfigError, TrainConfig, apply_overrides, preset
 from hiwalk.train.errors import CheckpointError
@@ -38,8 +35,6 @@ from hiwalk.train.errors import CheckpointError
 # take a fraction of a second, and a machine without them hears which extra to install.
 if TYPE_CHECKING:
     from rsl_rl.env import VecEnv
-
-    from hiwalk.policy import PolicyMetadata
 
 LOG_FILE = "train.log"
 _USER_ERRORS = (ConfigError, RobotConfigError, PolicyFileError, CheckpointError)
@@ -181,7 +176,7 @@ def export_main(argv: list[str] | None = None) -> int:
                                                     "--restamp: the file itself)")
     parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
     parser.add_argument("--restamp", type=Path, metavar="FILE",
-                        help=f"rewrite an older policy file's metadata as {FORMAT} with its network digest, the "
+                        help=f"rewrite an older policy file's metadata as {DIGEST_FORMAT} with its network digest, the "
                              "network unchanged (this vouches for the network: only for files you trust)")
     args = parser.parse_args(argv)
     if (args.restamp is None) == (args.run is None) or (args.restamp is not None and args.checkpoint):
@@ -191,14 +186,14 @@ def export_main(argv: list[str] | None = None) -> int:
         return _restamp(parser, args.restamp, args.output or args.restamp)
     if missing := missing_extra("train"):
         parser.exit(2, f"hiwalk-export: error: {missing}\n")
-    from hiwalk.export import ExportParityError
+    from hiwalk.train.checkpoint_export import EXPORT_ERRORS, export_checkpoint, pick_checkpoint
 
     try:
         robot = load_robot(args.robot)
-        checkpoint = _pick_checkpoint(args.run, args.checkpoint)
+        checkpoint = pick_checkpoint(args.run, args.checkpoint)
         output = args.output or checkpoint.with_suffix(".onnx")
         metadata = export_checkpoint(args.run, checkpoint, output, robot)
-    except (*_USER_ERRORS, ExportParityError) as exc:
+    except EXPORT_ERRORS as exc:
         parser.exit(2, f"hiwalk-export: error: {exc}\n")
     print(f"{output}: {metadata.arch} policy, iteration {metadata.iteration}, {metadata.obs_dim} -> "
           f"{metadata.action_dim}, parity checked")
@@ -212,49 +207,6 @@ def _restamp(parser: argparse.ArgumentParser, source: Path, target: Path) -> int
         parser.exit(2, f"hiwalk-export: error: {exc}\n")
     print(f"{target}: {metadata.format}, network sha256 {metadata.network_sha256}")
     return 0
-
-
-def export_checkpoint(run_dir: Path, checkpoint: Path, output: Path, robot: Robot) -> PolicyMetadata:
-    """One checkpoint of a run to a parity-checked ONNX file; refused if trained on another description."""
-    from hiwalk.export import export_policy
-    from hiwalk.train.null_env import null_env_for
-    from hiwalk.train.runner import HiWalkRunner, load_config
-
-    cfg = load_config(run_dir)
-    # The networks need observation shapes only: build them on the zero-cost environment. rsl-rl prints the
-    # networks as it builds them, which tells an export nothing.
-    with contextlib.redirect_stdout(io.StringIO()):
-        runner = HiWalkRunner(null_env_for(cfg, robot, num_envs=1), cfg, robot, run_dir=None)
-    try:
-        infos = runner.load(str(checkpoint), map_location=cfg.runner.device) or {}
-    except (pickle.UnpicklingError, EOFError, RuntimeError, ValueError, KeyError) as exc:
-        # torch reports a cut or foreign file as any of these, from inside its reader: the file is bad input
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise PolicyFileError(f"{checkpoint}: not a readable checkpoint ({reason})") from None
-    trained_on = infos.get("description_hash")
-    if trained_on is not None and trained_on != robot.description_hash:
-        raise PolicyFileError(f"{checkpoint}: trained on robot description {trained_on}, {robot.directory} is "
-                              f"{robot.description_hash}")
-    env_steps = infos.get("env_steps", 0)
-    if isinstance(env_steps, bool) or not isinstance(env_steps, int) or env_steps < 0:
-        raise CheckpointError(f"{checkpoint}: infos.env_steps: expected an integer >= 0, got {env_steps!r}")
-    return export_policy(runner, cfg, robot, output, iteration=runner.current_learning_iteration,
-                         env_steps=env_steps)
-
-
-def _pick_checkpoint(run_dir: Path, name: str | None) -> Path:
-    from hiwalk.train.runner import checkpoints
-
-    found = checkpoints(run_dir)
-    if name is None:
-        if not found:
-            raise ConfigError(f"{run_dir}: no checkpoints (model_<it>.pt) yet")
-        return found[-1][1]
-    path = run_dir / name
-    if path not in {p for _, p in found}:
-        listed = ", ".join(p.name for _, p in found[-5:]) or "none"
-        raise ConfigError(f"--checkpoint: {path} is not a checkpoint of the run (latest: {listed})")
-    return path
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
     runs/NAME/config.yaml       the TrainConfig (the run's single source of truth, reread on --resume)
     runs/NAME/model_<it>.pt     checkpoints every runner.save_interval iterations, at the end and on interrupt
-    runs/NAME/latest.onnx       the policy of the newest checkpoint, parity-checked (hiwalk.export)
+    runs/NAME/latest.onnx       the policy of the newest checkpoint, parity-checked (hiwalk.train.export)
     runs/NAME/metrics.csv       every logged scalar: iteration, tag, value (tensorboard events beside it)
     runs/NAME/rsl_rl.log        rsl-rl's own per-iteration report (losses, reward terms)
 stdout gets one flushed progress line per iteration. `model_<it>.pt` holds the state after iteration `it`,
@@ -36,10 +36,10 @@ from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils.log_writer import LogWriter
 from rsl_rl.utils.logger import Logger
 
-from hiwalk.export import export_policy
 from hiwalk.robot import Robot
 from hiwalk.train.config import ConfigError, TrainConfig
 from hiwalk.train.errors import CheckpointError
+from hiwalk.train.export import export_policy
 from hiwalk.train.models import model_cfgs
 
 CONFIG_FILE = "config.yaml"

@@ -17,9 +17,9 @@ import pytest
 from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.session import Session, SessionOptions
 from hiwalk.deploy.state_machine import State
-from hiwalk.export import export_untrained_lstm
 from hiwalk.policy_file import METADATA_KEY
 from hiwalk.robot import load_robot
+from hiwalk.train.export import export_untrained_lstm
 
 ROBOT = load_robot()
 _runs = itertools.count()

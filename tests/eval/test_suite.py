@@ -15,13 +15,23 @@ import pytest
 
 from hiwalk.deploy.cli import run_session
 from hiwalk.deploy.loop import STATES, cycle_fields
+from hiwalk.deploy.session import DEFAULT_POLICY
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import CycleLog, EventLog, write_meta
 from hiwalk.eval import cli
 from hiwalk.eval.report import evaluate_run
-from hiwalk.eval.rollout import env_config, hold_commands, load_policy, make_env, randomization_settings, rollout
+from hiwalk.eval.rollout import (
+    env_config,
+    fallback_notice,
+    hold_commands,
+    load_policy,
+    make_env,
+    randomization_settings,
+    rollout,
+)
 from hiwalk.eval.trials import FLOORS, EvalConfig, evaluate
 from hiwalk.policy import PolicyMismatchError
+from hiwalk.train.config import GaitConfig
 
 from ..deploy.conftest import ROBOT, doctored_policy, policy_path, quick_options  # noqa: F401 (a fixture)
 
@@ -84,8 +94,8 @@ def test_without_a_push_every_robot_survives_the_push_trial(policy_path):  # noq
 
 def test_a_fall_ends_the_episode_and_counts_once(flailing_policy):
     policy = load_policy(flailing_policy, ROBOT, batch_size=4)
-    env = make_env(env_config(policy.metadata, 4, 5.0, randomization_settings("off", flailing_policy)[0]),
-                   ROBOT, seed=3)
+    nominal, _ = randomization_settings("off", policy.metadata, flailing_policy)
+    env = make_env(env_config(policy.metadata, 4, 5.0, nominal), ROBOT, seed=3)
     counting = _CountingEnv(env)
     data = rollout(counting, policy, steps=250)
     assert data.fell.all()
@@ -131,16 +141,39 @@ class _CountingEnv:
         return result
 
 
-def test_the_training_randomisation_comes_from_the_run_config_beside_the_policy(tmp_path, policy_path):  # noqa: F811
-    policy = tmp_path / "latest.onnx"
-    shutil.copy(policy_path, policy)
-    assert randomization_settings("train", policy)[1] == "training defaults"
-    (tmp_path / "config.yaml").write_text("randomization:\n  friction: [0.9, 0.9]\n  push_lin_vel: 0.7\n")
-    table, source = randomization_settings("train", policy)
-    assert source == str(tmp_path / "config.yaml")
+SWAPPED_ARMS = ["r_shoulder_pitch", "l_shoulder_pitch"]
+
+
+def test_the_environment_is_rebuilt_from_the_policys_own_record(tmp_path, policy_path):  # noqa: F811
+    def trained_otherwise(record: dict) -> None:
+        record["randomization"]["friction"] = [0.9, 0.9]
+        record["gait"]["arms"] = SWAPPED_ARMS
+
+    policy = doctored_policy(policy_path, tmp_path / "latest.onnx", trained_otherwise)
+    (tmp_path / "config.yaml").write_text("randomization:\n  friction: [0.2, 0.2]\n")  # not what it says
+    metadata = load_policy(policy, ROBOT, 1).metadata
+    table, source = randomization_settings("train", metadata, policy)
+    assert source == "policy metadata" and fallback_notice(metadata, policy, source) is None
     assert table["friction"] == [0.9, 0.9] and table["enabled"]
     assert table["push_lin_vel"] == 0.0 and table["push_ang_vel"] == 0.0  # the trials push on their own
-    assert randomization_settings("off", policy)[0] == {"enabled": False}
+    cfg = env_config(metadata, 1, 1.0, table)
+    assert cfg.randomization.friction == (0.9, 0.9) and list(cfg.gait.arms) == SWAPPED_ARMS
+    assert randomization_settings("off", metadata, policy)[0] == {"enabled": False}
+
+
+def test_an_older_record_takes_the_run_config_beside_it_or_the_defaults_and_says_so(tmp_path):
+    policy = tmp_path / "latest.onnx"
+    shutil.copy(DEFAULT_POLICY, policy)  # hiwalk-policy/2: no gait joints, no randomisation ranges
+    metadata = load_policy(policy, ROBOT, 1).metadata
+    assert randomization_settings("train", metadata, policy)[1] == "training defaults"
+    (tmp_path / "config.yaml").write_text("randomization:\n  friction: [0.9, 0.9]\n  push_lin_vel: 0.7\n")
+    table, source = randomization_settings("train", metadata, policy)
+    assert source == str(tmp_path / "config.yaml")
+    assert table["friction"] == [0.9, 0.9] and table["push_lin_vel"] == 0.0
+    assert env_config(metadata, 1, 1.0, table).gait.arms == GaitConfig().arms
+    notice = fallback_notice(metadata, policy, source)
+    assert notice is not None and "\n" not in notice
+    assert notice.startswith(f"{policy}: a hiwalk-policy/2 record carries no gait joints") and source in notice
 
 
 def test_a_policy_for_another_robot_description_is_refused_in_one_line(policy_path, tmp_path, capsys):  # noqa: F811
@@ -205,14 +238,16 @@ def test_missing_inputs_are_one_line_errors(tmp_path, capsys, target):
 
 # ---------------------------------------------------------------------------------------------- run folders
 
-def synthetic_run(folder: Path, dt: float = 0.02, seconds: float = 10.0) -> Path:
+def synthetic_run(folder: Path, dt: float = 0.02, seconds: float = 10.0, gait: dict | None = None) -> Path:
     """A deploy run with known answers: 1 s standing, then walking (0.3, 0, 0.2) with the gyro 0.05 rad/s
-    fast, hips swinging 0.3 / 0.2 rad, each arm with the opposite hip (15 / 10 deg), and a tilt trip."""
+    fast, hips swinging 0.3 / 0.2 rad, each arm with the opposite hip (15 / 10 deg), and a tilt trip. `gait`:
+    the gait joints its policy record names (None: a hiwalk-policy/2 record, which names none)."""
     folder.mkdir()
+    policy = {"policy_rate_hz": 1 / dt, "cycle_time": 0.5, **({} if gait is None else {"gait": gait})}
     write_meta(folder, {"robot": ROBOT.name, "policy": "synthetic.onnx", "joint_names": ROBOT.joint_names,
                         "policy_joint_names": ROBOT.policy_joint_names,
                         "states": [s.value for s in STATES], "exit": "safety", "message": "tilt",
-                        "policy_metadata": {"policy_rate_hz": 1 / dt, "cycle_time": 0.5}})
+                        "policy_metadata": policy})
     events = EventLog(folder)
     events.write(seconds, "trip", cause="tilt", detail="tilt 0.7 rad")
     events.close()
@@ -249,6 +284,14 @@ def test_a_run_folder_is_scored_with_the_same_definitions(tmp_path):
     assert metrics["hip_swing_symmetry_index"] == pytest.approx(100 * 0.1 / 0.25, rel=0.01)
     assert report.details["walking_s"] == pytest.approx(9.0)
     assert [trip["cause"] for trip in report.details["trips"]] == ["tilt"]
+
+
+def test_a_run_is_scored_on_the_gait_joints_its_policy_record_names(tmp_path):
+    defaults = GaitConfig()
+    gait = {"left_leg": list(defaults.left_leg), "right_leg": list(defaults.right_leg), "arms": SWAPPED_ARMS}
+    metrics = evaluate_run(synthetic_run(tmp_path / "run", gait=gait)).metrics
+    assert metrics["swing_amplitude_deg_left"] == pytest.approx(20.0, rel=0.01)  # the joint it calls left
+    assert metrics["swing_amplitude_deg_right"] == pytest.approx(30.0, rel=0.01)
 
 
 def test_the_command_scores_a_real_lockstep_session(policy_path, tmp_path, capsys):  # noqa: F811

@@ -7,12 +7,12 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 
-from hiwalk.export import PARITY_TOLERANCE, ExportParityError, check_parity, export_policy
 from hiwalk.observation import ObservationSpec
 from hiwalk.policy import OnnxPolicy, PolicyMismatchError, check_compatible, read_metadata
 from hiwalk.policy_file import FORMAT, METADATA_KEY, network_digest
 from hiwalk.robot import load_robot
-from hiwalk.train.config import apply_overrides, preset
+from hiwalk.train.config import TrainConfig, apply_overrides, preset
+from hiwalk.train.export import PARITY_TOLERANCE, ExportParityError, check_parity, export_policy
 from hiwalk.train.null_env import null_env_for
 from hiwalk.train.runner import build_train_cfg
 
@@ -100,6 +100,9 @@ def test_metadata_binds_the_file_to_robot_and_training_config(tmp_path):
     assert (metadata.iteration, metadata.env_steps, metadata.obs_dim, metadata.action_dim) == (7, 210, 53, 14)
     assert ObservationSpec.from_dict(metadata.observation) == cfg.observation
     assert metadata.commands["lin_vel_x"] == list(cfg.commands.lin_vel_x)
+    # what evaluation rebuilds the training environment from
+    assert metadata.gait == {"left_leg": cfg.gait.left_leg, "right_leg": cfg.gait.right_leg, "arms": cfg.gait.arms}
+    assert TrainConfig.from_dict({"randomization": metadata.randomization}).randomization == cfg.randomization
     model = onnx.load(str(tmp_path / "p.onnx"))
     assert [p.key for p in model.metadata_props] == [METADATA_KEY]
     assert metadata.format == FORMAT and metadata.network_sha256 == network_digest(model)  # the network written
@@ -125,7 +128,7 @@ def test_export_replaces_an_existing_file(tmp_path):
 
 def test_a_failed_parity_check_leaves_no_file(tmp_path, monkeypatch):
     runner, cfg = trained("mlp", "lean")
-    monkeypatch.setattr("hiwalk.export.PARITY_TOLERANCE", -1.0)  # nothing can pass
+    monkeypatch.setattr("hiwalk.train.export.PARITY_TOLERANCE", -1.0)  # nothing can pass
     with pytest.raises(ExportParityError):
         export_policy(runner, cfg, ROBOT, tmp_path / "p.onnx")
     assert list(tmp_path.iterdir()) == []

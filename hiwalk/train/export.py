@@ -4,7 +4,9 @@ The graph comes from rsl-rl's own export wrappers (`model.as_onnx()`: observatio
 cell, MLP head, deterministic output), written with torch's TorchScript exporter (`dynamo=False`: one file,
 no side `.onnx.data`, and 0.05 s instead of 2 s, which matters at every checkpoint). The batch axis is left
 dynamic so evaluation can run many robots through one session. The metadata record (`hiwalk.policy_file`)
-binds the file to the robot description it was trained for and carries the digest of the network written.
+binds the file to the robot description it was trained for, says what evaluation rebuilds the training
+environment from (command ranges, gait joints, randomisation ranges) and carries the digest of the network
+written.
 
     hiwalk-export runs/NAME [--checkpoint model_500.pt] [--output policy.onnx]
 """
@@ -88,6 +90,9 @@ def policy_record(
         "kd": robot.array("kd", joints).tolist(),
         "cycle_time": float(cfg.gait.cycle_time),
         "commands": _plain(cfg.commands),
+        "gait": {"left_leg": list(cfg.gait.left_leg), "right_leg": list(cfg.gait.right_leg),
+                 "arms": list(cfg.gait.arms)},
+        "randomization": _plain(cfg.randomization),
         "arch": cfg.model.arch,
         "iteration": iteration,
         "env_steps": env_steps,
