@@ -20,12 +20,12 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from hiwalk.eval.cli import non_negative_int, positive_int
+from hiwalk.cli_args import non_negative_int, positive_int
 from hiwalk.eval.errors import EvalError
 from hiwalk.eval.trials import EvalConfig, EvalReport, evaluate
 from hiwalk.policy import PolicyFileError, PolicyMismatchError
 from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot
-from hiwalk.train.cli import export_checkpoint
+from hiwalk.train.checkpoint_export import export_checkpoint
 from hiwalk.train.config import ConfigError
 from hiwalk.train.export import ExportParityError
 from hiwalk.train.runner import checkpoints, read_metrics, training_seconds
