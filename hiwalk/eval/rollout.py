@@ -88,7 +88,7 @@ def fallback_notice(metadata: PolicyMetadata, where: str | Path, randomization_s
     if metadata.carries_evaluation_fields:
         return None
     return (f"{where}: a {metadata.format} record carries no gait joints or randomisation ranges: the gait is "
-            f"scored on the training defaults' joints, randomisation {randomization_source} (re-export the "
+            f"scored on the training defaults' joints; randomisation: {randomization_source} (re-export the "
             f"checkpoint with hiwalk-export for a record that says)")
 
 
