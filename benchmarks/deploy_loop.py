@@ -49,10 +49,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hiwalk.deploy.cli import DEFAULT_POLICY, Session, SessionOptions
 from hiwalk.deploy.clock import RealTimeClock
 from hiwalk.deploy.loop import STATES, CycleTimes, LoopConfig
 from hiwalk.deploy.safety import SafetyConfig
+from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionOptions
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_cycles
 from hiwalk.policy import OnnxPolicy
@@ -60,7 +60,7 @@ from hiwalk.robot import load_robot
 
 
 def untrained_policy(folder: Path) -> Path:
-    from hiwalk.export import export_untrained_lstm
+    from hiwalk.train.export import export_untrained_lstm
 
     return export_untrained_lstm(load_robot(), folder / "untrained_lstm.onnx")
 

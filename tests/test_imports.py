@@ -15,8 +15,9 @@ HEAVY = ("torch", "tensordict", "rsl_rl", "mujoco")
 ROBOT_SIDE = (
     "hiwalk.robot", "hiwalk.model_check", "hiwalk.observation", "hiwalk.policy",
     "hiwalk.hal.bus", "hiwalk.hal.imu", "hiwalk.hal.protocol", "hiwalk.hal.transmission", "hiwalk.hal.yesense",
-    "hiwalk.deploy.cli", "hiwalk.deploy.loop", "hiwalk.deploy.safety", "hiwalk.deploy.telemetry",
-    "hiwalk.deploy.commands", "hiwalk.deploy.clock", "hiwalk.deploy.state_machine", "hiwalk.deploy.plot",
+    "hiwalk.deploy.cli", "hiwalk.deploy.session", "hiwalk.deploy.loop", "hiwalk.deploy.safety",
+    "hiwalk.deploy.telemetry", "hiwalk.deploy.commands", "hiwalk.deploy.clock", "hiwalk.deploy.state_machine",
+    "hiwalk.deploy.plot",
 )
 
 
@@ -69,8 +70,20 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 def test_hiwalk_imports_have_no_cycle():
     graph = module_imports()
-    assert graph["hiwalk.deploy.cli"] >= {"hiwalk.robot", "hiwalk.policy"}  # the scan sees imports at all
+    assert graph["hiwalk.deploy.session"] >= {"hiwalk.robot", "hiwalk.policy"}  # the scan sees imports at all
     assert find_cycle(graph) is None, " -> ".join(find_cycle(graph))
+
+
+def test_no_module_calls_a_command_line_and_export_lives_with_training():
+    """A command line (a `cli` module) is an entry point only: what another part needs from it is a function
+    elsewhere (playback exports a checkpoint through hiwalk.train.checkpoint_export, not hiwalk-export)."""
+    graph = module_imports()
+    callers = {module: sorted(d for d in dependencies if d.rsplit(".", 1)[-1] == "cli")
+               for module, dependencies in graph.items()}
+    assert {module: clis for module, clis in callers.items() if clis} == {}
+    assert "hiwalk.train.export" in graph["hiwalk.train.runner"] and "hiwalk.export" not in graph
+    assert not {d for d in graph["hiwalk.train.export"] if not d.startswith("hiwalk.train.")} - {
+        "hiwalk.policy", "hiwalk.policy_file", "hiwalk.robot"}
 
 
 def test_the_cycle_finder_finds_one():
@@ -84,7 +97,7 @@ def test_the_robot_side_imports_neither_torch_nor_mujoco():
 import importlib
 for name in {ROBOT_SIDE!r}:
     importlib.import_module(name)
-from hiwalk.deploy.cli import Session, SessionOptions
+from hiwalk.deploy.session import Session, SessionOptions
 session = Session(SessionOptions())
 print(session.robot.name, session.policy.metadata.arch)
 """)
