@@ -54,11 +54,18 @@ class ObservationSpec:
     `actor_frames` / `critic_frames` default to the layout's (paper: 15 and 3, lean: 1 and 1).
     """
 
-    layout: str = "paper"
-    actor_frames: int | None = None
-    critic_frames: int | None = None
-    scales: dict[str, float | tuple[float, ...]] = field(default_factory=lambda: dict(DEFAULT_SCALES))
-    noise: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_NOISE))
+    # The descriptions are what `hiwalk-train --list-config` prints.
+    layout: str = field(default="paper", metadata={"description": "frame layout: paper or lean"})
+    actor_frames: int | None = field(default=None, metadata={"description": "frames the actor sees; null: "
+                                                                            "the layout's"})
+    critic_frames: int | None = field(default=None, metadata={"description": "frames the critic sees; null: "
+                                                                             "the layout's"})
+    scales: dict[str, float | tuple[float, ...]] = field(
+        default_factory=lambda: dict(DEFAULT_SCALES),
+        metadata={"description": "multiplier per term (one per component for a list) before the network"})
+    noise: dict[str, float] = field(
+        default_factory=lambda: dict(DEFAULT_NOISE),
+        metadata={"description": "uniform noise amplitude per actor term, in its own units (training only)"})
 
     def __post_init__(self) -> None:
         if self.layout not in LAYOUT_FRAMES:

@@ -1,191 +1,115 @@
-"""The whole training configuration: one dataclass table per concern, presets, validation and CLI overrides.
+"""The whole training configuration: one table per concern, presets and CLI overrides.
 
     cfg = preset("default")                                  # or preset("paper"): Table II of the paper
     cfg = apply_overrides(cfg, ["env.num_envs=256", "randomization.friction=[0.5, 1.0]"])
 
-Every value is checked when a config is built; a bad one raises `ConfigError` with one line naming the field,
-e.g. "env.num_envs: expected an integer >= 1, got 0". Values given on the command line are read as YAML.
+Each table is a pydantic dataclass (hiwalk.train.sections): every value is checked when a config is built, and
+a bad one raises `ConfigError` with one line naming the field, e.g. "env.num_envs: expected greater than or
+equal to 1, got 0". Values given on the command line are read as YAML. `hiwalk-train --list-config` lists every
+field with its type, default and meaning (the fields' descriptions).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
 import math
 import types
 import typing
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal
 
 import yaml
+from pydantic import AfterValidator, BeforeValidator, Field, InstanceOf, TypeAdapter, ValidationError
+from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from hiwalk.observation import ObservationSpec, ObservationSpecError
 from hiwalk.robot import Robot
-from hiwalk.train.rewards_config import RewardsConfig, RewardsConfigError
+from hiwalk.schema import describe_validation_error
+from hiwalk.train.rewards_config import RewardsConfig
+from hiwalk.train.sections import ConfigError, Flag, Integer, Name, Number, section
 
-Check = Callable[[Any], "str | None"]
 ARCHS = ("lstm", "gru", "mlp", "cnn1d")  # the network families hiwalk.train.models builds
+Arch = Literal["lstm", "gru", "mlp", "cnn1d"]
 
 
-class ConfigError(ValueError):
-    """A training setting that cannot be used; the message is one line naming the field."""
+def _pair(value: Any) -> Any:
+    if isinstance(value, (list, tuple)) and len(value) == 2:
+        return value
+    raise ValueError(f"expected [low, high], got {value!r}")
 
 
-def _is_number(value: object) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+def _ordered(pair: tuple[float, float]) -> tuple[float, float]:
+    if pair[0] > pair[1]:
+        raise ValueError(f"expected low <= high, got [{pair[0]}, {pair[1]}]")
+    return pair
 
 
-def integer(lo: int) -> Check:
-    def check(value: Any) -> str | None:
-        if type(value) is int and value >= lo:
-            return None
-        return f"expected an integer >= {lo}, got {value!r}"
-    return check
-
-
-def number(lo: float | None = None, hi: float | None = None, positive: bool = False) -> Check:
-    def check(value: Any) -> str | None:
-        if not _is_number(value):
-            return f"expected a finite number, got {value!r}"
-        if positive and value <= 0:
-            return f"expected a number > 0, got {value!r}"
-        if lo is not None and value < lo:
-            return f"expected a number >= {lo}, got {value!r}"
-        if hi is not None and value > hi:
-            return f"expected a number <= {hi}, got {value!r}"
-        return None
-    return check
-
-
-def optional(inner: Check) -> Check:
-    return lambda value: None if value is None else inner(value)
-
-
-def interval(lo: float | None = None) -> Check:
+def interval(lo: float | None = None, item: Any = Number) -> Any:
     """A [low, high] pair with low <= high, both >= lo."""
-    def check(value: Any) -> str | None:
-        if not (isinstance(value, tuple) and len(value) == 2 and all(_is_number(v) for v in value)):
-            return f"expected [low, high], got {value!r}"
-        low, high = value
-        if low > high:
-            return f"expected low <= high, got [{low}, {high}]"
-        if lo is not None and low < lo:
-            return f"expected values >= {lo}, got [{low}, {high}]"
-        return None
-    return check
+    bounded = item if lo is None else Annotated[item, Field(ge=lo)]
+    return Annotated[tuple[bounded, bounded], BeforeValidator(_pair), AfterValidator(_ordered)]
 
 
-def choice(*options: str) -> Check:
-    return lambda value: None if value in options else f"expected one of {', '.join(options)}, got {value!r}"
+def names(count: int) -> Any:
+    return Annotated[tuple[Name, ...], Field(min_length=count, max_length=count)]
 
 
-def flag(value: Any) -> str | None:
-    return None if isinstance(value, bool) else f"expected true or false, got {value!r}"
+def _device(value: str) -> str:
+    if value == "cpu" or value.startswith("cuda"):
+        return value
+    raise ValueError(f"expected cpu or cuda[:N], got {value!r}")
 
 
-def names(count: int | None = None) -> Check:
-    def check(value: Any) -> str | None:
-        if isinstance(value, tuple) and all(isinstance(v, str) and v for v in value) \
-                and (count is None or len(value) == count):
-            return None
-        return f"expected a list of {count or 'some'} names, got {value!r}"
-    return check
+Sizes = Annotated[tuple[Annotated[Integer, Field(ge=1)], ...], Field(min_length=1)]
 
 
-def text(value: Any) -> str | None:
-    return None if isinstance(value, str) and value else f"expected a non-empty string, got {value!r}"
+@section("env")
+class EnvConfig:
+    num_envs: Integer = Field(512, ge=1, description="parallel environments")
+    episode_length_s: Number = Field(20.0, gt=0, description="s, longest episode")
+    policy_rate_hz: Number | None = Field(None, gt=0, description="Hz; null: robot.yaml's")
+    physics_timestep: Number | None = Field(None, gt=0, description="s; null: robot.yaml's")
+    action_scale: Number = Field(0.25, gt=0, description="rad, target = default + scale * clip(action)")
+    action_clip: Number = Field(10.0, gt=0, description="actions are clipped to [-this, this]")
+    backend: Literal["mujoco_batch", "warp"] = Field(
+        "mujoco_batch", description="physics: MuJoCo's CPU batch, or warp: MuJoCo Warp, hiwalk[gpu]")
+    num_threads: Integer = Field(0, ge=0, description="physics threads; 0: every core")
+    fall_height: Number = Field(0.3, gt=0, description="m, pelvis height that ends an episode")
+    fall_tilt: Number = Field(1.0, gt=0, le=math.pi, description="rad, base tilt that ends an episode")
+    contact_force: Number = Field(5.0, gt=0, description="N, normal force of a foot in contact")
 
 
-def numbers(count: int) -> Check:
-    def check(value: Any) -> str | None:
-        if isinstance(value, tuple) and len(value) == count and all(_is_number(v) for v in value):
-            return None
-        return f"expected {count} numbers, got {value!r}"
-    return check
-
-
-def integer_interval(lo: int) -> Check:
-    def check(value: Any) -> str | None:
-        if isinstance(value, tuple) and not all(type(v) is int for v in value):
-            return f"expected two integers, got {value!r}"
-        return interval(lo)(value)
-    return check
-
-
-def positive_integers(value: Any) -> str | None:
-    if isinstance(value, tuple) and value and all(integer(1)(v) is None for v in value):
-        return None
-    return f"expected a list of integers >= 1, got {value!r}"
-
-
-def _field(default: Any, check: Check) -> Any:
-    return field(default=default, metadata={"check": check})
-
-
-class _Table:
-    """A config table whose fields carry their checks; built tables are always valid."""
-
-    SECTION: ClassVar[str]
-
-    def __post_init__(self) -> None:
-        self.validate()
-
-    def validate(self) -> None:
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            problem = f.metadata["check"](getattr(self, f.name))
-            if problem:
-                raise ConfigError(f"{self.SECTION}.{f.name}: {problem}")
-
-
-@dataclass
-class EnvConfig(_Table):
-    SECTION = "env"
-
-    num_envs: int = _field(512, integer(1))
-    episode_length_s: float = _field(20.0, number(positive=True))
-    policy_rate_hz: float | None = _field(None, optional(number(positive=True)))     # None: robot.yaml's
-    physics_timestep: float | None = _field(None, optional(number(positive=True)))   # None: robot.yaml's
-    action_scale: float = _field(0.25, number(positive=True))   # target = default + scale * clip(action)
-    action_clip: float = _field(10.0, number(positive=True))
-    backend: str = _field("mujoco_batch", choice("mujoco_batch", "warp"))   # warp: MuJoCo Warp, hiwalk[gpu]
-    num_threads: int = _field(0, integer(0))                    # physics threads; 0: every core
-    fall_height: float = _field(0.3, number(positive=True))     # m, pelvis height that ends an episode
-    fall_tilt: float = _field(1.0, number(positive=True, hi=math.pi))   # rad, base tilt that ends an episode
-    contact_force: float = _field(5.0, number(positive=True))   # N, normal force of a foot in contact
-
-
-@dataclass
-class GaitConfig(_Table):
+@section("gait")
+class GaitConfig:
     """Humanoid-Gym's phase clock and sine reference; the left leg swings in the second half of each cycle."""
 
-    SECTION = "gait"
-
-    cycle_time: float = _field(0.5, number(positive=True))      # s
-    swing_amplitude: float = _field(0.15, number(lo=0.0))       # rad of hip pitch at mid-swing
-    left_leg: tuple[str, ...] = _field(("l_hip_pitch", "l_knee", "l_ankle_pitch"), names(3))
-    right_leg: tuple[str, ...] = _field(("r_hip_pitch", "r_knee", "r_ankle_pitch"), names(3))
-    # Offset of hip, knee and ankle pitch per unit of swing_amplitude; the signs follow the Hi's joint axes
-    # (negative hip pitch swings the thigh forward, positive knee flexes).
-    swing_gains: tuple[float, ...] = _field((-1.0, 2.0, -1.0), numbers(3))
-    arms: tuple[str, ...] = _field(("l_shoulder_pitch", "r_shoulder_pitch"), names(2))
-    arm_amplitude: float = _field(0.25, number(lo=0.0))         # rad; each arm follows the opposite hip
-    double_support: float = _field(0.1, number(lo=0.0, hi=1.0))  # |sin| below this: both feet in stance
-
-
-@dataclass
-class CommandConfig(_Table):
-    SECTION = "commands"
-
-    lin_vel_x: tuple[float, float] = _field((-0.4, 0.8), interval())   # m/s, base frame
-    lin_vel_y: tuple[float, float] = _field((-0.3, 0.3), interval())   # m/s
-    ang_vel_z: tuple[float, float] = _field((-0.8, 0.8), interval())   # rad/s
-    resample_interval_s: float = _field(5.0, number(positive=True))
-    standing_fraction: float = _field(0.2, number(lo=0.0, hi=1.0))      # share of zero (standing) commands
+    cycle_time: Number = Field(0.5, gt=0, description="s, one gait cycle")
+    swing_amplitude: Number = Field(0.15, ge=0, description="rad of hip pitch at mid-swing")
+    left_leg: names(3) = Field(("l_hip_pitch", "l_knee", "l_ankle_pitch"),
+                               description="hip, knee and ankle pitch joints of the left leg")
+    right_leg: names(3) = Field(("r_hip_pitch", "r_knee", "r_ankle_pitch"),
+                                description="hip, knee and ankle pitch joints of the right leg")
+    # The signs follow the Hi's joint axes (negative hip pitch swings the thigh forward, positive knee flexes).
+    swing_gains: Annotated[tuple[Number, ...], Field(min_length=3, max_length=3)] = Field(
+        (-1.0, 2.0, -1.0), description="offset of hip, knee and ankle pitch per unit of swing_amplitude")
+    arms: names(2) = Field(("l_shoulder_pitch", "r_shoulder_pitch"), description="left and right arm joints")
+    arm_amplitude: Number = Field(0.25, ge=0, description="rad; each arm follows the opposite hip")
+    double_support: Number = Field(0.1, ge=0, le=1, description="|sin| below this: both feet in stance")
 
 
-@dataclass
-class RandomizationConfig(_Table):
+@section("commands")
+class CommandConfig:
+    lin_vel_x: interval() = Field((-0.4, 0.8), description="m/s, base frame")
+    lin_vel_y: interval() = Field((-0.3, 0.3), description="m/s, base frame")
+    ang_vel_z: interval() = Field((-0.8, 0.8), description="rad/s")
+    resample_interval_s: Number = Field(5.0, gt=0, description="s between new commands")
+    standing_fraction: Number = Field(0.2, ge=0, le=1, description="share of zero (standing) commands")
+
+
+@section("randomization")
+class RandomizationConfig:
     """Per-environment ranges, sampled uniformly at every reset; pushes also on their interval.
 
     A range [x, x] fixes the value; `enabled: false` gives every environment the nominal robot (hi.xml as it is:
@@ -193,126 +117,127 @@ class RandomizationConfig(_Table):
     observation noise (for evaluation). Where each default range comes from: docs/training.md.
     """
 
-    SECTION = "randomization"
+    enabled: Flag = Field(True, description="false: the nominal robot, no pushes, latency or noise")
+    friction: interval(0.0) = Field((0.3, 1.5), description="sliding friction, every geom")
+    link_mass_scale: interval(0.01) = Field((0.9, 1.1), description="each link's mass, independently")
+    added_base_mass: interval() = Field((-0.5, 1.5), description="kg on the base link")
+    base_com_offset: interval() = Field((-0.02, 0.02), description="m, each axis")
+    kp_scale: interval(0.0) = Field((0.85, 1.15), description="PD stiffness scale")
+    kd_scale: interval(0.0) = Field((0.85, 1.15), description="PD damping scale")
+    motor_strength: interval(0.01) = Field((0.85, 1.15), description="torque limit scale")
+    joint_damping_scale: interval(0.0) = Field((0.8, 1.2), description="joint damping scale")
+    joint_armature_scale: interval(0.0) = Field((0.5, 1.5), description="armature scale, each motor model")
+    joint_frictionloss: interval(0.0) = Field((0.0, 0.05), description="Nm, every joint")
+    encoder_bias: interval() = Field((-0.02, 0.02), description="rad, each joint")
+    action_latency_physics_steps: interval(0, Integer) = Field(
+        (0, 4), description="physics steps of action delay (0-20 ms at 5 ms)")
+    no_load_speed_scale: interval(0.01) = Field((0.8, 1.2), description="each motor model")
+    contact_timeconst: interval(0.001) = Field((0.01, 0.04), description="s, solref[0], every geom")
+    contact_dampratio: interval(0.01) = Field((1.0, 2.0), description="solref[1], every geom")
+    torsional_friction: interval(0.0) = Field((0.005, 0.2), description="m, the feet (condim 4)")
+    push_interval_s: Number = Field(5.0, gt=0, description="s between pushes")
+    push_lin_vel: Number = Field(1.0, ge=0, description="m/s, max xy kick of the base")
+    push_ang_vel: Number = Field(0.4, ge=0, description="rad/s, max kick about each base axis")
+    init_joint_pos: Number = Field(0.1, ge=0, description="rad, around the default pose")
+    init_joint_vel: Number = Field(0.1, ge=0, description="rad/s")
+    init_base_lin_vel: Number = Field(0.1, ge=0, description="m/s, each axis")
+    init_base_ang_vel: Number = Field(0.1, ge=0, description="rad/s, each axis")
+    init_base_yaw: Number = Field(math.pi, ge=0, le=math.pi, description="rad, heading drawn in [-this, this]")
 
-    enabled: bool = _field(True, flag)
-    friction: tuple[float, float] = _field((0.3, 1.5), interval(0.0))             # sliding, every geom
-    link_mass_scale: tuple[float, float] = _field((0.9, 1.1), interval(0.01))     # each link, independently
-    added_base_mass: tuple[float, float] = _field((-0.5, 1.5), interval())        # kg on the base link
-    base_com_offset: tuple[float, float] = _field((-0.02, 0.02), interval())      # m, each axis
-    kp_scale: tuple[float, float] = _field((0.85, 1.15), interval(0.0))
-    kd_scale: tuple[float, float] = _field((0.85, 1.15), interval(0.0))
-    motor_strength: tuple[float, float] = _field((0.85, 1.15), interval(0.01))    # torque limit scale
-    joint_damping_scale: tuple[float, float] = _field((0.8, 1.2), interval(0.0))
-    joint_armature_scale: tuple[float, float] = _field((0.5, 1.5), interval(0.0))  # each motor model
-    joint_frictionloss: tuple[float, float] = _field((0.0, 0.05), interval(0.0))  # Nm, every joint
-    encoder_bias: tuple[float, float] = _field((-0.02, 0.02), interval())         # rad, each joint
-    action_latency_physics_steps: tuple[int, int] = _field((0, 4), integer_interval(0))  # 0-20 ms at 5 ms
-    no_load_speed_scale: tuple[float, float] = _field((0.8, 1.2), interval(0.01))  # each motor model
-    contact_timeconst: tuple[float, float] = _field((0.01, 0.04), interval(0.001))  # s, solref[0], every geom
-    contact_dampratio: tuple[float, float] = _field((1.0, 2.0), interval(0.01))     # solref[1], every geom
-    torsional_friction: tuple[float, float] = _field((0.005, 0.2), interval(0.0))  # m, the feet (condim 4)
-    push_interval_s: float = _field(5.0, number(positive=True))
-    push_lin_vel: float = _field(1.0, number(lo=0.0))        # m/s, max xy kick of the base
-    push_ang_vel: float = _field(0.4, number(lo=0.0))        # rad/s, max kick about each base axis
-    init_joint_pos: float = _field(0.1, number(lo=0.0))      # rad, around the default pose
-    init_joint_vel: float = _field(0.1, number(lo=0.0))      # rad/s
-    init_base_lin_vel: float = _field(0.1, number(lo=0.0))   # m/s, each axis
-    init_base_ang_vel: float = _field(0.1, number(lo=0.0))   # rad/s, each axis
-    init_base_yaw: float = _field(math.pi, number(lo=0.0, hi=math.pi))   # rad, heading drawn in [-this, this]
 
-
-@dataclass
-class AlgorithmConfig(_Table):
+@section("algorithm")
+class AlgorithmConfig:
     """rsl-rl PPO arguments, by their rsl-rl names."""
 
-    SECTION = "algorithm"
+    num_learning_epochs: Integer = Field(5, ge=1, description="passes over each batch")
+    num_mini_batches: Integer = Field(4, ge=1, description="mini-batches per pass")
+    clip_param: Number = Field(0.2, gt=0, description="PPO ratio clip")
+    gamma: Number = Field(0.994, ge=0, le=1, description="discount")
+    lam: Number = Field(0.95, ge=0, le=1, description="GAE lambda")
+    value_loss_coef: Number = Field(1.0, ge=0, description="weight of the value loss")
+    entropy_coef: Number = Field(0.001, ge=0, description="weight of the entropy bonus")
+    learning_rate: Number = Field(1e-3, gt=0, description="Adam step size (adapted by the schedule)")
+    max_grad_norm: Number = Field(1.0, gt=0, description="gradient norm clip")
+    use_clipped_value_loss: Flag = Field(True, description="clip the value update like the policy's")
+    schedule: Literal["adaptive", "fixed"] = Field(
+        "adaptive", description="adaptive: the learning rate follows desired_kl")
+    desired_kl: Number = Field(0.01, gt=0, description="target KL divergence of the adaptive schedule")
 
-    num_learning_epochs: int = _field(5, integer(1))
-    num_mini_batches: int = _field(4, integer(1))
-    clip_param: float = _field(0.2, number(positive=True))
-    gamma: float = _field(0.994, number(lo=0.0, hi=1.0))
-    lam: float = _field(0.95, number(lo=0.0, hi=1.0))
-    value_loss_coef: float = _field(1.0, number(lo=0.0))
-    entropy_coef: float = _field(0.001, number(lo=0.0))
-    learning_rate: float = _field(1e-3, number(positive=True))
-    max_grad_norm: float = _field(1.0, number(positive=True))
-    use_clipped_value_loss: bool = _field(True, flag)
-    schedule: str = _field("adaptive", choice("adaptive", "fixed"))
-    desired_kl: float = _field(0.01, number(positive=True))
 
-
-@dataclass
-class ModelConfig(_Table):
+@section("model")
+class ModelConfig:
     """Arguments of hiwalk.train.models, by their names there."""
 
-    SECTION = "model"
-
-    arch: str = _field("lstm", choice(*ARCHS))
-    rnn_hidden_dim: int = _field(128, integer(1))
-    actor_hidden_dims: tuple[int, ...] = _field((256, 128), positive_integers)
-    critic_hidden_dims: tuple[int, ...] = _field((256, 256, 128), positive_integers)
-    critic_temporal: bool = _field(True, flag)
-    conv_channels: tuple[int, ...] = _field((32, 32), positive_integers)
-    kernel_size: int = _field(3, integer(1))
-    activation: str = _field("elu", choice("elu", "relu", "tanh", "selu", "lrelu", "sigmoid", "identity"))
-    init_noise_std: float = _field(1.0, number(positive=True))
-    obs_normalization: bool = _field(True, flag)
-
-
-@dataclass
-class RunnerConfig(_Table):
-    SECTION = "runner"
-
-    num_steps_per_env: int = _field(24, integer(1))
-    max_iterations: int = _field(1500, integer(1))
-    save_interval: int = _field(50, integer(1))
-    experiment_name: str = _field("hiwalk", text)
-    logger: str = _field("tensorboard", choice("tensorboard", "csv"))
-    device: str = _field("cpu", lambda v: None if isinstance(v, str) and (v == "cpu" or v.startswith("cuda"))
-                         else f"expected cpu or cuda[:N], got {v!r}")
-    seed: int = _field(0, integer(0))
+    arch: Arch = Field("lstm", description="network family of the actor")
+    rnn_hidden_dim: Integer = Field(128, ge=1, description="recurrent state size (lstm, gru)")
+    actor_hidden_dims: Sizes = Field((256, 128), description="actor MLP layer widths")
+    critic_hidden_dims: Sizes = Field((256, 256, 128), description="critic MLP layer widths")
+    critic_temporal: Flag = Field(True, description="the critic has a temporal module like the actor's (else an MLP)")
+    conv_channels: Sizes = Field((32, 32), description="cnn1d channels per layer")
+    kernel_size: Integer = Field(3, ge=1, description="cnn1d kernel size")
+    activation: Literal["elu", "relu", "tanh", "selu", "lrelu", "sigmoid", "identity"] = Field(
+        "elu", description="hidden layer activation")
+    init_noise_std: Number = Field(1.0, gt=0, description="initial action noise std")
+    obs_normalization: Flag = Field(True, description="running mean/std normalisation of observations")
 
 
-@dataclass
+@section("runner")
+class RunnerConfig:
+    num_steps_per_env: Integer = Field(24, ge=1, description="policy steps per env per iteration")
+    max_iterations: Integer = Field(1500, ge=1, description="train until this iteration")
+    save_interval: Integer = Field(50, ge=1, description="iterations between checkpoints")
+    experiment_name: Name = Field("hiwalk", description="rsl-rl experiment name")
+    logger: Literal["tensorboard", "csv", "wandb"] = Field(
+        "tensorboard", description="metrics.csv always; also tensorboard, or wandb (hiwalk[wandb])")
+    device: Annotated[str, Field(strict=True), AfterValidator(_device)] = Field(
+        "cpu", description="torch device: cpu or cuda[:N]")
+    seed: Integer = Field(0, ge=0, description="random seed")
+
+
+@pydantic_dataclass
 class TrainConfig:
-    env: EnvConfig = field(default_factory=EnvConfig)
-    gait: GaitConfig = field(default_factory=GaitConfig)
-    commands: CommandConfig = field(default_factory=CommandConfig)
-    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
-    observation: ObservationSpec = field(default_factory=ObservationSpec)
-    rewards: RewardsConfig = field(default_factory=RewardsConfig)
-    algorithm: AlgorithmConfig = field(default_factory=AlgorithmConfig)
-    model: ModelConfig = field(default_factory=ModelConfig)
-    runner: RunnerConfig = field(default_factory=RunnerConfig)
+    env: EnvConfig = Field(default_factory=EnvConfig)
+    gait: GaitConfig = Field(default_factory=GaitConfig)
+    commands: CommandConfig = Field(default_factory=CommandConfig)
+    randomization: RandomizationConfig = Field(default_factory=RandomizationConfig)
+    observation: InstanceOf[ObservationSpec] = Field(default_factory=ObservationSpec)
+    rewards: RewardsConfig = Field(default_factory=RewardsConfig)
+    algorithm: AlgorithmConfig = Field(default_factory=AlgorithmConfig)
+    model: ModelConfig = Field(default_factory=ModelConfig)
+    runner: RunnerConfig = Field(default_factory=RunnerConfig)
 
     def validate(self) -> None:
         """Check every table again, e.g. after fields were edited in place."""
-        for f in dataclasses.fields(self):
-            table = getattr(self, f.name)
-            expected = typing.get_type_hints(TrainConfig)[f.name]
-            if not isinstance(table, expected):
-                raise ConfigError(f"{f.name}: expected a {expected.__name__}, got {type(table).__name__}")
-            if isinstance(table, ObservationSpec):
-                _rebuild(ObservationSpec, _plain(table), f.name)
-            else:
-                try:
-                    table.validate()
-                except RewardsConfigError as exc:
-                    raise ConfigError(str(exc)) from None
+        TrainConfig.from_dict(self.to_dict())
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dicts and lists, for logs, checkpoints and ONNX metadata."""
-        return _plain(self)
+        data = {}
+        for f in dataclasses.fields(self):
+            table = getattr(self, f.name)
+            if isinstance(table, ObservationSpec):
+                data[f.name] = {k: v for k, v in table.to_dict().items() if k != "actor_terms"}
+            else:
+                data[f.name] = _plain(dataclasses.asdict(table))
+        return data
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         """Build from nested dicts (as `to_dict` gives or YAML holds); missing keys keep their defaults."""
         if not isinstance(data, dict):
             raise ConfigError(f"config: expected a mapping of sections, got {type(data).__name__}")
-        hints = typing.get_type_hints(cls)
-        _refuse_unknown(data, hints, "")
-        return cls(**{name: _rebuild(hints[name], value, name) for name, value in data.items()})
+        if isinstance(data.get("observation"), dict):
+            try:
+                data = {**data, "observation": ObservationSpec.from_dict(data["observation"])}
+            except ObservationSpecError as exc:
+                raise ConfigError(str(exc)) from None
+        try:
+            return _TRAIN_CONFIG.validate_python(data)
+        except ValidationError as exc:
+            raise ConfigError(describe_validation_error(exc, data)) from None
+
+
+_TRAIN_CONFIG = TypeAdapter(TrainConfig)
 
 
 @dataclass(frozen=True)
@@ -395,35 +320,7 @@ def apply_overrides(cfg: TrainConfig, overrides: list[str]) -> TrainConfig:
     return TrainConfig.from_dict(data)
 
 
-def _refuse_unknown(data: dict[str, Any], hints: dict[str, Any], path: str) -> None:
-    for key in data:
-        if key not in hints:
-            close = difflib.get_close_matches(str(key), list(hints), n=1)
-            hint = f" (did you mean {path}{close[0]}?)" if close else ""
-            raise ConfigError(f"{path}{key}: unknown setting{hint}")
-
-
-def _rebuild(cls: type, data: Any, section: str) -> Any:
-    """One table from a mapping, its values coerced to the declared types."""
-    if not isinstance(data, dict):
-        raise ConfigError(f"{section}: expected a mapping, got {data!r}")
-    field_names = {f.name for f in dataclasses.fields(cls)}
-    hints = {k: v for k, v in typing.get_type_hints(cls).items() if k in field_names}
-    _refuse_unknown(data, hints, f"{section}.")
-    kwargs = {name: _coerce(value, hints[name]) for name, value in data.items()}
-    try:
-        return cls(**kwargs)
-    except (ObservationSpecError, RewardsConfigError) as exc:
-        raise ConfigError(str(exc)) from None
-
-
 def _plain(value: Any) -> Any:
-    if isinstance(value, ObservationSpec):
-        data = value.to_dict()
-        del data["actor_terms"]
-        return data
-    if dataclasses.is_dataclass(value):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, dict):
         return {k: _plain(v) for k, v in value.items()}
     if isinstance(value, (tuple, list)):
@@ -431,37 +328,51 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def _coerce(value: Any, hint: Any) -> Any:
-    """YAML shapes into the declared type (lists into tuples, ints into floats); the checks come after."""
-    origin = typing.get_origin(hint)
+def list_config(cfg: TrainConfig) -> list[str]:
+    """Every setting, one a line: `section.field = value  (type)  meaning`, a mapping one line per key; the
+    values are `cfg`'s, written as `--set` reads them."""
+    lines = []
+    values = cfg.to_dict()
+    for table in dataclasses.fields(TrainConfig):
+        section_type = type(getattr(cfg, table.name))
+        described = getattr(section_type, "__pydantic_fields__", None)
+        for f in dataclasses.fields(section_type):
+            if described is not None:
+                hint, meaning = described[f.name].annotation, described[f.name].description or ""
+            else:
+                hint, meaning = typing.get_type_hints(section_type)[f.name], f.metadata.get("description", "")
+            value = values[table.name][f.name]
+            key = f"{table.name}.{f.name}"
+            if isinstance(value, dict):
+                _, item = typing.get_args(_unannotated(hint))
+                lines += [f"{key}.{name} = {json.dumps(v)}  ({type_name(item)})  {meaning}"
+                          for name, v in value.items()]
+            else:
+                lines.append(f"{key} = {json.dumps(value)}  ({type_name(hint)})  {meaning}")
+    return lines
+
+
+def type_name(hint: Any) -> str:
+    """A field's type in a user's words: `integer`, `[number, number]`, `one of 'a', 'b'`, `number or null`."""
+    hint = _unannotated(hint)
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin is Literal:
+        return "one of " + ", ".join(str(a) for a in args)
     if origin in (typing.Union, types.UnionType):
-        options = [option for option in typing.get_args(hint) if option is not type(None)]
-        if value is None:
-            return None
-        for option in options:
-            coerced = _coerce(value, option)
-            if _matches(coerced, option):
-                return coerced
-        return value
-    if hint is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if origin is tuple and isinstance(value, list):
-        args = typing.get_args(hint)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(v, args[0]) for v in value)
-        if len(args) == len(value):
-            return tuple(_coerce(v, a) for v, a in zip(value, args, strict=True))
-        return tuple(value)
-    if origin is dict and isinstance(value, dict):
-        value_hint = typing.get_args(hint)[1]
-        return {k: _coerce(v, value_hint) for k, v in value.items()}
-    return value
+        return " or ".join(type_name(a) for a in args)
+    if origin is tuple:
+        items = [type_name(a) for a in args if a is not Ellipsis]
+        return f"[{items[0]}, ...]" if Ellipsis in args else f"[{', '.join(items)}]"
+    if origin is dict:
+        return f"mapping of {type_name(args[0])} to {type_name(args[1])}"
+    return _SCALARS.get(hint, getattr(hint, "__name__", str(hint)))
 
 
-def _matches(value: Any, hint: Any) -> bool:
-    origin = typing.get_origin(hint)
-    if origin is not None:
-        return isinstance(value, origin)
-    if hint is float:
-        return _is_number(value)
-    return isinstance(value, hint)
+_SCALARS: dict[Any, str] = {bool: "true or false", int: "integer", float: "number", str: "text",
+                            type(None): "null"}
+
+
+def _unannotated(hint: Any) -> Any:
+    while typing.get_origin(hint) is Annotated:
+        hint = typing.get_args(hint)[0]
+    return hint

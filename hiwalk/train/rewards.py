@@ -2,9 +2,10 @@
 
 Every term is a small pure function `term(s, g, c) -> (N,)` of the env's `RewardState` `s`, the
 manager's `ManagerSignals` `g` (gait history, reward noise) and the `RewardsConfig` `c`; it returns an
-unweighted measure and the weight in `RewardsConfig.weights` carries the sign (mjlab style). The locomotion
-terms are Humanoid-Gym's; the arm and coordination terms are the paper's Eq. 1-9, each in an "intent" and a
-"literal" form (docs/rewards.md explains the difference). Left/right pairs are (L, R) along dim 1.
+unweighted measure and the weight in `RewardsConfig.weights` carries the sign (mjlab style). Each term is
+declared once, in rewards_config.REWARD_TABLE (function, weight, parameters); the registry derives from it.
+The locomotion terms are Humanoid-Gym's; the arm and coordination terms are the paper's Eq. 1-9, each in an
+"intent" and a "literal" form (docs/rewards.md explains the difference). Left/right pairs are (L, R) along dim 1.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 import torch
 
 from hiwalk.train.fused import fused
-from hiwalk.train.rewards_config import ARM_AND_COORDINATION_WEIGHTS, RewardsConfig, RewardsConfigError
+from hiwalk.train.rewards_config import COORDINATION_FORMS, REWARD_TABLE, RewardsConfig, RewardsConfigError
 
 # A yz-plane mirror maps a right-hand velocity in the base frame onto the left side.
 _SAGITTAL_MIRROR = (1.0, -1.0, 1.0)
@@ -392,43 +393,51 @@ def _distance_band(distance: torch.Tensor, minimum: float, maximum: float) -> to
     return (torch.exp(-too_close.abs() * 100.0) + torch.exp(-too_far.abs() * 100.0)) / 2.0
 
 
-LOCOMOTION_TERMS: dict[str, Term] = {
-    "joint_pos": joint_pos, "feet_clearance": feet_clearance, "feet_contact_number": feet_contact_number,
-    "feet_air_time": feet_air_time, "foot_slip": foot_slip, "feet_distance": feet_distance,
-    "knee_distance": knee_distance, "tracking_lin_vel": tracking_lin_vel,
-    "tracking_ang_vel": tracking_ang_vel,
-    "vel_mismatch": vel_mismatch, "low_speed": low_speed, "track_vel_hard": track_vel_hard,
-    "default_joint_pos": default_joint_pos, "orientation": orientation, "base_height": base_height,
-    "base_acc": base_acc, "action_smoothness": action_smoothness, "torques": torques, "dof_vel": dof_vel,
-    "dof_acc": dof_acc, "collision": collision, "feet_contact_forces": feet_contact_forces,
-    "dof_pos_limits": dof_pos_limits, "dof_vel_limits": dof_vel_limits, "torque_limits": torque_limits,
-}
+def _registry() -> dict[tuple[str, str], Term]:
+    """(term, form) -> the function REWARD_TABLE names: a term's own for locomotion, `<name>_<form>` for Eq. 1-9."""
+    functions = {}
+    for term in REWARD_TABLE:
+        for form in COORDINATION_FORMS:
+            name = f"{term.name}_{form}" if term.paper else term.name
+            if not callable(globals().get(name)):
+                raise ImportError(f"REWARD_TABLE names reward term {term.name!r}, but {__name__} has no {name}()")
+            functions[term.name, form] = globals()[name]
+    return functions
 
-COORDINATION_TERMS: dict[str, dict[str, Term]] = {
-    "intent": {
-        "arm_swing_speed": arm_swing_speed_intent, "arm_speed_asymmetry": arm_speed_asymmetry_intent,
-        "arm_position_asymmetry": arm_position_asymmetry_intent,
-        "arm_same_direction": arm_same_direction_intent,
-        "thigh_asymmetry": thigh_asymmetry_intent, "arm_counter_swing": arm_counter_swing_intent,
-        "arm_thigh_angle_mismatch": arm_thigh_angle_mismatch_intent,
-        "arm_thigh_velocity_agreement": arm_thigh_velocity_agreement_intent,
-    },
-    "literal": {
-        "arm_swing_speed": arm_swing_speed_literal, "arm_speed_asymmetry": arm_speed_asymmetry_literal,
-        "arm_position_asymmetry": arm_position_asymmetry_literal,
-        "arm_same_direction": arm_same_direction_literal, "thigh_asymmetry": thigh_asymmetry_literal,
-        "arm_counter_swing": arm_counter_swing_literal,
-        "arm_thigh_angle_mismatch": arm_thigh_angle_mismatch_literal,
-        "arm_thigh_velocity_agreement": arm_thigh_velocity_agreement_literal,
-    },
-}
+
+_FUNCTIONS = _registry()
 
 
 def term_function(name: str, coordination_form: str) -> Term:
     """The function computing term `name`; Eq. 1-9 come in the chosen form."""
-    if name in ARM_AND_COORDINATION_WEIGHTS:
-        return COORDINATION_TERMS[coordination_form][name]
-    return LOCOMOTION_TERMS[name]
+    return _FUNCTIONS[name, coordination_form]
+
+
+def table_rows(paper: bool) -> list[str]:
+    """docs/rewards.md's rows of REWARD_TABLE's locomotion terms (term, measure, weight, parameters) or of the
+    paper's (term, weight, literal form, intent form, parameters), from the declarations and the functions'
+    docstrings, the parameters at their defaults."""
+    defaults = RewardsConfig()
+    rows = []
+    for term in REWARD_TABLE:
+        if term.paper != paper:
+            continue
+        params = ", ".join(f"{name} = {_markdown(getattr(defaults, name))}" for name in term.params)
+        if paper:
+            forms = (_measure(term_function(term.name, form)) for form in ("literal", "intent"))
+            rows.append(f"| {term.name} | {term.weight:g} | {' | '.join(forms)} | {params} |")
+        else:
+            rows.append(f"| {term.name} | {_measure(term_function(term.name, 'intent'))} | {term.weight:g} | "
+                        f"{params} |")
+    return rows
+
+
+def _measure(function: Term) -> str:
+    return _markdown(" ".join((function.__doc__ or "").split()))
+
+
+def _markdown(value: object) -> str:
+    return str(value).replace("|", "\\|")
 
 
 class GaitHistory:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import pytest
 
@@ -13,6 +15,7 @@ from hiwalk.train.config import (
     TrainConfig,
     apply_overrides,
     control_timing,
+    list_config,
     parse_override,
     preset,
 )
@@ -64,23 +67,23 @@ def test_round_trip_through_json() -> None:
 
 
 @pytest.mark.parametrize(("override", "message"), [
-    ("env.num_envs=0", "env.num_envs: expected an integer >= 1, got 0"),
-    ("env.num_envs=many", "env.num_envs: expected an integer >= 1, got 'many'"),
-    ("env.episode_length_s=-1", "env.episode_length_s: expected a number > 0, got -1.0"),
+    ("env.num_envs=0", "env.num_envs: expected greater than or equal to 1, got 0"),
+    ("env.num_envs=many", "env.num_envs: expected a valid integer, got 'many'"),
+    ("env.episode_length_s=-1", "env.episode_length_s: expected greater than 0, got -1"),
     ("env.num_env=3", "env.num_env: unknown setting (did you mean env.num_envs?)"),
     ("envv.num_envs=3", "envv: unknown setting (did you mean env?)"),
     ("randomization.friction=[2, 1]", "randomization.friction: expected low <= high, got [2.0, 1.0]"),
     ("randomization.friction=0.5", "randomization.friction: expected [low, high], got 0.5"),
-    ("randomization.friction=[-1, 1]", "randomization.friction: expected values >= 0.0, got [-1.0, 1.0]"),
+    ("randomization.friction=[-1, 1]", "randomization.friction[0]: expected greater than or equal to 0, got -1"),
     ("randomization.action_latency_physics_steps=[0, 1.5]",
-     "randomization.action_latency_physics_steps: expected two integers"),
-    ("randomization.enabled=maybe", "randomization.enabled: expected true or false, got 'maybe'"),
-    ("commands.standing_fraction=1.5", "commands.standing_fraction: expected a number <= 1.0, got 1.5"),
-    ("gait.left_leg=[l_hip_pitch]", "gait.left_leg: expected a list of 3 names"),
+     "randomization.action_latency_physics_steps[1]: expected a valid integer, got 1.5"),
+    ("randomization.enabled=maybe", "randomization.enabled: expected a valid boolean, got 'maybe'"),
+    ("commands.standing_fraction=1.5", "commands.standing_fraction: expected less than or equal to 1, got 1.5"),
+    ("gait.left_leg=[l_hip_pitch]", "gait.left_leg: expected at least 3 items, got 1"),
     ("observation.layout=wide", "observation.layout: expected one of paper, lean, got 'wide'"),
     ("rewards.weights.jump=1", "rewards.weights.jump: unknown setting"),
-    ("rewards.tracking_sharpness=0", "rewards.tracking_sharpness: expected a number > 0"),
-    ("model.arch=transformer", "model.arch: expected one of lstm, gru, mlp, cnn1d, got 'transformer'"),
+    ("rewards.tracking_sharpness=0", "rewards.tracking_sharpness: expected greater than 0, got 0"),
+    ("model.arch=transformer", "model.arch: expected 'lstm', 'gru', 'mlp' or 'cnn1d', got 'transformer'"),
     ("runner.device=tpu", "runner.device: expected cpu or cuda[:N], got 'tpu'"),
     ("env.num_envs", "--set 'env.num_envs': expected section.field=value"),
 ])
@@ -118,3 +121,29 @@ def test_timing_follows_robot_yaml_unless_configured() -> None:
     assert timing.decimation == 5
     with pytest.raises(ConfigError, match=r"^env\.physics_timestep: 0\.003 s gives 6\.667 physics steps"):
         control_timing(EnvConfig(physics_timestep=0.003), ROBOT)
+
+
+def test_list_config_gives_every_setting_its_value_type_and_meaning() -> None:
+    cfg = apply_overrides(preset("paper"), ["env.num_envs=64"])
+    lines = list_config(cfg)
+    expected = set()
+    for section, settings in cfg.to_dict().items():
+        for name, value in settings.items():
+            keys = [f"{name}.{key}" for key in value] if isinstance(value, dict) else [name]
+            expected.update(f"{section}.{key}" for key in keys)
+    assert {line.split(" = ")[0] for line in lines} == expected
+    assert all(len(line.split("  ")) == 3 and line.split("  ")[2] for line in lines), "a meaning on every line"
+    assert "env.num_envs = 64  (integer)  parallel environments" in lines
+    assert any(line.startswith('model.arch = "lstm"  (one of lstm, gru, mlp, cnn1d)  ') for line in lines)
+    assert any(line.startswith("env.policy_rate_hz = null  (number or null)  ") for line in lines)
+    assert any(line.startswith("randomization.friction = [0.3, 1.5]  ([number, number])  ") for line in lines)
+    assert any(line.startswith("rewards.weights.joint_pos = 1.2  (number)  ") for line in lines)
+
+
+def test_list_config_runs_without_torch_or_mujoco() -> None:
+    blocked = ("torch", "tensordict", "rsl_rl", "mujoco")
+    code = (f"import sys\nsys.modules.update(dict.fromkeys({blocked!r}))\nfrom hiwalk.train.cli import main\n"
+            "sys.exit(main(['--list-config', '--preset', 'paper', '--set', 'runner.seed=3']))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "\nenv.num_envs = 4096  (integer)" in done.stdout and "\nrunner.seed = 3  (integer)" in done.stdout

@@ -2,23 +2,21 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 import torch
 
 from hiwalk.robot import load_robot
 from hiwalk.train import rewards as R
-from hiwalk.train.rewards_config import (
-    ARM_AND_COORDINATION_WEIGHTS,
-    LOCOMOTION_WEIGHTS,
-    TERM_NAMES,
-    RewardsConfig,
-    RewardsConfigError,
-)
+from hiwalk.train.rewards_config import REWARD_TABLE, TERM_NAMES, RewardsConfig, RewardsConfigError
 
 ROBOT = load_robot(check_models=False)
+ARM_AND_COORDINATION_WEIGHTS = {term.name: term.weight for term in REWARD_TABLE if term.paper}
+LOCOMOTION_WEIGHTS = {term.name: term.weight for term in REWARD_TABLE if not term.paper}
 NAMES = ROBOT.policy_joint_names
 DT = 0.02
 CYCLE = 0.5
@@ -253,6 +251,49 @@ def test_every_term_is_registered_in_both_forms():
     assert R.term_function("joint_pos", "intent") is R.term_function("joint_pos", "literal")
 
 
+class ReadRecorder:
+    """A RewardsConfig stand-in that notes which fields a term reads."""
+
+    def __init__(self, cfg: RewardsConfig) -> None:
+        self.cfg, self.read = cfg, set()
+
+    def __getattr__(self, name: str) -> object:
+        self.read.add(name)
+        return getattr(self.cfg, name)
+
+
+def test_each_term_reads_the_parameters_declared_with_it_and_no_other():
+    s, g = state(), signals()
+    for term in REWARD_TABLE:
+        read = set()
+        for form in ("intent", "literal"):
+            recorder = ReadRecorder(CFG)
+            R.term_function(term.name, form)(s, g, recorder)
+            read |= recorder.read
+        # the manager reads these two for the term: it samples Eq. 2's xi and resolves the splay joints
+        assert read == set(term.params) - {"perturbation_sigma", "splay_joints"}, term.name
+    settings = {"weights", "coordination_form", "arm_and_coordination", "only_positive_rewards"}
+    declared = {name for term in REWARD_TABLE for name in term.params}
+    assert declared | settings == set(RewardsConfig.__dataclass_fields__), "a parameter no term declares"
+
+
+def test_every_term_function_is_in_the_table():
+    registered = {R.term_function(name, form) for name in TERM_NAMES for form in ("intent", "literal")}
+    term_like = {f for name, f in vars(R).items() if inspect.isfunction(f) and not name.startswith("_")
+                 and list(inspect.signature(f).parameters) == ["s", "g", "c"]}
+    assert term_like == registered
+
+
+def test_the_docs_tables_are_the_declared_table():
+    docs = (Path(__file__).resolve().parents[2] / "docs" / "rewards.md").read_text().splitlines()
+    for paper in (False, True):
+        rows = R.table_rows(paper)
+        assert len(rows) == sum(term.paper == paper for term in REWARD_TABLE)
+        missing = [row for row in rows if row not in docs]
+        assert not missing, f"docs/rewards.md lacks (python -c 'from hiwalk.train.rewards import table_rows; " \
+                            f"print(*table_rows({paper}), sep=chr(10))'): {missing[0]}"
+
+
 # ---------------------------------------------------------------- gait history
 
 def test_history_interpolates_half_a_cycle_and_reports_readiness():
@@ -407,12 +448,12 @@ def test_ablation_switch_removes_every_eq_1_to_9_term():
 
 @pytest.mark.parametrize("kwargs, message", [
     ({"weights": {"feet_swing": 1.0}}, "rewards.weights.feet_swing: unknown reward term"),
-    ({"perturbation_sigma": -0.1}, "rewards.perturbation_sigma: expected a number >= 0.0, got -0.1"),
-    ({"weights": {"collision": "big"}}, "rewards.weights.collision: expected a finite number"),
-    ({"coordination_form": "poetic"}, "rewards.coordination_form: expected one of intent, literal"),
-    ({"arm_and_coordination": "no"}, "rewards.arm_and_coordination: expected true or false"),
+    ({"perturbation_sigma": -0.1}, "rewards.perturbation_sigma: expected greater than or equal to 0, got -0.1"),
+    ({"weights": {"collision": "big"}}, "rewards.weights.collision: expected a valid number, got 'big'"),
+    ({"coordination_form": "poetic"}, "rewards.coordination_form: expected 'intent' or 'literal', got 'poetic'"),
+    ({"arm_and_coordination": "no"}, "rewards.arm_and_coordination: expected a valid boolean, got 'no'"),
     ({"feet_min_distance": 0.3}, "rewards.feet_max_distance: expected more than feet_min_distance"),
-    ({"soft_torque_limit": 1.5}, "rewards.soft_torque_limit: expected a number <= 1.0"),
+    ({"soft_torque_limit": 1.5}, "rewards.soft_torque_limit: expected less than or equal to 1, got 1.5"),
     ({"splay_joints": (("l_hip_roll",), ("r_hip_roll", "r_hip_yaw"))}, "rewards.splay_joints: expected"),
 ])
 def test_bad_config_values_raise_one_line_errors(kwargs: dict, message: str):
