@@ -12,6 +12,7 @@ EXTRA_MODULES = {
     "mock": ("mujoco",),
     "train": ("mujoco", "torch", "rsl_rl", "tensordict", "onnx"),
     "gpu": ("mujoco", "torch", "rsl_rl", "tensordict", "onnx", "warp", "mujoco_warp"),
+    "wandb": ("mujoco", "torch", "rsl_rl", "tensordict", "onnx", "wandb"),
 }
 
 

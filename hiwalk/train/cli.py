@@ -31,7 +31,7 @@ from hiwalk.extras import missing_extra
 from hiwalk.policy import PolicyFileError
 from hiwalk.policy_file import FORMAT, restamp
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
-from hiwalk.train.config import ARCHS, PRESETS, ConfigError, TrainConfig, apply_overrides, preset
+from hiwalk.train.config import ARCHS, PRESETS, ConfigError, TrainConfig, apply_overrides, list_config, preset
 from hiwalk.train.errors import CheckpointError
 
 # torch, rsl-rl and MuJoCo load in the functions that use them, after the arguments: --help and a usage error
@@ -51,6 +51,12 @@ def _train_parser() -> argparse.ArgumentParser:
     parser.add_argument("--arch", choices=ARCHS, help="network family (default: the preset's, lstm)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config value, e.g. --set env.num_envs=256 (repeatable)")
+    parser.add_argument("--list-config", action="store_true",
+                        help="list every config setting of the preset (--preset, --set applied) with its type "
+                             "and meaning, then exit")
+    parser.add_argument("--logger", choices=("tensorboard", "csv", "wandb"),
+                        help="metrics beside metrics.csv: tensorboard, none (csv) or Weights & Biases, "
+                             "hiwalk[wandb] (default: the config's, tensorboard)")
     parser.add_argument("--run-name", help="runs/NAME holds the run (default: <preset>_<arch>_<time>)")
     parser.add_argument("--runs-dir", type=Path, default=Path("runs"), help="where runs live (default: runs)")
     parser.add_argument("--resume", action="store_true",
@@ -74,6 +80,8 @@ def _train_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = _train_parser()
     args = parser.parse_args(argv)
+    if args.list_config:
+        return _list_config(parser, args)
     if missing := missing_extra("gpu" if args.backend == "warp" else "train"):
         parser.exit(2, f"hiwalk-train: error: {missing}\n")
     from hiwalk.train.runner import POLICY_FILE, train
@@ -132,11 +140,25 @@ def _resolve_run(args: argparse.Namespace) -> tuple[TrainConfig, Path]:
         cfg = apply_overrides(cfg, [f"env.backend={args.backend}"])
     if args.device is not None:
         cfg = apply_overrides(cfg, [f"runner.device={args.device}"])
+    if args.logger is not None:
+        cfg = apply_overrides(cfg, [f"runner.logger={args.logger}"])
     if world_size > 1 and cfg.runner.device.startswith("cuda"):
         # torchrun: each process its own GPU, as rsl-rl's multi-GPU training expects
         cfg = apply_overrides(cfg, [f"runner.device=cuda:{os.getenv('LOCAL_RANK', '0')}"])
     build_train_cfg(cfg)  # refuses model/batch settings that cannot be built, before the run starts
     return cfg, run_dir
+
+
+def _list_config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """The settings a new run would start from; needs neither torch nor MuJoCo."""
+    try:
+        cfg = apply_overrides(preset(args.preset or "default"), args.overrides)
+    except ConfigError as exc:
+        parser.exit(2, f"hiwalk-train: error: {exc}\n")
+    print(f"# hiwalk-train --preset {args.preset or 'default'}: each setting as `--set KEY=VALUE` takes it, "
+          "(its type), its meaning")
+    print("\n".join(list_config(cfg)))
+    return 0
 
 
 def _spawn_background(argv: list[str], run_dir: Path) -> int:

@@ -37,6 +37,7 @@ from rsl_rl.utils.log_writer import LogWriter
 from rsl_rl.utils.logger import Logger
 
 from hiwalk.export import export_policy
+from hiwalk.extras import missing_extra
 from hiwalk.robot import Robot
 from hiwalk.train.config import ConfigError, TrainConfig
 from hiwalk.train.errors import CheckpointError
@@ -85,6 +86,8 @@ def build_train_cfg(cfg: TrainConfig, run_name: str | None = None) -> dict[str, 
     # Recurrent mini-batches split environments, flat ones split samples; either way every batch needs one.
     recurrent = "RNNModel" in (actor["class_name"], critic["class_name"])
     units = cfg.env.num_envs if recurrent else cfg.env.num_envs * cfg.runner.num_steps_per_env
+    if cfg.runner.logger == "wandb" and (missing := missing_extra("wandb")):
+        raise ConfigError(f"runner.logger: wandb {missing}")
     if algorithm.num_mini_batches > units:
         what = "environments" if recurrent else "samples per iteration"
         raise ConfigError(f"algorithm.num_mini_batches: {algorithm.num_mini_batches} mini-batches need at "
@@ -97,16 +100,18 @@ def build_train_cfg(cfg: TrainConfig, run_name: str | None = None) -> dict[str, 
         "actor": actor,
         "critic": critic,
         "logger": {"class_name": f"{__name__}:RunLogWriter",
-                   "tensorboard": cfg.runner.logger == "tensorboard"},
+                   "tensorboard": cfg.runner.logger == "tensorboard",
+                   "wandb_project": cfg.runner.experiment_name if cfg.runner.logger == "wandb" else None},
         "run_name": run_name,
         "check_for_nan": True,
     }
 
 
 class RunLogWriter(LogWriter):
-    """rsl-rl's log writer interface onto metrics.csv (always) and tensorboard (optional)."""
+    """rsl-rl's log writer interface onto metrics.csv (always) and tensorboard or rsl-rl's W&B writer
+    (optional; W&B also keeps tensorboard events, and takes the config, checkpoints and exports)."""
 
-    def __init__(self, log_dir: str, tensorboard: bool = True) -> None:
+    def __init__(self, log_dir: str, tensorboard: bool = True, wandb_project: str | None = None) -> None:
         path = Path(log_dir) / METRICS_FILE
         fresh = not path.exists()
         if not fresh:
@@ -120,17 +125,38 @@ class RunLogWriter(LogWriter):
             from torch.utils.tensorboard import SummaryWriter
 
             self._tensorboard = SummaryWriter(log_dir=log_dir, flush_secs=10)
+        self._wandb: LogWriter | None = None
+        if wandb_project is not None:
+            from rsl_rl.utils.wandb_log_writer import WandbLogWriter
+
+            self._wandb = WandbLogWriter(log_dir, project_name=wandb_project)
 
     def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
         value = float(scalar_value)
         self._csv.writerow([global_step, tag, f"{value:.6g}"])
         if self._tensorboard is not None:
             self._tensorboard.add_scalar(tag, value, global_step)
+        if self._wandb is not None:
+            self._wandb.add_scalar(tag, value, global_step)
+
+    def store_config(self, env_cfg: dict | object, train_cfg: dict) -> None:
+        if self._wandb is not None:
+            self._wandb.store_config(env_cfg, train_cfg)
+
+    def save_model(self, model_path: str, it: int) -> None:
+        if self._wandb is not None:
+            self._wandb.save_model(model_path, it)
+
+    def save_file(self, path: str) -> None:
+        if self._wandb is not None:
+            self._wandb.save_file(path)
 
     def stop(self) -> None:
         self._file.close()
         if self._tensorboard is not None:
             self._tensorboard.close()
+        if self._wandb is not None:
+            self._wandb.stop()
 
 
 def _drop_cut_row(path: Path) -> None:
