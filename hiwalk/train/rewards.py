@@ -437,6 +437,8 @@ def _measure(function: Term) -> str:
 
 
 def _markdown(value: object) -> str:
+    if isinstance(value, tuple):
+        return f"[{', '.join(_markdown(item) for item in value)}]"
     return str(value).replace("|", "\\|")
 
 
