@@ -48,10 +48,13 @@ def random_state(seed: int) -> tuple[R.RewardState, R.ManagerSignals]:
             values[f.name] = (sample.abs() * 2).long()
         elif f.name == "position_limits":
             values[f.name] = torch.sort(sample, dim=1).values
-        elif f.name in ("base_height", "foot_pos", "knee_pos"):
-            values[f.name] = 0.46 + 0.1 * sample if f.name == "base_height" else 0.2 * sample
+        elif f.name == "base_height":
+            values[f.name] = 0.46 + 0.1 * sample
+        elif f.name in ("foot_pos", "knee_pos"):
+            values[f.name] = 0.2 * sample
         else:
             values[f.name] = sample * SPREAD.get(f.name, 0.5)
+    values["foot_pos"][..., 2] = 0.04 + 0.01 * values["foot_pos"][..., 2]  # about feet_clearance's band
     values["base_quat"] = torch.nn.functional.normalize(values["base_quat"], dim=1)
     values["projected_gravity"] = torch.nn.functional.normalize(values["projected_gravity"], dim=1)
     state = R.RewardState(dt=0.02, **values)
@@ -66,19 +69,21 @@ def random_state(seed: int) -> tuple[R.RewardState, R.ManagerSignals]:
 
 
 def reward_values() -> dict[str, list[float]]:
-    """Each term in each form on one random state, and three steps of the default manager (each form, and the
-    arm ablation) on three more."""
+    """Each term in each form on one random state; three steps of the default manager (each form, the arm
+    ablation; unclipped, and clipped at 0) on three more, with the episode sums of its weighted terms."""
     cfg = RewardsConfig()
     state, signals = random_state(0)
     values = {f"{name}/{form}": R.term_function(name, form)(state, signals, cfg).tolist()
               for name in TERM_NAMES for form in ("intent", "literal")}
     names = load_robot(check_models=False).policy_joint_names
-    for label, changes in (("intent", {}), ("literal", {"coordination_form": "literal"}),
-                           ("ablation", {"arm_and_coordination": False})):
+    unclipped = {"only_positive_rewards": False}
+    for label, changes in (("intent", unclipped), ("literal", {**unclipped, "coordination_form": "literal"}),
+                           ("ablation", {**unclipped, "arm_and_coordination": False}), ("clipped", {})):
         manager = R.RewardManager(dataclasses.replace(cfg, **changes), N, "cpu", 0.02, 0.5,
                                   torch.Generator().manual_seed(1), policy_joint_names=names)
         steps = [manager.compute(random_state(seed)[0]).tolist() for seed in (1, 2, 3)]
         values[f"manager/{label}"] = [v for step in steps for v in step]
+        values[f"manager/{label}/episode_sums"] = list(manager.reset(torch.arange(N)).values())
     return values
 
 
