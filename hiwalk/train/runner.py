@@ -141,10 +141,17 @@ class RunLogWriter(LogWriter):
 
     def store_config(self, env_cfg: dict | object, train_cfg: dict) -> None:
         if self._wandb is not None:
-            self._wandb.store_config(env_cfg, train_cfg)
+            import wandb
+
+            # rsl-rl's writer takes an env config with to_dict() (HiWalkEnv's TrainConfig) or a dataclass; the
+            # null env's is a plain dict, which it cannot
+            settings = env_cfg.to_dict() if hasattr(env_cfg, "to_dict") else env_cfg
+            wandb.config.update({"train_cfg": train_cfg, "env_cfg": settings})
 
     def save_model(self, model_path: str, it: int) -> None:
-        if self._wandb is not None:
+        # rsl-rl's save hands over the side file before HiWalkRunner.save renames it, which then hands over the
+        # checkpoint itself
+        if self._wandb is not None and not model_path.endswith(".partial"):
             self._wandb.save_model(model_path, it)
 
     def save_file(self, path: str) -> None:
@@ -255,6 +262,7 @@ class HiWalkRunner(OnPolicyRunner):
         partial = Path(path).with_name(f".{Path(path).name}.partial")
         super().save(str(partial), infos)
         os.replace(partial, path)
+        self.logger.save_model(path, it)
         export_policy(self, self.train_config, self.robot, Path(path).parent / POLICY_FILE, iteration=it,
                       env_steps=env_steps)
         self._saved_iteration = it
