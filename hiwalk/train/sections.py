@@ -43,7 +43,9 @@ def section(name: str, error: type[ConfigError] = ConfigError) -> Callable[[type
             try:
                 validate_arguments(self, *args, **kwargs)
             except ValidationError as exc:
-                raise error(f"{name}.{describe_validation_error(exc, kwargs)}") from None
+                # every field named, so that an error on a default (one compared with a given field) names it
+                given = {**dict.fromkeys(f.name for f in dataclasses.fields(table)), **kwargs}
+                raise error(f"{name}.{describe_validation_error(exc, given)}") from None
 
         def validate(self: Any) -> None:
             type(self)(**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})

@@ -3,7 +3,6 @@ without wandb installed, the run is refused in one line before it starts."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pytest
@@ -30,10 +29,10 @@ def test_a_tiny_training_logs_to_wandb_offline(tmp_path: Path, monkeypatch: pyte
     assert cli.main(["--runs-dir", str(tmp_path), "--run-name", "walk", "--eager", "--logger", "wandb",
                      *TINY_ARGS]) == 0
     [run] = (tmp_path / "wandb").glob("offline-run-*")
-    summary = json.loads((run / "files" / "wandb-summary.json").read_text())
-    assert "Perf/total_fps" in summary and summary["_step"] == 1   # iterations 0 and 1, by their numbers
+    [records] = run.glob("run-*.wandb")   # what `wandb sync` would upload: the scalars and the config in it
+    assert b"Perf/total_fps" in records.read_bytes() and b"train_cfg" in records.read_bytes()
     assert "Perf/total_fps" in (tmp_path / "walk" / "metrics.csv").read_text()  # metrics.csv as always
-    assert (run / "files" / "model_1.pt").is_file()   # checkpoints go to W&B too
+    assert {p.name for p in (run / "files").glob("model_*.pt")} == {"model_0.pt", "model_1.pt"}  # not the side files
 
 
 def test_wandb_missing_is_one_line_before_the_run_starts(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
