@@ -26,6 +26,7 @@ def test_a_tiny_training_logs_to_wandb_offline(tmp_path: Path, monkeypatch: pyte
     monkeypatch.setenv("WANDB_MODE", "offline")
     monkeypatch.setenv("WANDB_DIR", str(tmp_path))
     monkeypatch.setenv("WANDB_SILENT", "true")
+    monkeypatch.setenv("WANDB_CONSOLE", "off")  # W&B would otherwise capture the test session's stdout
     assert cli.main(["--runs-dir", str(tmp_path), "--run-name", "walk", "--eager", "--logger", "wandb",
                      *TINY_ARGS]) == 0
     [run] = (tmp_path / "wandb").glob("offline-run-*")
