@@ -52,6 +52,5 @@ def section(name: str, error: type[ConfigError] = ConfigError) -> Callable[[type
 
         table.__init__ = __init__  # type: ignore[method-assign]
         table.validate = validate  # type: ignore[attr-defined]
-        table.SECTION = name  # type: ignore[attr-defined]
         return table
     return build
