@@ -106,7 +106,7 @@ def test_cli_trains_resumes_and_exports(tmp_path, capsys, null_training_env):
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["--set", "env.num_envs=0"], "env.num_envs: expected an integer >= 1, got 0"),
+    (["--set", "env.num_envs=0"], "env.num_envs: expected greater than or equal to 1, got 0"),
     (["--set", "model.archh=gru"], "model.archh: unknown setting (did you mean model.arch?)"),
     (["--arch", "cnn1d"], "model.arch: cnn1d convolves over the frame history"),
     (["--resume"], "--resume: name the run to continue with --run-name"),
