@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import re
 import signal
@@ -28,7 +29,7 @@ import traceback
 from dataclasses import replace
 from pathlib import Path
 
-from hiwalk.cli_args import OneLineParser, in_range, positive_seconds
+from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging, in_range, positive_seconds
 from hiwalk.deploy.commands import KeyboardCommand
 from hiwalk.deploy.loop import DeployLoop
 from hiwalk.deploy.safety import SafetyConfig
@@ -38,6 +39,7 @@ from hiwalk.deploy.telemetry import DEFAULT_RUNS_DIR
 from hiwalk.hal.bus import INTERFACES
 from hiwalk.robot import DEFAULT_ROBOT_DIR
 
+log = logging.getLogger("hiwalk.deploy.cli")  # by name: the module also runs as __main__
 MAX_TILT_LIMIT_RAD = 1.0  # 57 degrees: a trip later than this brakes a robot already on its way to the floor
 MOCK_BEHIND_NOTICE_S = 0.1  # below this the mock kept real time, near enough
 
@@ -54,14 +56,14 @@ def run_session(options: SessionOptions) -> int:
         loop = session.loop
         assert loop is not None
         signals.to_loop(loop)
-        print(f"hiwalk-deploy: {session.robot.name} on {session.interface} "
+        log.info(f"hiwalk-deploy: {session.robot.name} on {session.interface} "
               f"{', '.join(f'{p}={c}' for p, c in session.channels.items())}"
               f"{' (mock, lockstep)' if options.lockstep else ' (mock, real time)' if options.mock else ''};"
               f" policy {options.policy} (network sha256 {session.policy.metadata.network_sha256});"
-              f" run folder {session.folder}", file=sys.stdout)
+              f" run folder {session.folder}")
         if isinstance(session.commands, KeyboardCommand):
-            print("keys: " + ", ".join(f"{'space' if k == ' ' else k} {what}"
-                                       for k, what in KeyboardCommand.KEYS.items()), file=sys.stdout)
+            log.info("keys: " + ", ".join(f"{'space' if k == ' ' else k} {what}"
+                                       for k, what in KeyboardCommand.KEYS.items()))
         code = session.run()
         message = _ending_message(loop)
     except SessionError as exc:
@@ -82,18 +84,18 @@ def run_session(options: SessionOptions) -> int:
         finally:
             signals.restore()
     if code in ("refused", "hardware", "usage", "error", "interrupt", "terminate") and message:
-        print(f"hiwalk-deploy: {message}", file=sys.stderr)
+        log.error(f"hiwalk-deploy: {message}")
     if session is not None and session.loop is not None:
         summary = session.timing()
         if summary.get("mock_behind_s", 0.0) > MOCK_BEHIND_NOTICE_S:
-            print(f"hiwalk-deploy: this machine simulated the mock slower than real time: it fell "
+            log.info(f"hiwalk-deploy: this machine simulated the mock slower than real time: it fell "
                   f"{summary['mock_behind_s']:.1f} s behind the wall clock (deadlines and jitter exclude the "
-                  f"simulator's time)", file=sys.stdout)
+                  f"simulator's time)")
         stats = session.loop.bus.stats
         wire = {name: getattr(stats, name) for name in ("lost", "late", "duplicates", "implausible", "rejected")}
-        print(f"hiwalk-deploy: ended ({code}, exit {EXIT_CODES[code]}): {message or 'no message'}; "
+        log.info(f"hiwalk-deploy: ended ({code}, exit {EXIT_CODES[code]}): {message or 'no message'}; "
               f"{json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in summary.items()})}; "
-              f"replies {json.dumps(wire)}", file=sys.stdout)
+              f"replies {json.dumps(wire)}")
     return EXIT_CODES[code]
 
 
@@ -233,6 +235,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--accept-unidentified-motors", action="store_true",
                    help="let motors move whose firmware answers state requests but reports no firmware version "
                         "or model (recorded in the run folder); a wrong model or firmware is refused regardless")
+    add_verbosity(p)
     return p
 
 
@@ -241,12 +244,13 @@ def main(argv: list[str] | None = None) -> int:
         args = parser().parse_args(argv)
     except SystemExit as exc:  # argparse has printed the usage line
         return EXIT_CODES["usage"] if exc.code else 0
+    configure_logging(args.log_level)
     keyboard = args.command == "keyboard"
     defaults = SessionOptions()
     try:
         safety = replace(defaults.safety, max_tilt_rad=args.max_tilt)
     except ValueError as exc:
-        print(f"hiwalk-deploy: --max-tilt: {exc}", file=sys.stderr)
+        log.error(f"hiwalk-deploy: --max-tilt: {exc}")
         return EXIT_CODES["usage"]
     options = SessionOptions(
         policy=args.policy, robot=args.robot, can=args.can, interface=args.interface, imu=args.imu,

@@ -25,7 +25,7 @@ from hiwalk.plotting import pyplot
 if TYPE_CHECKING:
     import matplotlib.pyplot as plt
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("hiwalk.deploy.plot")  # by name: the module also runs as __main__
 STATE_COLOURS = {"passive": "#dddddd", "ramp": "#fde2b3", "stand": "#cfe8cf", "walk": "#cfe0f5",
                  "damp": "#f5c6c6"}
 ARM_LEG_PAIRS = (("l_shoulder_pitch", "r_hip_pitch"), ("r_shoulder_pitch", "l_hip_pitch"))

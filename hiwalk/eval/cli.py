@@ -12,11 +12,21 @@ evaluation ran, whatever it found; 2 on bad input (one line naming the file or o
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
 from pathlib import Path
 
-from hiwalk.cli_args import OneLineParser, checked, finite_speed, non_negative_int, positive_int, positive_seconds
+from hiwalk.cli_args import (
+    OneLineParser,
+    add_verbosity,
+    checked,
+    configure_logging,
+    finite_speed,
+    non_negative_int,
+    positive_int,
+    positive_seconds,
+)
 from hiwalk.deploy.telemetry import read_run
 from hiwalk.eval.errors import USER_ERRORS
 from hiwalk.eval.metrics import GAIT_SETTLE_S
@@ -30,6 +40,7 @@ grid_seconds = checked(float, lambda v: math.isfinite(v) and v > GAIT_SETTLE_S,
                        f"a number of seconds > {GAIT_SETTLE_S:g} (the settling time)")
 
 
+log = logging.getLogger("hiwalk.eval.cli")  # by name: the module also runs as __main__
 def parser() -> OneLineParser:
     p = OneLineParser(prog="hiwalk-eval", description=__doc__.split("\n")[0].split(": ", 1)[1],
                       formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -59,12 +70,14 @@ def parser() -> OneLineParser:
                    help=f"the trials to run (default all: {' '.join(TRIALS)})")
     p.add_argument("--output", type=Path, metavar="DIR", help="where eval.json and the plots go")
     p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+    add_verbosity(p)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     p = parser()
     args = p.parse_args(argv)
+    configure_logging(args.log_level)
     if (args.policy is None) == (args.run is None):
         p.error("give either POLICY (an .onnx file) or --run RUN_FOLDER")
     if args.policy is not None and (missing := missing_extra("train")):  # a run folder needs numpy only
@@ -87,9 +100,9 @@ def main(argv: list[str] | None = None) -> int:
         written = [write_report(report, output), *write_plots(report, output)]
     except OSError as exc:
         p.exit(2, f"hiwalk-eval: error: --output {output}: cannot write there ({exc.strerror or exc})\n")
-    print("\n\n".join(text for text in (format_table(report), format_grid(report), format_push_curve(report))
+    log.info("\n\n".join(text for text in (format_table(report), format_grid(report), format_push_curve(report))
                       if text))
-    print("\n".join(str(path) for path in written))
+    log.info("\n".join(str(path) for path in written))
     return 0
 
 

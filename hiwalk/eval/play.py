@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hiwalk.cli_args import OneLineParser, positive_seconds
+from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging, positive_seconds
 from hiwalk.eval.errors import USER_ERRORS, EvalError
 from hiwalk.eval.metrics import GAIT_SETTLE_S, gait_metrics_over, tracking_metrics
 from hiwalk.eval.report import format_table, write_plots
@@ -45,7 +45,7 @@ from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, load_robot
 if TYPE_CHECKING:
     import mujoco
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("hiwalk.eval.play")  # by name: the module also runs as __main__
 DEFAULT_COMMANDS = "0.4,0,0@10"
 GL_BACKENDS = ("egl", "osmesa")
 # each candidate backend is tried in a child process: a failed one cannot be undone in this one
@@ -153,12 +153,14 @@ def parser() -> OneLineParser:
     shown.add_argument("--viewer", action="store_true", help="watch it walk in MuJoCo's viewer (needs a display)")
     p.add_argument("--output", type=Path, metavar="DIR", help="where the plots go")
     p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+    add_verbosity(p)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     p = parser()
     args = p.parse_args(argv)
+    configure_logging(args.log_level)
     if args.video is not None and args.video.suffix not in (".gif", ".mp4"):
         p.error(f"--video {args.video}: expected a .gif or .mp4 file name")
     if missing := missing_extra("train"):
@@ -167,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         p.exit(2, f"hiwalk-play: error: --viewer: {reason}\n")
     backend = choose_gl_backend() if args.video is not None else None
     if args.video is not None and backend is None:
-        print(f"hiwalk-play: no OpenGL backend renders here (tried MUJOCO_GL={', '.join(GL_BACKENDS)}): "
+        log.warning(f"hiwalk-play: no OpenGL backend renders here (tried MUJOCO_GL={', '.join(GL_BACKENDS)}): "
               "no video, plots only")
     if backend is not None:
         os.environ["MUJOCO_GL"] = backend
@@ -182,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             frames = render_frames(run.model, run.video_qpos, run.base_body, run.track)
         except VideoError as exc:
-            print(f"hiwalk-play: {exc}")
+            log.warning(f"hiwalk-play: {exc}")
     output = args.output or args.policy.with_name(f"{args.policy.stem}_play")
     try:
         written = write_plots(report, output)
@@ -190,10 +192,10 @@ def main(argv: list[str] | None = None) -> int:
             written.append(write_video(frames, args.video))
     except (OSError, subprocess.CalledProcessError) as exc:
         p.exit(2, f"hiwalk-play: error: cannot write the output ({exc})\n")
-    print(format_table(report))
+    log.info(format_table(report))
     if report.details["fell_at_s"] is not None:
-        print(f"fell at {report.details['fell_at_s']:.2f} s")
-    print("\n".join(str(path) for path in written))
+        log.info(f"fell at {report.details['fell_at_s']:.2f} s")
+    log.info("\n".join(str(path) for path in written))
     return 0
 
 

@@ -16,7 +16,7 @@ from hiwalk.hal.errors import HalError
 from hiwalk.mock.poses import INITIAL_POSES
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("hiwalk.mock.cli")  # by name: the module also runs as __main__
 MIN_PHYSICS_DT_S = 1e-4  # finer steps only slow the simulation down
 
 

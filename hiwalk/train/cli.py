@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import functools
+import logging
 import os
 import signal
 import subprocess
@@ -23,7 +24,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
 
-from hiwalk.cli_args import OneLineParser, non_negative_int
+from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging, non_negative_int
 from hiwalk.extras import missing_extra
 from hiwalk.policy import PolicyFileError
 from hiwalk.policy_file import DIGEST_FORMAT, restamp
@@ -33,6 +34,7 @@ from hiwalk.train.errors import CheckpointError
 
 # torch, rsl-rl and MuJoCo load in the functions that use them, after the arguments: --help and a usage error
 # take a fraction of a second, and a machine without them hears which extra to install.
+log = logging.getLogger("hiwalk.train.cli")  # by name: the module also runs as __main__
 if TYPE_CHECKING:
     from rsl_rl.env import VecEnv
 
@@ -69,12 +71,14 @@ def _train_parser() -> argparse.ArgumentParser:
                         help="detach: train in a new session, output to runs/NAME/train.log")
     parser.add_argument("--eager", action="store_true",
                         help="skip torch.compile of the environment's tensor code: starts at once, steps slower")
+    add_verbosity(parser)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = _train_parser()
     args = parser.parse_args(argv)
+    configure_logging(args.log_level)
     if args.list_config:
         return _list_config(parser, args)
     if missing := missing_extra("gpu" if args.backend == "warp" else "train"):
@@ -92,14 +96,14 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     try:
         if not args.eager:
-            print(f"[{run_dir.name}] compiling the environment's tensor code with torch.compile (a minute or "
-                  "two the first time on this machine, seconds once cached; --eager skips it)", flush=True)
+            log.info(f"[{run_dir.name}] compiling the environment's tensor code with torch.compile (a minute or "
+                  "two the first time on this machine, seconds once cached; --eager skips it)")
         train(cfg, robot, run_dir, functools.partial(_make_env, compiled=not args.eager), resume=args.resume)
     except _USER_ERRORS as exc:
         parser.exit(2, f"hiwalk-train: error: {exc}\n")
     except KeyboardInterrupt:
         return 130
-    print(f"[{run_dir.name}] done: {run_dir / POLICY_FILE}", flush=True)
+    log.info(f"[{run_dir.name}] done: {run_dir / POLICY_FILE}")
     return 0
 
 
@@ -150,9 +154,9 @@ def _list_config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> i
         cfg = apply_overrides(preset(args.preset or "default"), args.overrides)
     except ConfigError as exc:
         parser.exit(2, f"hiwalk-train: error: {exc}\n")
-    print(f"# hiwalk-train --preset {args.preset or 'default'}: each setting as `--set KEY=VALUE` takes it, "
+    log.info(f"# hiwalk-train --preset {args.preset or 'default'}: each setting as `--set KEY=VALUE` takes it, "
           "(its type), its meaning")
-    print("\n".join(list_config(cfg)))
+    log.info("\n".join(list_config(cfg)))
     return 0
 
 
@@ -161,13 +165,13 @@ def _spawn_background(argv: list[str], run_dir: Path) -> int:
     child_args = [a for a in argv if a != "--background"]
     if "--run-name" not in child_args and not any(a.startswith("--run-name=") for a in child_args):
         child_args += ["--run-name", run_dir.name]
-    with (run_dir / LOG_FILE).open("a") as log:
-        process = subprocess.Popen([sys.executable, "-m", "hiwalk.train.cli", *child_args], stdout=log,
+    with (run_dir / LOG_FILE).open("a") as output:
+        process = subprocess.Popen([sys.executable, "-m", "hiwalk.train.cli", *child_args], stdout=output,
                                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
-    print(f"hiwalk-train: training in the background, pid {process.pid}\n"
-          f"  follow:  tail -f {run_dir / LOG_FILE}\n"
-          f"  stop:    kill {process.pid}   (saves a checkpoint first)\n"
-          f"  resume:  hiwalk-train --run-name {run_dir.name} --runs-dir {run_dir.parent} --resume")
+    log.info(f"hiwalk-train: training in the background, pid {process.pid}\n"
+             f"  follow:  tail -f {run_dir / LOG_FILE}\n"
+             f"  stop:    kill {process.pid}   (saves a checkpoint first)\n"
+             f"  resume:  hiwalk-train --run-name {run_dir.name} --runs-dir {run_dir.parent} --resume")
     return 0
 
 
@@ -200,7 +204,9 @@ def export_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--restamp", type=Path, metavar="FILE",
                         help=f"rewrite an older policy file's metadata as {DIGEST_FORMAT} with its network digest, the "
                              "network unchanged (this vouches for the network: only for files you trust)")
+    add_verbosity(parser)
     args = parser.parse_args(argv)
+    configure_logging(args.log_level)
     if (args.restamp is None) == (args.run is None) or (args.restamp is not None and args.checkpoint):
         parser.exit(2, "hiwalk-export: error: expected a run directory, or --restamp FILE (without "
                        "--checkpoint)\n")
@@ -217,7 +223,7 @@ def export_main(argv: list[str] | None = None) -> int:
         metadata = export_checkpoint(args.run, checkpoint, output, robot)
     except EXPORT_ERRORS as exc:
         parser.exit(2, f"hiwalk-export: error: {exc}\n")
-    print(f"{output}: {metadata.arch} policy, iteration {metadata.iteration}, {metadata.obs_dim} -> "
+    log.info(f"{output}: {metadata.arch} policy, iteration {metadata.iteration}, {metadata.obs_dim} -> "
           f"{metadata.action_dim}, parity checked")
     return 0
 
@@ -227,7 +233,7 @@ def _restamp(parser: argparse.ArgumentParser, source: Path, target: Path) -> int
         metadata = restamp(source, target)
     except (PolicyFileError, OSError) as exc:
         parser.exit(2, f"hiwalk-export: error: {exc}\n")
-    print(f"{target}: {metadata.format}, network sha256 {metadata.network_sha256}")
+    log.info(f"{target}: {metadata.format}, network sha256 {metadata.network_sha256}")
     return 0
 
 

@@ -19,6 +19,7 @@ import csv
 import dataclasses
 import datetime
 import io
+import logging
 import os
 import pickle
 import re
@@ -43,6 +44,7 @@ from hiwalk.train.errors import CheckpointError
 from hiwalk.train.export import export_policy
 from hiwalk.train.models import model_cfgs
 
+log = logging.getLogger(__name__)
 CONFIG_FILE = "config.yaml"
 POLICY_FILE = "latest.onnx"
 METRICS_FILE = "metrics.csv"
@@ -225,10 +227,10 @@ class ProgressLogger(Logger):
         eta = elapsed / self.iterations_logged * (total_it - it - 1)
         reward = f"{statistics.mean(self.rewbuffer):.3f}" if self.rewbuffer else "-"
         length = f"{statistics.mean(self.lenbuffer):.0f}" if self.lenbuffer else "-"
-        print(f"[{self.run_name}] it {it + 1}/{total_it}  steps {(it + 1) * steps_per_iteration:,}  "
+        log.info(f"[{self.run_name}] it {it + 1}/{total_it}  steps {(it + 1) * steps_per_iteration:,}  "
               f"{steps_per_iteration / (collect_time + learn_time):,.0f} steps/s "
               f"(collect {collect_time:.2f}s, learn {learn_time:.2f}s)  reward {reward}  episode {length}  "
-              f"ETA {datetime.timedelta(seconds=round(eta))}", flush=True)
+              f"ETA {datetime.timedelta(seconds=round(eta))}")
 
 
 class HiWalkRunner(OnPolicyRunner):
@@ -406,7 +408,7 @@ def train(
     if rank == 0:   # the other processes of a torchrun write nothing: rank 0 keeps the run
         check_run_dir(run_dir, resume)
         for partial in remove_partials(run_dir):
-            print(f"[{run_name or run_dir.name}] removed {partial.name}: a write that a kill interrupted", flush=True)
+            log.info(f"[{run_name or run_dir.name}] removed {partial.name}: a write that a kill interrupted")
         save_config(cfg, run_dir)
     found = checkpoints(run_dir) if resume else []
     start = found[-1][0] + 1 if found else 0
@@ -424,8 +426,7 @@ def train(
         if runner.logger.iterations_logged and rank == 0:
             it = runner.current_learning_iteration
             runner.save(str(run_dir / f"model_{it}.pt"))
-            print(f"[{runner.logger.run_name}] interrupted: saved model_{it}.pt and {POLICY_FILE}",
-                  flush=True)
+            log.info(f"[{runner.logger.run_name}] interrupted: saved model_{it}.pt and {POLICY_FILE}")
         raise
     finally:
         runner.close()
