@@ -130,6 +130,7 @@ def _rpy_to_quat(rpy: tuple[float, ...]) -> np.ndarray:
 
 
 def build_mjcf(robot: Robot, links: list[Link], visuals: Visuals | None = None, base_height: float = 0.6) -> str:
+    """hi.xml's text: the links as bodies with their joints, inertia, collision boxes, visuals and actuators."""
     joints = {j.name: j for j in robot.joints}
     root = ET.Element("mujoco", model=robot.name)
     root.append(ET.Comment(f" {HEADER} "))
@@ -285,6 +286,7 @@ def standing_keyframe(robot: Robot, mjcf: str) -> str:
 
 
 def build_urdf(robot: Robot, links: list[Link], visuals: Visuals | None = None) -> str:
+    """hi.urdf's text: the same links, joints, limits and inertia for Pinocchio, visuals included."""
     joints = {j.name: j for j in robot.joints}
     root = ET.Element("robot", name=robot.name)
     root.append(ET.Comment(f" {HEADER} "))
@@ -355,6 +357,7 @@ def generate(robot: Robot) -> tuple[str, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """python -m hiwalk.description: regenerate hi.xml and hi.urdf (--check: exit 1 if they are stale)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("robot_dir", nargs="?", default=str(DEFAULT_ROBOT_DIR))
     parser.add_argument("--check", action="store_true", help="exit 1 if the files on disk are out of date")

@@ -16,6 +16,7 @@ TOLERANCE = 1e-6
 
 
 def check_models(robot: Robot) -> None:
+    """Both model files against robot.yaml; RobotConfigError naming the file and what differs."""
     check_mjcf(robot)
     check_urdf(robot)
 
@@ -30,6 +31,7 @@ def _mismatch(
 
 
 def check_mjcf(robot: Robot) -> None:
+    """hi.xml against robot.yaml: joints, axes, limits, actuators and visual geoms that do not collide."""
     import mujoco
 
     path = robot.mjcf_path
@@ -90,6 +92,7 @@ def check_mjcf(robot: Robot) -> None:
 
 
 def check_urdf(robot: Robot) -> None:
+    """hi.urdf against robot.yaml: joint names, axes and limits as Pinocchio reads them."""
     import pinocchio as pin
 
     path = robot.urdf_path

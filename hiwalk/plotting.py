@@ -7,6 +7,7 @@ from types import ModuleType
 
 
 def pyplot() -> ModuleType:
+    """matplotlib.pyplot on the Agg backend, imported on first use."""
     import matplotlib
 
     matplotlib.use("Agg")  # files only; no display needed

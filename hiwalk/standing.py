@@ -53,6 +53,7 @@ def stand(robot: Robot, seconds: float = 10.0, settle_seconds: float = 0.1) -> S
 
 
 def main(argv: list[str] | None = None) -> int:
+    """python -m hiwalk.standing: hold the default pose under PD and say whether the robot stands."""
     parser = argparse.ArgumentParser(description="Check that the robot stands under PD at its default pose.")
     parser.add_argument("--robot", default=str(DEFAULT_ROBOT_DIR), help="robot description directory")
     parser.add_argument("--seconds", type=float, default=10.0)

@@ -190,6 +190,7 @@ def _sha256(text: str) -> str:
 
 
 def parser() -> argparse.ArgumentParser:
+    """hiwalk-deploy's arguments."""
     p = OneLineParser(prog="hiwalk-deploy", description=__doc__.split("\n")[0].split(": ", 1)[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog="\n".join(__doc__.split("\n")[1:]))
@@ -240,6 +241,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """hiwalk-deploy: one session on the robot or the mock; returns the exit code of its ending."""
     try:
         args = parser().parse_args(argv)
     except SystemExit as exc:  # argparse has printed the usage line

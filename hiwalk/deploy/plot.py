@@ -158,6 +158,7 @@ def plot_run(folder: str | Path) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """hiwalk-plot: the PNG plots of a deploy run folder, written to its plots/ folder."""
     parser = OneLineParser(prog="hiwalk-plot", description="PNG plots of a deploy run folder.")
     parser.add_argument("run", type=Path, help="a run folder, e.g. runs/deploy/20250101-120000")
     add_verbosity(parser)

@@ -76,6 +76,7 @@ def write_meta(folder: Path, meta: Mapping[str, Any]) -> None:
 
 
 def read_meta(folder: Path) -> dict[str, Any]:
+    """A run folder's meta.json, or RunFolderError naming the file when it is missing, cut short or not JSON."""
     path = folder / META_FILE
     try:
         meta = json.loads(path.read_text())
@@ -104,6 +105,8 @@ class EventLog:
 
 
 def read_events(folder: Path) -> list[dict[str, Any]]:
+    """A run folder's events.jsonl, one record a line (none without the file); RunFolderError naming the line that
+    is not an event (cut short, not JSON)."""
     path = folder / EVENTS_FILE
     if not path.exists():
         return []

@@ -42,6 +42,7 @@ grid_seconds = checked(float, lambda v: math.isfinite(v) and v > GAIT_SETTLE_S,
 
 log = logging.getLogger("hiwalk.eval.cli")  # by name: the module also runs as __main__
 def parser() -> OneLineParser:
+    """hiwalk-eval's arguments."""
     p = OneLineParser(prog="hiwalk-eval", description=__doc__.split("\n")[0].split(": ", 1)[1],
                       formatter_class=argparse.RawDescriptionHelpFormatter,
                       epilog="\n".join(__doc__.split("\n")[1:]))
@@ -75,6 +76,7 @@ def parser() -> OneLineParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """hiwalk-eval: score a policy in simulation, or a deploy run folder, against the floors."""
     p = parser()
     args = p.parse_args(argv)
     configure_logging(args.log_level)

@@ -141,6 +141,7 @@ def onnx_policy(path: Path, robot: Robot) -> Iterator[Path]:
 
 
 def parser() -> OneLineParser:
+    """hiwalk-play's arguments."""
     p = OneLineParser(prog="hiwalk-play", description=__doc__.split("\n")[0].split(": ", 1)[1],
                       formatter_class=argparse.RawDescriptionHelpFormatter,
                       epilog="\n".join(__doc__.split("\n")[1:]))
@@ -158,6 +159,7 @@ def parser() -> OneLineParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """hiwalk-play: one robot through a command sequence, scored and plotted, with a video or the viewer."""
     p = parser()
     args = p.parse_args(argv)
     configure_logging(args.log_level)

@@ -82,6 +82,7 @@ def format_grid(report: EvalReport) -> str:
 
 
 def format_push_curve(report: EvalReport) -> str:
+    """The push trial's survival at each push speed, one line."""
     push = report.details.get("push")
     if not push or "curve" not in push:
         return ""
@@ -92,6 +93,7 @@ def format_push_curve(report: EvalReport) -> str:
 
 
 def write_report(report: EvalReport, directory: Path) -> Path:
+    """eval.json in `directory` (created), written atomically; returns its path."""
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / REPORT_FILE
     partial = directory / f".{REPORT_FILE}.partial"  # whole or not at all: a reader never sees half a report

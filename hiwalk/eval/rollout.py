@@ -214,6 +214,7 @@ def hold_commands(env: HiWalkEnv, command: Callable[[int], np.ndarray]) -> Calla
 
 
 def make_env(cfg: TrainConfig, robot: Robot, seed: int) -> HiWalkEnv:
+    """The training environment for `cfg` on the CPU, eager (torch.compile would not repay itself here)."""
     from hiwalk.train.env import HiWalkEnv  # MuJoCo loads here: argument errors and --help stay quick
 
     return HiWalkEnv(cfg, robot, device="cpu", seed=seed)

@@ -174,6 +174,7 @@ class EvalReport:
 
 
 def floor_text(name: str) -> str:
+    """A floor as the table prints it: `>= x`, `<= y` or `x .. y`."""
     low, high = FLOORS[name]
     if low is not None and high is not None:
         return f"{low:g} .. {high:g}"

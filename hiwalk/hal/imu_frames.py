@@ -66,6 +66,7 @@ def encode_imu_frame(sample: ImuSample) -> tuple[int, bytes]:
 
 
 def decode_imu_frame(arbitration_id: int, data: bytes) -> ImuSample:
+    """One IMU frame (the layout in docs/imu-can-frame.md) as a sample; ProtocolError if it is not one."""
     if arbitration_id != IMU_FRAME_ID:
         raise ProtocolError(f"id 0x{arbitration_id:X} is not the IMU frame (0x{IMU_FRAME_ID:X})")
     if len(data) != IMU_FRAME_SIZE:

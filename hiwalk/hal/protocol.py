@@ -258,6 +258,7 @@ COMMAND_TIMEOUT_MS = range(1, 0x8000)  # what `05 1F <ms>` can carry: the SDK's 
 
 
 def firmware_table(name: str) -> FirmwareTable:
+    """The frame table of a firmware named in robot.yaml's can.firmware; ProtocolError for an unknown name."""
     try:
         return FIRMWARE_TABLES[name]
     except KeyError:
@@ -511,6 +512,7 @@ class FrameId:
 
 @functools.lru_cache(maxsize=1024)  # a robot's frames use a few dozen ids; FrameId is immutable
 def parse_id(arbitration_id: int) -> FrameId:
+    """An arbitration id's parts: command or reply, data type, MIT flag, sender, one-to-many, target motor."""
     if not 0 <= arbitration_id <= _LAYOUT_MAX:
         raise ProtocolError(f"id 0x{arbitration_id:X} is outside the motor id layout (bits 28:19 must be 0)")
     return FrameId(
@@ -784,6 +786,7 @@ def encode_enable_many(
 def decode_enable_many(
     arbitration_id: int, data: bytes, *, table: FirmwareTable
 ) -> tuple[ManyAction, frozenset[int], Query]:
+    """A one-to-many enable frame: its action, the motors it names and the state it asks them for."""
     block = _many_block(arbitration_id)
     try:
         action = ManyAction(block)
@@ -875,6 +878,8 @@ def _check_system_values(motor_id: int, command: SystemCommand) -> None:
 def encode_system_command(
     motor_id: int, command: SystemCommand, *, table: FirmwareTable, dtype: DataType = DataType.INT16
 ) -> tuple[int, bytes]:
+    """A system command frame for one motor (state request, version query, command timeout, periodic reply,
+    ...), in the firmware table's codes."""
     if dtype is not DataType.INT16 and not isinstance(command, StateRequest):
         raise ProtocolError(f"{type(command).__name__} travels in int16 frames, not {dtype.name}")
     arbitration_id = send_id(motor_id, dtype)
@@ -1031,6 +1036,7 @@ def encode_model_reply(motor_id: int, model: str, *, nibbles: bool = False) -> t
 
 
 def decode_model_reply(arbitration_id: int, data: bytes) -> tuple[int, MotorModel]:
+    """A model reply: the motor id and the model it reports."""
     frame = _reply_frame(arbitration_id, "model reply")
     data = bytes(data)
     if len(data) < 2 or data[0] != _MODEL_REPLY:
@@ -1054,10 +1060,12 @@ class Acknowledgement:
 
 
 def encode_acknowledgement(motor_id: int, result: int = 0) -> tuple[int, bytes]:
+    """A motor's acknowledgement of a system command (what the mock sends)."""
     return reply_id(motor_id, DataType.INT16), bytes([_ACKNOWLEDGEMENT, _fault_byte(result)])
 
 
 def decode_acknowledgement(arbitration_id: int, data: bytes) -> Acknowledgement:
+    """A motor's acknowledgement of a system command: its id and result code."""
     frame = _reply_frame(arbitration_id, "acknowledgement")
     data = bytes(data)
     if data[:1] != bytes([_ACKNOWLEDGEMENT]):
@@ -1073,6 +1081,7 @@ _OLDER_VERSION_QUERY = bytes([0x15, _PACKED_MARKER, _PACKED_KIND[VersionItem.FIR
 
 
 def encode_older_version_query(motor_id: int) -> tuple[int, bytes]:
+    """The older protocol's version query, which only a motor running that firmware answers."""
     return _OLDER_INT16_PREFIX | _check_motor_id(motor_id, broadcast=False), _OLDER_VERSION_QUERY
 
 

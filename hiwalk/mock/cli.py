@@ -21,6 +21,7 @@ MIN_PHYSICS_DT_S = 1e-4  # finer steps only slow the simulation down
 
 
 def parser() -> OneLineParser:
+    """hiwalk-mock's arguments."""
     p = OneLineParser(prog="hiwalk-mock", description=__doc__.split(":", 1)[1].strip())
     p.add_argument("--robot", default=str(DEFAULT_ROBOT_DIR), help="robot description directory")
     p.add_argument("--can", required=True, metavar="CHANNELS",
@@ -50,6 +51,7 @@ def check_timing(p: OneLineParser, args: argparse.Namespace, robot: Robot) -> No
 
 
 def main(argv: list[str] | None = None) -> int:
+    """hiwalk-mock: the simulated Hi answering the motors' protocol on a CAN bus until stopped."""
     p = parser()
     args = p.parse_args(argv)
     configure_logging(args.log_level)

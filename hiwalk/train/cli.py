@@ -76,6 +76,7 @@ def _train_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """hiwalk-train: train, resume or list the config; --background detaches into runs/NAME/train.log."""
     parser = _train_parser()
     args = parser.parse_args(argv)
     configure_logging(args.log_level)
@@ -179,6 +180,7 @@ def set_torch_threads(threads: int) -> None:
     # Physics and network take turns, so on an idle machine each could use every core; but on a shared one
     # OpenMP threads that wait for a descheduled sibling cost 3-10x (measured on 2 cores under load), so the
     # default leaves a core's worth of slack.
+    """torch's intra-op threads: `threads`, or for 0 half the cores this process may use."""
     import torch
 
     torch.set_num_threads(threads if threads > 0 else max(1, len(os.sched_getaffinity(0)) // 2))
@@ -195,6 +197,7 @@ def _make_env(cfg: TrainConfig, robot: Robot, seed: int, compiled: bool = True) 
 
 
 def export_main(argv: list[str] | None = None) -> int:
+    """hiwalk-export: a run's checkpoint to ONNX (parity-checked), or --restamp an older policy file."""
     parser = OneLineParser(prog="hiwalk-export", description="Export a checkpoint to ONNX.")
     parser.add_argument("run", type=Path, nargs="?", help="the run directory (runs/NAME)")
     parser.add_argument("--checkpoint", help="model_<it>.pt in the run (default: the latest)")

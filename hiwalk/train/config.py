@@ -53,6 +53,7 @@ def interval(lo: float | None = None, item: Any = Number) -> Any:
 
 
 def names(count: int) -> Any:
+    """A field type: `count` non-empty joint names."""
     return Annotated[tuple[Name, ...], Field(min_length=count, max_length=count)]
 
 

@@ -190,6 +190,7 @@ def parse_metrics(text: str) -> Metrics:
 
 
 def read_metrics(run_dir: Path) -> Metrics:
+    """A run's metrics.csv as {tag: [(iteration, value), ...]}; a row cut short by a kill is dropped."""
     path = run_dir / METRICS_FILE
     if not path.is_file():
         raise ConfigError(f"{path}: no such file (expected a hiwalk-train run folder)")
@@ -340,6 +341,7 @@ def remove_partials(run_dir: Path) -> list[Path]:
 
 
 def save_config(cfg: TrainConfig, run_dir: Path) -> None:
+    """config.yaml in the run folder, written atomically."""
     run_dir.mkdir(parents=True, exist_ok=True)
     write_atomically(run_dir / CONFIG_FILE, yaml.safe_dump(cfg.to_dict(), sort_keys=False))
 
