@@ -20,9 +20,10 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+from pydantic import Field
 
 from hiwalk.eval.command_space import effort_metrics, grid_points, grid_tracking, standing_metrics
 from hiwalk.eval.errors import EvalError
@@ -47,6 +48,7 @@ from hiwalk.eval.rollout import (
 from hiwalk.policy import PolicyMetadata
 from hiwalk.robot import Robot, load_robot
 from hiwalk.train.config import GaitConfig
+from hiwalk.train.sections import Integer, Number, section
 
 if TYPE_CHECKING:
     from hiwalk.train.env import HiWalkEnv
@@ -83,40 +85,19 @@ FLOORS: dict[str, tuple[float | None, float | None]] = {
 }
 
 
-@dataclass
+@section("eval", EvalError)
 class EvalConfig:
-    episodes: int = 100                  # robots per trial (the push trial: per push speed)
-    episode_s: float = 20.0              # the random-command and coordination trials
-    seed: int = 1000                     # held-out seeds: training uses 0..
-    randomization: str = "train"         # "train" (the training ranges) | "off" (nominal model)
-    push_speed: float = 1.0              # m/s, the push that push_survival scores
-    walk_speed: float = 0.4              # m/s, the push, coordination and standing trials
-    grid_episodes: int | None = None     # robots per grid point; None: episodes // 5, at least 1
-    grid_s: float = 10.0                 # each grid command held this long, scored after GAIT_SETTLE_S
-    trials: tuple[str, ...] = TRIALS
+    """What hiwalk-eval runs: how many robots, for how long, on which seed and physics, and which trials."""
 
-    def validate(self) -> None:
-        def number(value: Any) -> bool:
-            return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-        checks = (
-            ("episodes", type(self.episodes) is int and self.episodes >= 1, "an integer >= 1"),
-            ("episode_s", number(self.episode_s) and self.episode_s > 0, "a number of seconds > 0"),
-            ("seed", type(self.seed) is int and self.seed >= 0, "an integer >= 0"),
-            ("randomization", self.randomization in RANDOMIZATION_LEVELS,
-             f"one of {', '.join(RANDOMIZATION_LEVELS)}"),
-            ("push_speed", number(self.push_speed) and self.push_speed >= 0, "a speed >= 0 (m/s)"),
-            ("walk_speed", number(self.walk_speed), "a speed (m/s)"),
-            ("grid_episodes", self.grid_episodes is None or (type(self.grid_episodes) is int
-                                                             and self.grid_episodes >= 1), "an integer >= 1"),
-            ("grid_s", number(self.grid_s) and self.grid_s > GAIT_SETTLE_S,
-             f"a number of seconds > {GAIT_SETTLE_S:g} (the settling time)"),
-            ("trials", bool(self.trials) and set(self.trials) <= set(TRIALS),
-             f"some of {', '.join(TRIALS)}"),
-        )
-        for name, ok, expected in checks:
-            if not ok:
-                raise EvalError(f"{name}: expected {expected}, got {getattr(self, name)!r}")
+    episodes: Integer = Field(100, ge=1, description="robots per trial (the push trial: per push speed)")
+    episode_s: Number = Field(20.0, gt=0, description="s, the random-command and coordination trials")
+    seed: Integer = Field(1000, ge=0, description="held-out seeds: training uses 0..")
+    randomization: Literal[RANDOMIZATION_LEVELS] = Field("train", description="training ranges, or the nominal model")
+    push_speed: Number = Field(1.0, ge=0, description="m/s, the push that push_survival scores")
+    walk_speed: Number = Field(0.4, description="m/s, the push, coordination and standing trials")
+    grid_episodes: Integer | None = Field(None, ge=1, description="robots per grid point; None: episodes // 5")
+    grid_s: Number = Field(10.0, gt=GAIT_SETTLE_S, description="s each grid command is held, scored after settling")
+    trials: tuple[Literal[TRIALS], ...] = Field(TRIALS, min_length=1, description="the trials to run")
 
     @property
     def robots_per_grid_point(self) -> int:

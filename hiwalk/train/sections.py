@@ -33,7 +33,7 @@ class ConfigError(ValueError):
     """A training setting that cannot be used; the message is one line naming the field."""
 
 
-def section(name: str, error: type[ConfigError] = ConfigError) -> Callable[[type[Table]], type[Table]]:
+def section(name: str, error: type[Exception] = ConfigError) -> Callable[[type[Table]], type[Table]]:
     """The class as a validated table named `name`; `table.validate()` checks it again after in-place edits."""
     def build(cls: type[Table]) -> type[Table]:
         table = pydantic_dataclass(cls, config=ConfigDict(extra="forbid", validate_default=True))

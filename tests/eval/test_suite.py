@@ -19,6 +19,7 @@ from hiwalk.deploy.session import DEFAULT_POLICY
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import CycleLog, EventLog, write_meta
 from hiwalk.eval import cli
+from hiwalk.eval.errors import EvalError
 from hiwalk.eval.report import evaluate_run
 from hiwalk.eval.rollout import (
     env_config,
@@ -328,3 +329,18 @@ def test_tracking_scores_the_cycle_mean_velocity_not_the_sway_within_a_step():
     metrics = tracking_metrics(data, cycle)
     assert metrics["vx_tracking_error"] == pytest.approx(slow, abs=1e-9)
     assert metrics["yaw_rate_tracking_error"] == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize(("settings", "message"), [
+    ({"episodes": 0}, "eval.episodes: expected greater than or equal to 1, got 0"),
+    ({"episodes": True}, "eval.episodes: expected a valid integer, got True"),
+    ({"randomization": "full"}, "eval.randomization: expected 'train' or 'off', got 'full'"),
+    ({"trials": ("grid", "sprint")}, "got 'sprint'"),
+    ({"trials": ()}, "eval.trials: expected at least 1 items, got 0"),
+    ({"grid_s": 1.0}, "eval.grid_s: expected greater than 2"),
+    ({"push_speed": float("nan")}, "eval.push_speed: expected a finite number, got nan"),
+])
+def test_an_eval_config_is_a_schema_whose_errors_are_one_line(settings, message):
+    with pytest.raises(EvalError) as caught:
+        EvalConfig(**settings)
+    assert message in str(caught.value) and "\n" not in str(caught.value)
