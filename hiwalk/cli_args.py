@@ -9,9 +9,10 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import sys
 from collections.abc import Callable
 from typing import NoReturn, TypeVar
+
+from hiwalk.logs import set_level
 
 T = TypeVar("T", int, float)
 
@@ -61,16 +62,5 @@ def add_verbosity(parser: argparse.ArgumentParser) -> None:
 
 
 def configure_logging(level: int) -> None:
-    """hiwalk's loggers print their messages as they are, with no level or module prefix, as the commands always
-    did: progress and results on stdout from `level` up, warnings and errors on stderr always (-q keeps them).
-    Other libraries' loggers are left as they are."""
-    results = logging.StreamHandler(sys.stdout)
-    results.addFilter(lambda record: record.levelno < logging.WARNING)
-    problems = logging.StreamHandler(sys.stderr)
-    problems.setLevel(logging.WARNING)
-    logger = logging.getLogger("hiwalk")
-    for handler in (results, problems):
-        handler.setFormatter(logging.Formatter("%(message)s"))
-    logger.handlers[:] = [results, problems]
-    logger.setLevel(level)
-    logger.propagate = False
+    """The level -v / -q chose for hiwalk's log lines (hiwalk.logs: results on stdout, errors on stderr)."""
+    set_level(level)

@@ -1,5 +1,6 @@
 """Fixtures shared across the test folders."""
 
+import logging
 import os
 from pathlib import Path
 
@@ -9,6 +10,7 @@ import pytest
 # this cache, inside the workspace (git ignores it), so that a CI run after the first skips the compile.
 os.environ.setdefault("WARP_CACHE_PATH", str(Path(__file__).resolve().parents[1] / ".cache" / "warp"))
 
+from hiwalk.logs import set_level
 from hiwalk.train import cli as train_cli
 from hiwalk.train.null_env import null_env_for
 
@@ -17,3 +19,10 @@ from hiwalk.train.null_env import null_env_for
 def null_training_env(monkeypatch):
     """hiwalk-train's env factory replaced by the zero-cost env: the CLI trains in seconds."""
     monkeypatch.setattr(train_cli, "_make_env", lambda cfg, robot, seed, compiled: null_env_for(cfg, robot, seed))
+
+
+@pytest.fixture(autouse=True)
+def _log_level_reset():
+    """A command's -v / -q sets hiwalk's log level for the process: each test starts at the default again."""
+    yield
+    set_level(logging.INFO)

@@ -45,3 +45,10 @@ def test_the_mock_reports_a_bad_robot_directory_on_stderr(tmp_path, capsys) -> N
     assert mock_main(["--can", "vcan0", "--robot", str(tmp_path), "-q"]) == 2
     out, err = capsys.readouterr()
     assert out == "" and err.startswith("hiwalk-mock: ") and err.count("\n") == 1
+
+
+def test_a_library_call_prints_to_the_streams_of_the_moment(capsys) -> None:
+    """No command configured anything: the package logger still prints, to whatever stdout and stderr are now."""
+    logging.getLogger("hiwalk.train.runner").info("progress")
+    logging.getLogger("hiwalk.deploy.session").error("refused")
+    assert capsys.readouterr() == ("progress\n", "refused\n")

@@ -1,7 +1,6 @@
 """Short trainings: a run directory with checkpoints, a parity-checked ONNX policy, resume, interrupt, CLI."""
 
 import csv
-import logging
 import time
 
 import pytest
@@ -36,9 +35,7 @@ def logged_iterations(run_dir) -> list[int]:
 
 
 @pytest.mark.parametrize("layout", ["lean", "paper"])
-def test_a_short_real_training_leaves_checkpoints_and_a_policy_that_fits_the_robot(tmp_path, capsys, caplog,
-                                                                                  layout):
-    caplog.set_level(logging.INFO, logger="hiwalk")
+def test_a_short_real_training_leaves_checkpoints_and_a_policy_that_fits_the_robot(tmp_path, capsys, layout):
     run_dir = tmp_path / "run"
     train(tiny(layout), ROBOT, run_dir, real_env)
     assert [it for it, _ in checkpoints(run_dir)] == [0, 1]
@@ -47,9 +44,9 @@ def test_a_short_real_training_leaves_checkpoints_and_a_policy_that_fits_the_rob
     check_compatible(policy.metadata, ROBOT)
     assert (policy.metadata.iteration, policy.metadata.env_steps) == (1, 2 * 8 * 4)
     assert policy.metadata.obs_dim == tiny(layout).observation.actor_dim
-    progress = caplog.text  # the runner logs its one line an iteration through hiwalk's logger
-    assert "[run] it 2/2  steps 64" in progress and "steps/s" in progress and "ETA" in progress
-    assert "Learning iteration" not in capsys.readouterr().out  # rsl-rl's multi-line report goes to rsl_rl.log
+    out = capsys.readouterr().out
+    assert "[run] it 2/2  steps 64" in out and "steps/s" in out and "ETA" in out
+    assert "Learning iteration" not in out  # rsl-rl's multi-line report goes to rsl_rl.log
     assert "Learning iteration 1/2" in (run_dir / "rsl_rl.log").read_text()
     assert logged_iterations(run_dir) == [0, 1]
 
