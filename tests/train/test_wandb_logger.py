@@ -3,6 +3,7 @@ without wandb installed, the run is refused in one line before it starts."""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import pytest
@@ -31,6 +32,9 @@ def test_a_tiny_training_logs_to_wandb_offline(tmp_path: Path, monkeypatch: pyte
                      *TINY_ARGS]) == 0
     [run] = (tmp_path / "wandb").glob("offline-run-*")
     [records] = run.glob("run-*.wandb")   # what `wandb sync` would upload: the scalars and the config in it
+    deadline = time.monotonic() + 60  # W&B's service process may still be writing it on a loaded machine
+    while b"train_cfg" not in records.read_bytes() and time.monotonic() < deadline:
+        time.sleep(0.5)
     assert b"Perf/total_fps" in records.read_bytes() and b"train_cfg" in records.read_bytes()
     assert "Perf/total_fps" in (tmp_path / "walk" / "metrics.csv").read_text()  # metrics.csv as always
     assert {p.name for p in (run / "files").glob("model_*.pt")} == {"model_0.pt", "model_1.pt"}  # not the side files
