@@ -21,15 +21,17 @@ import hashlib
 import json
 import math
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
-import onnx
 from google.protobuf.message import DecodeError
 from pydantic import AfterValidator, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
 from pydantic.dataclasses import dataclass
 from typing_extensions import TypedDict
 
 from hiwalk.schema import describe_validation_error
+
+if TYPE_CHECKING:
+    import onnx  # at run time imported where a model is read or written: it costs a second, --help does not
 
 METADATA_KEY = "hiwalk_policy"
 FORMAT = "hiwalk-policy/3"
@@ -203,6 +205,8 @@ def _format_of(text: str) -> Any:
 
 def network_digest(model: onnx.ModelProto) -> str:
     """SHA-256 of the model serialised without its hiwalk record: graph, weights, opsets, everything else."""
+    import onnx
+
     bare = onnx.ModelProto()
     bare.CopyFrom(model)
     kept = [entry for entry in bare.metadata_props if entry.key != METADATA_KEY]
@@ -234,6 +238,8 @@ def read_policy_file(path: str | Path) -> PolicyFile:
 
 
 def _read_model(path: Path) -> tuple[onnx.ModelProto, bytes]:
+    import onnx
+
     if not path.is_file():
         raise PolicyFileError(f"{path}: no such file (expected an ONNX policy exported by hiwalk)")
     if path.stat().st_size > MAX_POLICY_BYTES:
@@ -258,6 +264,7 @@ def _record_of(model: onnx.ModelProto, path: Path) -> str:
 
 def stamp(model: onnx.ModelProto, record: dict[str, Any], where: str | Path) -> PolicyMetadata:
     """Put the record, with this model's digest, in `model` (replacing any hiwalk record it has)."""
+
     kept = [entry for entry in model.metadata_props if entry.key != METADATA_KEY]
     del model.metadata_props[:]
     model.metadata_props.extend(kept)
@@ -289,6 +296,8 @@ def restamp(source: str | Path, target: str | Path) -> PolicyMetadata:
     metadata = stamp(model, record, source)
     partial = target.with_name(f".{target.name}.partial")
     try:
+        import onnx
+
         onnx.save(model, str(partial))
         partial.replace(target)
     finally:
