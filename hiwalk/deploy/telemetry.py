@@ -22,13 +22,14 @@ import zipfile
 from collections.abc import Mapping, Sequence
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import can
 import numpy as np
 
-from hiwalk.hal.bus import open_can_channel
 from hiwalk.hal.protocol import ProtocolError, parse_id
+
+if TYPE_CHECKING:
+    import can
 
 DEFAULT_RUNS_DIR = Path("runs") / "deploy"
 CYCLES_DIR = "cycles"
@@ -242,6 +243,11 @@ def read_run(folder: Path) -> tuple[dict[str, Any], dict[str, np.ndarray], list[
 
 
 def _listening_bus(interface: str, channel: str, fd: bool) -> can.BusABC:
+    # python-can and the HAL load here, where the deploy logs a bus: reading a run folder needs neither
+    import can
+
+    from hiwalk.hal.bus import open_can_channel
+
     if interface == "virtual":
         # Unbounded on purpose: a full virtual queue makes the *sender* fail, so a log that fell behind would
         # cost the motors their commands. flush() drains it every cycle.
@@ -256,6 +262,8 @@ class CanTrafficLog:
 
     def __init__(self, path: Path, interface: str, channels: Sequence[str], fd: bool) -> None:
         self.path = path
+        import can
+
         self._buses = [_listening_bus(interface, channel, fd) for channel in channels]
         self._writer = can.CanutilsLogWriter(path)
         # python-can's virtual and UDP buses hand a listener every frame as rx; SocketCAN marks local sends itself.
