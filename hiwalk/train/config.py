@@ -137,7 +137,11 @@ class RandomizationConfig:
     contact_dampratio: interval(0.01) = Field((1.0, 2.0), description="solref[1], every geom")
     torsional_friction: interval(0.0) = Field((0.005, 0.2), description="m, the feet (condim 4)")
     push_interval_s: Number = Field(5.0, gt=0, description="s between pushes")
-    push_lin_vel: Number = Field(0.5, ge=0, description="m/s, max xy kick of the base")
+    push_lin_vel: Number = Field(1.2, ge=0, description="m/s, max xy kick of the base, each axis, at full level")
+    push_start_level: Number = Field(0.4, gt=0, le=1, description=(
+        "share of push_lin_vel an environment starts at; the push curriculum (1: none)"))
+    push_level_step: Number = Field(0.1, ge=0, le=1, description=(
+        "level gained by an episode that reaches its time limit, lost by one that falls"))
     push_ang_vel: Number = Field(0.4, ge=0, description="rad/s, max kick about each base axis")
     init_joint_pos: Number = Field(0.1, ge=0, description="rad, around the default pose")
     init_joint_vel: Number = Field(0.1, ge=0, description="rad/s")

@@ -216,6 +216,9 @@ class HiWalkEnv(VecEnv):
         log["/env/episode_length_s"] = float(self.episode_length_buf[env_ids].float().mean()) * self.policy_dt
         if fallen is not None:
             log["/env/fall_fraction"] = float(fallen[env_ids].float().mean())
+            self.randomizer.update_push_level(env_ids, fallen[env_ids])
+            reach = float(self.randomizer.push_level.mean()) * self.cfg.randomization.push_lin_vel
+            log["/env/push_lin_vel_reach"] = reach
         self.randomizer.randomize(env_ids)
         qpos, qvel = self.randomizer.initial_state(env_ids)
         held = (self._default_model - self.randomizer.encoder_bias[env_ids])[:, self._index.actuator_joint]

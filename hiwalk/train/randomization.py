@@ -103,6 +103,7 @@ class DomainRandomizer:
         self.push_lin_vel = torch.zeros(n, 2, device=device)
         self.push_ang_vel = torch.zeros(n, 3, device=device)
         self._steps_to_push = torch.full((n,), self._push_interval, dtype=torch.long, device=device)
+        self.push_level = torch.full((n,), float(cfg.push_start_level), device=device)
 
     @property
     def limits_torque(self) -> bool:
@@ -229,6 +230,17 @@ class DomainRandomizer:
                                                   k, len(self._joint_dofs)).double()
         return qpos, qvel
 
+    def update_push_level(self, env_ids: torch.Tensor, fallen: torch.Tensor) -> None:
+        """The push curriculum: an environment whose episode reached its time limit is pushed harder in the next,
+        one that fell less hard, between push_start_level and 1 of push_lin_vel.
+
+        A policy pushed at 1 m/s from the start learns to brace and stand (docs/training.md); one that first
+        learns to walk under small pushes then takes large ones.
+        """
+        cfg = self.cfg
+        change = torch.where(fallen, -cfg.push_level_step, cfg.push_level_step)
+        self.push_level[env_ids] = (self.push_level[env_ids] + change).clamp(cfg.push_start_level, 1.0)
+
     def push(self) -> torch.Tensor:
         """Advance the push timers one policy step and kick the base of the environments that are due.
 
@@ -241,7 +253,8 @@ class DomainRandomizer:
         k = due.numel()
         if k:
             cfg = self.cfg
-            self.push_lin_vel[due] = self._uniform((-cfg.push_lin_vel, cfg.push_lin_vel), k, 2)
+            reach = cfg.push_lin_vel * self.push_level[due, None]
+            self.push_lin_vel[due] = self._uniform((-1.0, 1.0), k, 2) * reach
             self.push_ang_vel[due] = self._uniform((-cfg.push_ang_vel, cfg.push_ang_vel), k, 3)
             kick = torch.zeros(k, self._backend.model.nv, dtype=torch.float64, device=self._device)
             kick[:, 0:2] = self.push_lin_vel[due].double()

@@ -368,3 +368,35 @@ def test_only_reset_environments_get_new_draws() -> None:
 def test_a_mass_range_that_empties_the_base_is_refused() -> None:
     with pytest.raises(ConfigError, match=r"^randomization\.added_base_mass: -5\.0 kg would leave the base link"):
         make_env(2, randomization={"added_base_mass": (-5.0, 0.0)})
+
+
+def test_the_push_curriculum_raises_the_level_of_survivors_and_lowers_that_of_fallers() -> None:
+    env = make_env(4, randomization={"push_lin_vel": 1.0, "push_start_level": 0.4, "push_level_step": 0.25})
+    randomizer, everyone = env.randomizer, torch.arange(4)
+    torch.testing.assert_close(randomizer.push_level, torch.full((4,), 0.4))
+    fallen = torch.tensor([False, False, True, True])
+    randomizer.update_push_level(everyone, fallen)
+    torch.testing.assert_close(randomizer.push_level, torch.tensor([0.65, 0.65, 0.4, 0.4]))
+    for _ in range(3):
+        randomizer.update_push_level(everyone[:1], torch.tensor([False]))
+    randomizer.update_push_level(everyone[1:2], torch.tensor([True]))
+    torch.testing.assert_close(randomizer.push_level, torch.tensor([1.0, 0.4, 0.4, 0.4]))
+
+
+def test_pushes_reach_only_as_far_as_each_environments_level() -> None:
+    push = {"push_interval_s": 0.02, "push_lin_vel": 1.0, "push_start_level": 0.2, "push_level_step": 0.8}
+    env = make_env(64, randomization=push)
+    env.randomizer.update_push_level(torch.arange(32), torch.zeros(32, dtype=torch.bool))  # half at level 1.0
+    largest = torch.zeros(64)
+    for _ in range(10):
+        env.randomizer.push()
+        largest = torch.maximum(largest, env.randomizer.push_lin_vel.abs().amax(dim=1))
+    assert torch.all(largest[32:] <= 0.2) and torch.all(largest[32:] > 0.1)
+    assert torch.all(largest[:32] <= 1.0) and largest[:32].max() > 0.8
+
+
+def test_the_env_raises_the_push_level_when_an_episode_reaches_its_time_limit() -> None:
+    env = make_env(2, randomization={"push_start_level": 0.5, "push_level_step": 0.1}, episode_length_s=0.1)
+    for _ in range(5):
+        env.step(torch.zeros(2, 14))
+    torch.testing.assert_close(env.randomizer.push_level, torch.full((2,), 0.6))
