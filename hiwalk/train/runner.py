@@ -39,6 +39,7 @@ from rsl_rl.utils.logger import Logger
 
 from hiwalk.extras import missing_extra
 from hiwalk.robot import Robot
+from hiwalk.schema import read_yaml
 from hiwalk.train.config import ConfigError, TrainConfig
 from hiwalk.train.errors import CheckpointError
 from hiwalk.train.export import export_policy
@@ -352,14 +353,7 @@ def load_config(run_dir: Path) -> TrainConfig:
     path = run_dir / CONFIG_FILE
     if not path.is_file():
         raise ConfigError(f"{path}: no such file (not a hiwalk run directory?)")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read it ({exc})") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{path}: not valid YAML{line} ({getattr(exc, 'problem', exc)}; cut short?)") from None
+    data = read_yaml(path, ConfigError)
     missing = _missing_settings(data, TrainConfig().to_dict())
     if missing:
         raise ConfigError(f"{path}: {missing}: missing (the file is cut short or not written by hiwalk-train; "
