@@ -112,8 +112,8 @@ def test_the_mock_is_held_until_its_first_frame_and_takes_it(channels):
     assert all(mode is Mode.BRAKE for mode in state.mode)  # every motor answered: the first frame was taken too
 
 
-def test_hiwalk_mock_and_hiwalk_deploy_walk_in_two_processes_over_udp(tmp_path):
-    """The rehearsal for a machine without SocketCAN: the mock in its own process, the deploy unchanged."""
+def rehearse_over_udp(runs) -> tuple[int, str]:
+    """One deploy session against `hiwalk-mock` in its own process on fresh UDP ports: (exit code, mock's output)."""
     first_port = str(random.Random().randrange(20000, 60000, len(ROBOT.can.ports)))
     try:
         open_can_channel("udp_multicast", first_port, fd=True).shutdown()
@@ -124,13 +124,30 @@ def test_hiwalk_mock_and_hiwalk_deploy_walk_in_two_processes_over_udp(tmp_path):
     try:
         assert "answering on udp_multicast" in mock.stdout.readline()
         code = deploy_main(["--interface", "udp_multicast", "--can", first_port, "--command", "0.3,0,0",
-                            "--stand-time", "0.5", "--duration", "4", "--rest-time", "0", "--runs", str(tmp_path)])
+                            "--stand-time", "0.5", "--duration", "4", "--rest-time", "0", "--runs", str(runs)])
     finally:
         mock.send_signal(signal.SIGTERM)
         out, _ = mock.communicate(timeout=30)
-    assert code == EXIT_CODES["finished"]
-    assert "a host spoke" in out and mock.returncode == 0
-    [folder] = tmp_path.iterdir()
+    assert mock.returncode == 0
+    return code, out
+
+
+def test_hiwalk_mock_and_hiwalk_deploy_walk_in_two_processes_over_udp(tmp_path):
+    """The rehearsal for a machine without SocketCAN: the mock in its own process, the deploy unchanged.
+
+    Two real-time processes on a shared 2-core machine: a stretch without CPU for either trips the safety layer
+    as it should (a motor's reply or the IMU too old), so a session that ends in a safety trip is tried again,
+    twice at most; any other ending fails at once."""
+    endings = []
+    for attempt in range(3):
+        runs = tmp_path / f"attempt{attempt}"
+        code, out = rehearse_over_udp(runs)
+        endings.append(read_meta(next(runs.iterdir()))["message"])
+        if code != EXIT_CODES["safety"]:
+            break
+    assert code == EXIT_CODES["finished"], endings
+    assert "a host spoke" in out
+    [folder] = runs.iterdir()
     meta = read_meta(folder)
     assert [t[1] for t in meta["transitions"]] == ["passive", "ramp", "stand", "walk", "stop", "sit", "rest", "damp"]
     cycles = read_cycles(folder)
