@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 from google.protobuf.message import DecodeError
 from pydantic import AfterValidator, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
 from pydantic.dataclasses import dataclass
-from typing_extensions import TypedDict
+from typing_extensions import NotRequired, TypedDict
 
 from hiwalk.schema import describe_validation_error
 
@@ -90,6 +90,7 @@ class CommandRecord(TypedDict):
     ang_vel_z: Range  # rad/s
     resample_interval_s: Positive
     standing_fraction: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+    single_axis_fraction: NotRequired[Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]]
 
 
 class GaitRecord(TypedDict):

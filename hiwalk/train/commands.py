@@ -25,6 +25,12 @@ class CommandSampler:
         device = self.command.device
         draw = self._low + self._span * torch.rand(n, 3, device=device, generator=self._generator)
         standing = torch.rand(n, device=device, generator=self._generator) < self.cfg.standing_fraction
+        # drawn independently, an axis is rarely near zero while another is large: without these the policy
+        # meets turning on the spot or stepping straight sideways only at a user's command
+        single = torch.rand(n, device=device, generator=self._generator) < self.cfg.single_axis_fraction
+        axis = torch.randint(0, 3, (n,), device=device, generator=self._generator)
+        only_axis = torch.nn.functional.one_hot(axis, 3).bool()
+        draw = torch.where(single[:, None], draw * only_axis, draw)
         self.command[env_ids] = draw * (~standing)[:, None]
         self.standing[env_ids] = standing
         self._steps_since_draw[env_ids] = 0

@@ -107,6 +107,8 @@ class CommandConfig:
     ang_vel_z: interval() = Field((-0.8, 0.8), description="rad/s")
     resample_interval_s: Number = Field(5.0, gt=0, description="s between new commands")
     standing_fraction: Number = Field(0.2, ge=0, le=1, description="share of zero (standing) commands")
+    single_axis_fraction: Number = Field(0.2, ge=0, le=1, description=(
+        "share of the others with one axis only, the rest zero (turning on the spot, stepping sideways)"))
 
 
 @section("randomization")

@@ -23,6 +23,22 @@ def test_draws_cover_the_ranges_with_a_share_of_standing() -> None:
     assert torch.all(commands.command[commands.standing] == 0)
 
 
+def test_a_share_of_the_moving_commands_has_one_axis_only() -> None:
+    commands = sampler(30000, standing_fraction=0.0, single_axis_fraction=0.3)
+    commands.resample(torch.arange(30000))
+    nonzero = (commands.command != 0).sum(dim=1)
+    assert abs((nonzero == 1).float().mean().item() - 0.3) < 0.02
+    assert torch.all((nonzero == 1) | (nonzero == 3))
+    single = commands.command[nonzero == 1]
+    for axis, (low, high) in enumerate(((-0.4, 0.8), (-0.3, 0.3), (-0.8, 0.8))):   # each alone, its whole range
+        alone = single[single[:, axis] != 0, axis]
+        assert abs(alone.numel() / single.shape[0] - 1 / 3) < 0.03
+        assert low <= alone.min() < low + 0.02 and high - 0.02 < alone.max() <= high
+    none = sampler(1000, single_axis_fraction=0.0, standing_fraction=0.0)
+    none.resample(torch.arange(1000))
+    assert torch.all((none.command != 0).sum(dim=1) == 3)
+
+
 def test_commands_hold_until_their_interval_then_change() -> None:
     commands = sampler(8, resample_interval_s=0.1)   # 5 policy steps
     commands.resample(torch.arange(8))
