@@ -18,6 +18,7 @@ from hiwalk.deploy.session import DEFAULT_POLICY
 from hiwalk.policy import OnnxPolicy
 from hiwalk.policy_file import (
     DIGEST_FORMAT,
+    EVALUATION_FIELDS,
     FORMAT,
     METADATA_KEY,
     PolicyFileError,
@@ -29,14 +30,20 @@ from hiwalk.policy_file import (
 )
 from hiwalk.train.cli import export_main
 
-from .deploy.conftest import doctored_policy
+from .deploy.conftest import as_digest_format, doctored_policy
 
 
 @pytest.fixture(scope="module")
-def record() -> dict:
+def shipped_record() -> dict:
     """The shipped policy's record, as JSON data."""
     model = onnx.load(str(DEFAULT_POLICY))
     return json.loads(next(p.value for p in model.metadata_props if p.key == METADATA_KEY))
+
+
+@pytest.fixture(scope="module")
+def record(shipped_record) -> dict:
+    """The shipped policy's record in the older format, hiwalk-policy/2, which still deploys."""
+    return as_digest_format(dict(shipped_record))
 
 
 def _refused(text: str, match: str) -> str:
@@ -47,7 +54,14 @@ def _refused(text: str, match: str) -> str:
     return message
 
 
-def test_the_shipped_record_parses_and_round_trips(record):
+def test_the_shipped_record_parses_and_round_trips(shipped_record):
+    metadata = parse_metadata(json.dumps(shipped_record), "p.onnx")
+    assert metadata.format == FORMAT and metadata.joint_names[0] == "l_hip_pitch"
+    assert metadata.carries_evaluation_fields and metadata.gait["arms"] == ("l_shoulder_pitch", "r_shoulder_pitch")
+    assert parse_metadata(metadata.to_json(), "p.onnx") == metadata
+
+
+def test_an_older_record_round_trips_without_the_newer_fields(record):
     metadata = parse_metadata(json.dumps(record), "p.onnx")
     assert metadata.format == DIGEST_FORMAT and metadata.joint_names[0] == "l_hip_pitch"
     assert parse_metadata(metadata.to_json(), "p.onnx") == metadata
@@ -222,7 +236,8 @@ def test_the_shipped_policy_carries_the_digest_of_its_network():
 
 def _old_format(source: Path, target: Path) -> Path:
     def downgrade(record: dict) -> None:
-        record.pop("network_sha256")
+        for field in ("network_sha256", *EVALUATION_FIELDS):
+            record.pop(field, None)
         record["format"] = "hiwalk-policy/1"
     return doctored_policy(source, target, downgrade)
 

@@ -17,7 +17,7 @@ import pytest
 from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.session import Session, SessionOptions
 from hiwalk.deploy.state_machine import State
-from hiwalk.policy_file import METADATA_KEY
+from hiwalk.policy_file import DIGEST_FORMAT, EVALUATION_FIELDS, METADATA_KEY
 from hiwalk.robot import load_robot
 from hiwalk.train.export import export_untrained_lstm
 
@@ -40,6 +40,14 @@ def doctored_policy(source: Path, target: Path, change: Callable[[dict], None]) 
     entry.value = json.dumps(data)
     onnx.save(model, str(target))
     return target
+
+
+def as_digest_format(record: dict) -> dict:
+    """`record` made what a hiwalk-policy/2 file holds, in place: without the fields evaluation reads."""
+    for field in EVALUATION_FIELDS:
+        record.pop(field, None)
+    record["format"] = DIGEST_FORMAT
+    return record
 
 
 def private_channels() -> str:

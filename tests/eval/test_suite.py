@@ -34,7 +34,7 @@ from hiwalk.eval.trials import FLOORS, EvalConfig, evaluate
 from hiwalk.policy import PolicyMismatchError
 from hiwalk.train.config import GaitConfig
 
-from ..deploy.conftest import ROBOT, doctored_policy, policy_path, quick_options  # noqa: F401 (a fixture)
+from ..deploy.conftest import ROBOT, as_digest_format, doctored_policy, policy_path, quick_options  # noqa: F401 (a fixture)
 
 SIM_FLOORS = {"fall_rate", "vx_tracking_error", "yaw_rate_tracking_error", "push_survival",
               "arm_leg_correlation_left", "arm_leg_correlation_right", "swing_amplitude_deg_left",
@@ -164,7 +164,7 @@ def test_the_environment_is_rebuilt_from_the_policys_own_record(tmp_path, policy
 
 def test_an_older_record_takes_the_run_config_beside_it_or_the_defaults_and_says_so(tmp_path):
     policy = tmp_path / "latest.onnx"
-    shutil.copy(DEFAULT_POLICY, policy)  # hiwalk-policy/2: no gait joints, no randomisation ranges
+    doctored_policy(DEFAULT_POLICY, policy, as_digest_format)  # hiwalk-policy/2: no gait joints, no ranges
     metadata = load_policy(policy, ROBOT, 1).metadata
     assert randomization_settings("train", metadata, policy)[1] == "training defaults"
     (tmp_path / "config.yaml").write_text("randomization:\n  friction: [0.9, 0.9]\n  push_lin_vel: 0.7\n")
