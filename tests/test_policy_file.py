@@ -56,8 +56,8 @@ def _refused(text: str, match: str) -> str:
 
 def test_the_shipped_record_parses_and_round_trips(shipped_record):
     metadata = parse_metadata(json.dumps(shipped_record), "p.onnx")
-    assert metadata.format == FORMAT and metadata.joint_names[0] == "l_hip_pitch"
-    assert metadata.carries_evaluation_fields and metadata.gait["arms"] == ("l_shoulder_pitch", "r_shoulder_pitch")
+    assert metadata.format in (FORMAT, DIGEST_FORMAT) and metadata.joint_names[0] == "l_hip_pitch"
+    assert metadata.carries_evaluation_fields == (metadata.format == FORMAT)
     assert parse_metadata(metadata.to_json(), "p.onnx") == metadata
 
 

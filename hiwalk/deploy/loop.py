@@ -20,12 +20,10 @@ gives the figures the benchmark prints.
 
 from __future__ import annotations
 
-import contextlib
-import gc
 import math
 import time
 import traceback
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -316,13 +314,12 @@ class DeployLoop:
     def run(self, after_cycle: Callable[[], None] | None = None) -> EndReason:
         """Cycles until DAMP has held `damp_hold_s`; any exception ends in DAMP with the motors braking.
         `after_cycle` runs after each cycle (the fault campaign injects faults and watches the robot there)."""
-        with frozen_heap():
-            try:
-                while self.step():
-                    if after_cycle is not None:
-                        after_cycle()
-            except (Exception, KeyboardInterrupt) as exc:
-                self._fail(exc)
+        try:
+            while self.step():
+                if after_cycle is not None:
+                    after_cycle()
+        except (Exception, KeyboardInterrupt) as exc:
+            self._fail(exc)
         assert self.machine.end_reason is not None
         return self.machine.end_reason
 
@@ -537,20 +534,3 @@ class DeployLoop:
                 self.bus.receive(self.clock.reply_timeout_s)
         except Exception as second:  # the motors' command timeout brakes them from here
             self.log.event(self.clock.now() - self.started_at, "brake_failed", detail=repr(second))
-
-
-@contextlib.contextmanager
-def frozen_heap() -> Iterator[None]:
-    """Collect once, then keep Python's cyclic collector off everything that existed before the loop.
-
-    A collection of the oldest generation walks every tracked object: with torch, MuJoCo or a test suite's
-    leftovers in the process that is 0.35 s for 2 million objects on these machines, and once stalled a
-    session past the motors' command timeout (CI, 2026-12-17). Frozen, a collection walks only what the loop
-    itself made.
-    """
-    gc.collect()
-    gc.freeze()
-    try:
-        yield
-    finally:
-        gc.unfreeze()

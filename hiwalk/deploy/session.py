@@ -7,6 +7,7 @@ the session's outcome into its exit code and summary line; benchmarks and tests 
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -145,10 +146,17 @@ class Session:
         self.folder: Path | None = None
         self.infos: dict[str, Any] = {}
         self._meta: dict[str, Any] = {}
+        self._heap_frozen = False
 
     # ----------------------------------------------------------------------------------------------------
     def open(self) -> None:
         options, robot = self.options, self.robot
+        # A collection of Python's oldest generation walks every tracked object: 0.35 s for 2 million (torch,
+        # MuJoCo or a test suite's leftovers in the process), past the motors' command timeout. Collect now,
+        # before anything that keeps time opens, and keep the collector off what exists (docs/reliability.md).
+        gc.collect()
+        gc.freeze()
+        self._heap_frozen = True
         try:
             self.commands = command_source(options.command)
         except CommandError as exc:
@@ -291,6 +299,9 @@ class Session:
             if self.mock is not None:
                 self._meta["mock_stats"] = asdict(self.mock.stats)
             write_meta(self.folder, self._meta)
+        if self._heap_frozen:
+            gc.unfreeze()
+            self._heap_frozen = False
 
     def timing(self) -> dict[str, Any]:
         """The loop's timing summary; with the real-time mock also how far it fell behind the wall clock."""

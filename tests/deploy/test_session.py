@@ -199,16 +199,16 @@ def test_an_exception_in_the_loop_ends_in_damp_with_the_motors_braking(open_sess
         assert "the policy crashed" in event["detail"] and event["state"] == "walk"
 
 
-def test_the_loop_keeps_the_collector_off_the_heap_it_started_with_and_gives_it_back(open_session):
+def test_a_session_keeps_the_collector_off_the_heap_it_opened_with_and_gives_it_back(open_session):
     """A full collection of a big heap takes longer than the motors' command timeout (docs/reliability.md)."""
     def end_the_session(observation):
         raise RuntimeError("the end")
 
     frozen_while_running: list[int] = []
     with open_session() as session:
-        loop = session.loop
-        loop.driver.policy = ScriptedPolicy(np.zeros(14), fault=end_the_session, from_call=3)
-        assert loop.run(after_cycle=lambda: frozen_while_running.append(gc.get_freeze_count())) is EndReason.ERROR
+        session.loop.driver.policy = ScriptedPolicy(np.zeros(14), fault=end_the_session, from_call=3)
+        assert session.loop.run(after_cycle=lambda: frozen_while_running.append(gc.get_freeze_count())) \
+            is EndReason.ERROR
     assert frozen_while_running and min(frozen_while_running) > 0
     assert gc.get_freeze_count() == 0
 
