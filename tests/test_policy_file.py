@@ -18,7 +18,6 @@ from hiwalk.deploy.session import DEFAULT_POLICY
 from hiwalk.policy import OnnxPolicy
 from hiwalk.policy_file import (
     DIGEST_FORMAT,
-    EVALUATION_FIELDS,
     FORMAT,
     METADATA_KEY,
     PolicyFileError,
@@ -236,8 +235,7 @@ def test_the_shipped_policy_carries_the_digest_of_its_network():
 
 def _old_format(source: Path, target: Path) -> Path:
     def downgrade(record: dict) -> None:
-        for field in ("network_sha256", *EVALUATION_FIELDS):
-            record.pop(field, None)
+        as_digest_format(record).pop("network_sha256")
         record["format"] = "hiwalk-policy/1"
     return doctored_policy(source, target, downgrade)
 
