@@ -24,11 +24,12 @@ import math
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from hiwalk.deploy.balance import AnkleBalance, BalanceConfig
 from hiwalk.deploy.clock import ControlClock, Tick
 from hiwalk.deploy.commands import CommandSource
 from hiwalk.deploy.safety import FilterReport, SafeBus, SafeCommand, SafetyLayer, Trip, TripCause
@@ -70,6 +71,8 @@ class LoopConfig:
     # While walking, run the network once on scratch buffers before the replies are read: after a period's wait
     # its weights are out of the cache, and on the robot the replies' time on the wire hides the warm-up.
     warm_policy: bool = True
+    # The ankles lean into the base's tilt whenever PD holds the robot on its feet (balance.py); None: off.
+    balance: BalanceConfig | None = field(default_factory=BalanceConfig)
 
 
 def cycle_fields(joints: int, actions: int) -> dict[str, tuple[tuple[int, ...], Any]]:
@@ -290,6 +293,8 @@ class DeployLoop:
         self.kp, self.kd = robot.array("kp"), robot.array("kd")
         self._pending: list[tuple[Event, str, EndReason]] = []
         self._ramp: Ramp | SitDown | None = None
+        self._balance = AnkleBalance(robot, config.balance) if config.balance is not None else None
+        self._ramp_on_feet = False  # a ramp back from WALK: the robot stands on its feet, as in STAND, SIT, REST
         self.started_at = math.nan
         self._walk_started_at = math.nan
         self._targets = self.default.copy()  # the last PD target sent: where a ramp back from WALK starts
@@ -414,6 +419,7 @@ class DeployLoop:
         if transition.target is State.RAMP:
             # From PASSIVE: from where the robot is; from WALK: from the last target, so nothing jumps.
             start = self._targets if transition.source is State.WALK else self.safety.measured_position()
+            self._ramp_on_feet = transition.source is State.WALK
             self._ramp = Ramp(start, self.default, now, config.ramp_min_s, config.ramp_speed_rad_s)
         elif transition.target is State.SIT:
             # From the last target (the policy's in double support, the ramp's, the standing pose).
@@ -440,13 +446,8 @@ class DeployLoop:
         if current is State.DAMP:
             return Decision(self.safety.brake())
         assert imu is not None  # assess() trips to DAMP without one
-        if current in (State.RAMP, State.SIT):
-            assert self._ramp is not None
-            return Decision(*self.safety.mit(self._ramp.at(now), self.kp, self.kd))
-        if current is State.STAND:
-            return Decision(*self.safety.mit(self.default, self.kp, self.kd))
-        if current is State.REST:
-            return Decision(*self.safety.mit(self.rest, self.kp, self.kd))
+        if current not in POLICY_STATES:
+            return Decision(*self.safety.mit(self._held_target(current, now, imu), self.kp, self.kd))
         velocity = self._velocity_command(now)
         observation = self.driver.observe(now - self._walk_started_at, velocity, state, imu)
         trip = self.safety.check_finite("observation", observation)
@@ -463,6 +464,17 @@ class DeployLoop:
         target = self.default.copy()
         target[self.driver.index] = self.driver.targets(action)
         return Decision(*self.safety.mit(target, self.kp, self.kd), action, velocity, inference)
+
+    def _held_target(self, state: State, now: float, imu: ImuSample) -> np.ndarray:
+        """The PD target of RAMP, STAND, SIT and REST; balanced by the ankles once the robot stands on them."""
+        if state in (State.RAMP, State.SIT):
+            assert self._ramp is not None
+            target = self._ramp.at(now)
+        else:
+            target = self.default if state is State.STAND else self.rest
+        if self._balance is None or (state is State.RAMP and not self._ramp_on_feet):
+            return target
+        return self._balance.apply(target, np.asarray(imu.quaternion), np.asarray(imu.gyro))
 
     def _record(self, now: float, tick: Tick, state: JointState, imu: ImuSample | None, decision: Decision,
                 trip: Trip | None, split: CycleSplit) -> None:
