@@ -209,6 +209,13 @@ class HiWalkEnv(VecEnv):
         self._observations = self._observe(snapshot, reset_ids)
         return self._observations, rewards, dones.long(), extras
 
+    def curriculum_state(self) -> dict[str, torch.Tensor]:
+        """The per-environment curriculum a checkpoint keeps (`CurriculumEnv`)."""
+        return self.randomizer.curriculum_state()
+
+    def load_curriculum_state(self, state: dict[str, torch.Tensor]) -> None:
+        self.randomizer.load_curriculum_state(state)
+
     # ----------------------------------------------------------------- internals
 
     def _reset(self, env_ids: torch.Tensor, fallen: torch.Tensor | None = None) -> dict[str, float]:

@@ -241,6 +241,19 @@ class DomainRandomizer:
         change = torch.where(fallen, -cfg.push_level_step, cfg.push_level_step)
         self.push_level[env_ids] = (self.push_level[env_ids] + change).clamp(cfg.push_start_level, 1.0)
 
+    def curriculum_state(self) -> dict[str, torch.Tensor]:
+        """What the curriculum has learned of each environment, for a checkpoint: its push level."""
+        return {"push_level": self.push_level.detach().cpu().clone()}
+
+    def load_curriculum_state(self, state: dict[str, torch.Tensor]) -> None:
+        """Take the push levels of `curriculum_state` back, so that a resumed run goes on from them instead of
+        climbing again from push_start_level. Another environment count reuses the saved levels in turn; levels
+        outside this config's [push_start_level, 1] are clamped into it."""
+        saved = state["push_level"].to(self.push_level)
+        n = self.push_level.numel()
+        tiled = saved[torch.arange(n, device=saved.device) % saved.numel()]
+        self.push_level.copy_(tiled.nan_to_num(self.cfg.push_start_level).clamp(self.cfg.push_start_level, 1.0))
+
     def push(self) -> torch.Tensor:
         """Advance the push timers one policy step and kick the base of the environments that are due.
 

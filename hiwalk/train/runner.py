@@ -27,7 +27,7 @@ import statistics
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Protocol, TextIO, runtime_checkable
 
 import numpy as np
 import torch
@@ -55,6 +55,15 @@ COLLECTION_TIME, LEARNING_TIME = "Perf/collection_time", "Perf/learning_time"
 
 Metrics = dict[str, dict[int, float]]  # tag -> iteration -> value
 _UNPICKLER_REASON = re.compile(r"WeightsUnpickler error: (.*?)(?:\. |\n|$)")
+
+
+@runtime_checkable
+class CurriculumEnv(Protocol):
+    """An environment whose curriculum state goes into the checkpoint and comes back on resume."""
+
+    def curriculum_state(self) -> dict[str, torch.Tensor]: ...
+
+    def load_curriculum_state(self, state: dict[str, torch.Tensor]) -> None: ...
 
 
 def load_checkpoint(path: str | Path, map_location: str | None = None) -> dict[str, Any]:
@@ -263,6 +272,8 @@ class HiWalkRunner(OnPolicyRunner):
         env_steps = (it + 1) * self.env_steps_per_iteration
         infos = {**(infos or {}), "env_steps": env_steps, "description_hash": self.robot.description_hash,
                  "config": self.train_config.to_dict()}
+        if isinstance(self.env, CurriculumEnv):
+            infos["curriculum"] = self.env.curriculum_state()
         partial = Path(path).with_name(f".{Path(path).name}.partial")
         super().save(str(partial), infos)
         os.replace(partial, path)
@@ -300,8 +311,17 @@ class HiWalkRunner(OnPolicyRunner):
 
     def resume(self, checkpoint: Path) -> None:
         """Load a checkpoint and continue with the iteration after it."""
-        self.load(str(checkpoint), map_location=self.device)
+        infos = self.load(str(checkpoint), map_location=self.device)
         self.current_learning_iteration += 1
+        curriculum = infos.get("curriculum")
+        if curriculum is None or not isinstance(self.env, CurriculumEnv):
+            return  # checkpoints before the curriculum was kept: it starts afresh
+        levels = curriculum.get("push_level") if isinstance(curriculum, dict) else None
+        if not isinstance(levels, torch.Tensor) or levels.ndim != 1 or not levels.numel() \
+                or not levels.is_floating_point():
+            raise CheckpointError(f"{checkpoint}: infos.curriculum.push_level: expected a 1-D tensor of push "
+                                  f"levels, got {type(levels).__name__}")
+        self.env.load_curriculum_state({"push_level": levels})
 
     def close(self) -> None:
         self.logger.stop_logging_writer()

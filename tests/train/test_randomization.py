@@ -400,3 +400,17 @@ def test_the_env_raises_the_push_level_when_an_episode_reaches_its_time_limit() 
     for _ in range(5):
         env.step(torch.zeros(2, 14))
     torch.testing.assert_close(env.randomizer.push_level, torch.full((2,), 0.6))
+
+
+def test_push_levels_come_back_from_their_saved_state_and_fit_another_env_count() -> None:
+    curriculum = {"push_lin_vel": 1.0, "push_start_level": 0.4, "push_level_step": 0.3}
+    trained = make_env(3, randomization=curriculum)
+    trained.randomizer.update_push_level(torch.arange(2), torch.zeros(2, dtype=torch.bool))
+    state = trained.curriculum_state()
+    torch.testing.assert_close(state["push_level"], torch.tensor([0.7, 0.7, 0.4]))
+    resumed = make_env(3, randomization=curriculum)
+    resumed.load_curriculum_state(state)
+    torch.testing.assert_close(resumed.randomizer.push_level, torch.tensor([0.7, 0.7, 0.4]))
+    more = make_env(5, randomization={**curriculum, "push_start_level": 0.5})  # a config edited on resume
+    more.load_curriculum_state(state)
+    torch.testing.assert_close(more.randomizer.push_level, torch.tensor([0.7, 0.7, 0.5, 0.7, 0.7]))

@@ -11,6 +11,7 @@ from hiwalk.robot import load_robot
 from hiwalk.train import cli
 from hiwalk.train.config import apply_overrides, preset
 from hiwalk.train.env import HiWalkEnv
+from hiwalk.train.errors import CheckpointError
 from hiwalk.train.null_env import null_env_for
 from hiwalk.train.runner import POLICY_FILE, checkpoints, load_config, train
 
@@ -145,3 +146,21 @@ def test_background_training_detaches_and_logs_to_the_run(tmp_path, capsys):
         time.sleep(0.5)
     assert f"[bg] done: {tmp_path / 'bg' / POLICY_FILE}" in log.read_text()
     assert "[bg] it 1/1" in log.read_text()
+
+
+def test_a_resumed_run_keeps_the_push_levels_of_its_checkpoint(tmp_path):
+    run_dir = tmp_path / "run"
+    cfg = tiny("lean", "mlp")
+    train(cfg, ROBOT, run_dir, real_env)
+    checkpoint = run_dir / "model_1.pt"
+    saved = torch.load(checkpoint, weights_only=True)
+    assert saved["infos"]["curriculum"]["push_level"].shape == (cfg.env.num_envs,)
+    levels = torch.tensor([0.5, 0.6, 0.9, 1.0])
+    saved["infos"]["curriculum"]["push_level"] = levels  # as a longer run would have left them
+    torch.save(saved, checkpoint)
+    resumed = train(cfg, ROBOT, run_dir, real_env, resume=True)  # max_iterations reached: resume, no learning
+    torch.testing.assert_close(resumed.env.randomizer.push_level, levels)
+    saved["infos"]["curriculum"]["push_level"] = "high"
+    torch.save(saved, checkpoint)
+    with pytest.raises(CheckpointError, match=r"model_1.pt: infos.curriculum.push_level: expected a 1-D tensor"):
+        train(cfg, ROBOT, run_dir, real_env, resume=True)
