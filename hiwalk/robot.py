@@ -81,6 +81,15 @@ class ParallelAnkle(Record):
     roll: Name
 
 
+class StanceBalance(Record):
+    """The deploy's ankle balance while PD holds the robot on its feet (hiwalk/deploy/balance.py): each ankle's
+    target moves by k_angle x the base's tilt + k_rate x its rate, at most max_offset_rad."""
+
+    k_angle: Annotated[float, Strict(), Field(ge=0, le=2, allow_inf_nan=False)]  # rad per rad of tilt
+    k_rate: Annotated[float, Strict(), Field(ge=0, le=0.2, allow_inf_nan=False)]  # rad per rad/s of tilt rate
+    max_offset_rad: Annotated[float, Strict(), Field(gt=0, le=0.3, allow_inf_nan=False)]
+
+
 class ImuConfig(Record):
     source: Literal["yesense", "can"]
     device: Name
@@ -135,6 +144,8 @@ class Robot:
     # Where a deploy session brings the robot to rest (joint name -> position); joints not named rest at their
     # default position. Not part of the description hash: no policy sees it.
     rest_pose: dict[str, float] = field(default_factory=dict)
+    # The ankle balance of those PD-held states; None: PD alone. Not part of the description hash either.
+    stance_balance: StanceBalance | None = None
 
     @cached_property
     def joint_names(self) -> tuple[str, ...]:
@@ -311,6 +322,7 @@ class _RobotFile(Record):
     command_limits: _CommandLimits
     policy_digests: tuple[Annotated[str, Strict(), AfterValidator(_sha256)], ...] | None = None  # None: no pin
     rest_pose: dict[Name, Finite] = Field(default_factory=dict)
+    stance_balance: StanceBalance | None = None
 
     @field_validator("policy_digests")
     @classmethod
@@ -340,6 +352,8 @@ class _RobotFile(Record):
         if indices != list(range(len(indices))):
             raise invalid(f"policy_index values must be 0..{len(indices) - 1} each once, got {indices}", "joints")
         self._check_ankles()
+        if self.stance_balance is not None and not self.parallel_ankles:
+            raise invalid("the balance moves the ankles: expected parallel_ankles to name them", "stance_balance")
         joints = {j.name: j for j in self.joints}
         for name, position in self.rest_pose.items():
             if name not in joints:
@@ -410,4 +424,5 @@ def _robot(file: _RobotFile, directory: Path) -> Robot:
         command_limits={axis: getattr(file.command_limits, axis) for axis in COMMAND_AXES},
         policy_digests=file.policy_digests,
         rest_pose=dict(file.rest_pose),
+        stance_balance=file.stance_balance,
     )

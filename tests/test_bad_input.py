@@ -150,6 +150,8 @@ CASES: list[tuple[str, Callable, int, str]] = [
         t, lambda text: text.replace("l_knee: 1.2", "l_knee: 3.0"))))(f, t), 3, "rest_pose.l_knee"),
     ("robot.yaml rest_pose unknown joint", lambda f, t: deploy("--robot", str(robot_copy(
         t, lambda text: text.replace("l_knee: 1.2", "l_kneee: 1.2"))))(f, t), 3, "rest_pose"),
+    ("robot.yaml stance_balance gain quoted", lambda f, t: deploy("--robot", str(robot_copy(
+        t, lambda text: text.replace("k_angle: 0.5", "k_angle: '0.5'"))))(f, t), 3, "stance_balance.k_angle"),
     ("robot.yaml kp true", lambda f, t: deploy("--robot", str(robot_copy(
         t, lambda text: text.replace("kp: 60.0", "kp: true", 1))))(f, t), 3, "kp"),
     # hiwalk-mock

@@ -124,6 +124,18 @@ CASES = {
         lambda d: d["rest_pose"].update(l_kne=1.0),
         r"rest_pose\.l_kne: unknown joint",
     ),
+    "an ankle balance gain that would oscillate": (
+        lambda d: d["stance_balance"].update(k_rate=0.5),
+        r"stance_balance\.k_rate: expected less than or equal to 0\.2, got 0\.5",
+    ),
+    "an ankle balance without its limit": (
+        lambda d: d["stance_balance"].pop("max_offset_rad"),
+        r"stance_balance\.max_offset_rad: missing required field",
+    ),
+    "an ankle balance on a robot without ankles": (
+        lambda d: d.update(parallel_ankles=[]),
+        r"stance_balance: the balance moves the ankles: expected parallel_ankles to name them",
+    ),
 }
 
 
@@ -167,3 +179,12 @@ def test_the_cli_reports_a_bad_file_in_one_line(tmp_path):
     assert result.stderr.strip().count("\n") == 0
     assert "can: missing required field" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_the_ankle_balance_is_outside_the_description_hash_and_optional(tmp_path):
+    """No policy sees it: retuning it on the robot does not invalidate a policy."""
+    shipped = load_robot()
+    retuned = load_robot(_broken_copy(tmp_path / "a", lambda d: d["stance_balance"].update(k_angle=0.8)))
+    left_out = load_robot(_broken_copy(tmp_path / "b", lambda d: d.pop("stance_balance")))
+    assert retuned.stance_balance.k_angle == 0.8 and left_out.stance_balance is None
+    assert retuned.description_hash == left_out.description_hash == shipped.description_hash

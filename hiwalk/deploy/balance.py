@@ -8,29 +8,21 @@ closes that loop on the IMU: each ankle's target leans into the base's tilt and 
 
     dq_pitch = k_angle * pitch + k_rate * omega_y,    dq_roll = k_angle * roll + k_rate * omega_x,
 
-each clipped to +-max_offset. With the foot flat on the floor an ankle joint turns by minus the base's tilt, so
-these offsets stiffen and damp the tilt itself, on top of the joints' own PD. The offsets are joint targets like
-any other: they go through the safety layer with the rest of the command.
+each clipped to +-max_offset_rad (robot.yaml `stance_balance`; left out, PD acts alone). With the foot flat on
+the floor an ankle joint turns by minus the base's tilt, so these offsets stiffen and damp the tilt itself, on
+top of the joints' own PD. The offsets are joint targets like any other: they go through the safety layer with
+the rest of the command.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from hiwalk.observation import quat_to_rpy
-from hiwalk.robot import Robot
+from hiwalk.robot import Robot, StanceBalance
 
 
-@dataclass(frozen=True)
-class BalanceConfig:
-    k_angle: float = 0.5  # rad of ankle target per rad of base tilt
-    k_rate: float = 0.02  # rad of ankle target per rad/s of base rate (s)
-    max_offset_rad: float = 0.15  # a robot tilted further than this is past what the ankles can catch
-
-
-def ankle_offsets(quaternion: np.ndarray, gyro: np.ndarray, config: BalanceConfig) -> tuple[float, float]:
+def ankle_offsets(quaternion: np.ndarray, gyro: np.ndarray, config: StanceBalance) -> tuple[float, float]:
     """(pitch, roll) ankle target offsets in rad from the base's orientation (w, x, y, z) and body rates."""
     roll, pitch, _ = quat_to_rpy(np, np.asarray(quaternion, dtype=float))
     limit = config.max_offset_rad
@@ -40,9 +32,10 @@ def ankle_offsets(quaternion: np.ndarray, gyro: np.ndarray, config: BalanceConfi
 
 
 class AnkleBalance:
-    """Adds `ankle_offsets` to the ankle joints of a full-body target (model order)."""
+    """Adds `ankle_offsets` to the ankle joints of a full-body target (model order); the gains are robot.yaml's
+    `stance_balance`."""
 
-    def __init__(self, robot: Robot, config: BalanceConfig) -> None:
+    def __init__(self, robot: Robot, config: StanceBalance) -> None:
         self.config = config
         names = robot.joint_names
         self.pitch = np.array([names.index(a.pitch) for a in robot.parallel_ankles], dtype=int)

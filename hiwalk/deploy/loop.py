@@ -24,12 +24,12 @@ import math
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from hiwalk.deploy.balance import AnkleBalance, BalanceConfig
+from hiwalk.deploy.balance import AnkleBalance
 from hiwalk.deploy.clock import ControlClock, Tick
 from hiwalk.deploy.commands import CommandSource
 from hiwalk.deploy.safety import FilterReport, SafeBus, SafeCommand, SafetyLayer, Trip, TripCause
@@ -71,8 +71,9 @@ class LoopConfig:
     # While walking, run the network once on scratch buffers before the replies are read: after a period's wait
     # its weights are out of the cache, and on the robot the replies' time on the wire hides the warm-up.
     warm_policy: bool = True
-    # The ankles lean into the base's tilt whenever PD holds the robot on its feet (balance.py); None: off.
-    balance: BalanceConfig | None = field(default_factory=BalanceConfig)
+    # The ankles lean into the base's tilt whenever PD holds the robot on its feet (balance.py, with robot.yaml's
+    # stance_balance gains; a robot without them has none); False: PD alone, as a comparison.
+    balance: bool = True
 
 
 def cycle_fields(joints: int, actions: int) -> dict[str, tuple[tuple[int, ...], Any]]:
@@ -293,7 +294,8 @@ class DeployLoop:
         self.kp, self.kd = robot.array("kp"), robot.array("kd")
         self._pending: list[tuple[Event, str, EndReason]] = []
         self._ramp: Ramp | SitDown | None = None
-        self._balance = AnkleBalance(robot, config.balance) if config.balance is not None else None
+        gains = robot.stance_balance if config.balance else None
+        self._balance = AnkleBalance(robot, gains) if gains is not None else None
         self._ramp_on_feet = False  # a ramp back from WALK: the robot stands on its feet, as in STAND, SIT, REST
         self.started_at = math.nan
         self._walk_started_at = math.nan

@@ -134,3 +134,8 @@ joints:
 # until the operator releases the robot, lower than the default pose so that the robot is easier to support and
 # a release drops it from less height. Joints not named rest at their default position.
 rest_pose: {l_hip_pitch: -0.6, l_knee: 1.2, l_ankle_pitch: -0.6, r_hip_pitch: -0.6, r_knee: 1.2, r_ankle_pitch: -0.6}
+
+# While PD holds the robot on its feet without the policy (a ramp back from walking, standing, sitting down, at
+# rest), each ankle's pitch and roll target leans into the base's tilt: k_angle x tilt + k_rate x tilt rate (IMU),
+# at most max_offset_rad (docs/deploy.md, "Ending a session", measured on the mock). Leave it out for PD alone.
+stance_balance: {k_angle: 0.5, k_rate: 0.02, max_offset_rad: 0.15}

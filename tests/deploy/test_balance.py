@@ -8,16 +8,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from hiwalk.deploy.balance import AnkleBalance, BalanceConfig, ankle_offsets
+from hiwalk.deploy.balance import AnkleBalance, ankle_offsets
 from hiwalk.deploy.loop import STATES, LoopConfig
 from hiwalk.deploy.session import DEFAULT_POLICY, Session
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_cycles
 from hiwalk.observation import quat_to_rpy
+from hiwalk.robot import StanceBalance
 
 from .conftest import ROBOT, quick_options
 
-CONFIG = BalanceConfig(k_angle=0.5, k_rate=0.02, max_offset_rad=0.15)
+CONFIG = StanceBalance(k_angle=0.5, k_rate=0.02, max_offset_rad=0.15)
 UPRIGHT = np.array([1.0, 0.0, 0.0, 0.0])
 
 
@@ -61,9 +62,9 @@ def test_only_the_ankle_joints_of_the_description_move():
     np.testing.assert_array_equal(target, ROBOT.array("default_position"))  # the caller's target is left as it was
 
 
-def walk_and_sit(tmp_path, balance: BalanceConfig | None) -> dict[str, np.ndarray]:
+def walk_and_sit(tmp_path, balance: bool) -> dict[str, np.ndarray]:
     """A lockstep session with the shipped policy: 2 s walking, then the end; its cycle rows."""
-    options = quick_options(DEFAULT_POLICY, tmp_path / str(balance is not None), command="0.3,0,0",
+    options = quick_options(DEFAULT_POLICY, tmp_path / str(balance), command="0.3,0,0",
                             loop=replace(LoopConfig(ramp_min_s=0.6, damp_hold_s=0.06), balance=balance,
                                          duration_s=6.0))
     session = Session(options)
@@ -80,7 +81,7 @@ def walk_and_sit(tmp_path, balance: BalanceConfig | None) -> dict[str, np.ndarra
 @pytest.fixture(scope="module")
 def with_and_without(tmp_path_factory):
     folder = tmp_path_factory.mktemp("balance")
-    return walk_and_sit(folder, CONFIG), walk_and_sit(folder, None)
+    return walk_and_sit(folder, True), walk_and_sit(folder, False)
 
 
 def rows_in(cycles: dict[str, np.ndarray], state: State) -> np.ndarray:
@@ -93,9 +94,9 @@ def test_the_ramp_from_passive_is_not_balanced_and_standing_is(with_and_without)
     np.testing.assert_array_equal(balanced["target"][ramp], plain["target"][ramp])  # lockstep: the same run
     stand = rows_in(balanced, State.STAND)
     offsets = balanced["target"][stand] - ROBOT.array("default_position")
-    ankles = AnkleBalance(ROBOT, CONFIG).pitch
+    ankles = AnkleBalance(ROBOT, ROBOT.stance_balance).pitch
     assert np.abs(offsets[:, ankles]).max() > 1e-3
-    expected = [ankle_offsets(q, g, CONFIG)[0] for q, g in
+    expected = [ankle_offsets(q, g, ROBOT.stance_balance)[0] for q, g in
                 zip(balanced["imu_quaternion"][stand], balanced["imu_gyro"][stand], strict=True)]
     np.testing.assert_allclose(offsets[:, ankles[0]], expected, atol=1e-6)
 
