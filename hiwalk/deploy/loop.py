@@ -296,7 +296,7 @@ class DeployLoop:
         self._ramp: Ramp | SitDown | None = None
         gains = robot.stance_balance if config.balance else None
         self._balance = AnkleBalance(robot, gains) if gains is not None else None
-        self._ramp_on_feet = False  # a ramp back from WALK: the robot stands on its feet, as in STAND, SIT, REST
+        self._ramp_on_feet = False  # a ramp back from the policy: the robot stands, as in STAND, SIT, REST
         self.started_at = math.nan
         self._walk_started_at = math.nan
         self._targets = self.default.copy()  # the last PD target sent: where a ramp back from WALK starts
@@ -419,9 +419,10 @@ class DeployLoop:
                        target=transition.target, trigger=transition.event, cause=transition.cause)
         config = self.config
         if transition.target is State.RAMP:
-            # From PASSIVE: from where the robot is; from WALK: from the last target, so nothing jumps.
-            start = self._targets if transition.source is State.WALK else self.safety.measured_position()
-            self._ramp_on_feet = transition.source is State.WALK
+            # From PASSIVE: from where the robot is; from the policy (STOP): from its last target, so nothing jumps.
+            from_policy = transition.source in POLICY_STATES
+            start = self._targets if from_policy else self.safety.measured_position()
+            self._ramp_on_feet = from_policy
             self._ramp = Ramp(start, self.default, now, config.ramp_min_s, config.ramp_speed_rad_s)
         elif transition.target is State.SIT:
             # From the last target (the policy's in double support, the ramp's, the standing pose).

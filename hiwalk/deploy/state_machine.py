@@ -1,8 +1,9 @@
 """The deploy session's states and the only transitions between them.
 
 CONNECT -> PASSIVE -> RAMP -> STAND <-> WALK, and every state -> DAMP, which is final: once the motors brake,
-nothing but a new session moves them again. WALK -> STAND goes through RAMP so leaving the policy is a smooth
-move back to the default pose.
+nothing but a new session moves them again. WALK -> STAND goes through STOP (the policy with a zero command until
+both feet stand: cut off mid-stride at 0.4 m/s the Hi falls forward) and RAMP, a smooth move back to the default
+pose; an END during that STOP turns it into the end's STOP.
 
 A normal end (END: the duration, the command script's end, the operator, SIGINT / SIGTERM) does not brake: a
 braked Hi falls from any pose (docs/deploy.md, "Ending a session"). It brings the robot to rest instead:
@@ -60,7 +61,7 @@ _TRANSITIONS: dict[tuple[State, Event], State] = {
     (State.PASSIVE, Event.START): State.RAMP,
     (State.RAMP, Event.RAMP_DONE): State.STAND,
     (State.STAND, Event.WALK): State.WALK,
-    (State.WALK, Event.STAND): State.RAMP,
+    (State.WALK, Event.STAND): State.STOP,  # then RAMP to the default pose (`StateMachine._target`)
     (State.CONNECT, Event.END): State.DAMP,  # the motors were never driven
     (State.PASSIVE, Event.END): State.DAMP,  # zero torque already: the robot is on its stand or the floor
     (State.RAMP, Event.END): State.SIT,
@@ -109,12 +110,19 @@ class StateMachine:
         return now - self.entered_at
 
     def allows(self, event: Event) -> bool:
-        return (self.state, event) in _TRANSITIONS
+        return self._target(event) is not None
+
+    def _target(self, event: Event) -> State | None:
+        if self.state is State.STOP and self.ending is None:
+            # Stopping to stand, not to end: on to the default pose; an END makes it the end's STOP, the policy
+            # still stopping (not a release: nothing has come to rest yet).
+            return {Event.STOPPED: State.RAMP, Event.END: State.STOP, Event.DAMP: State.DAMP}.get(event)
+        return _TRANSITIONS.get((self.state, event))
 
     def request(self, event: Event, now: float, cause: str,
                 end_reason: EndReason = EndReason.FINISHED) -> Transition | None:
         """Take the transition `event` names from the current state; None when there is none (ignored)."""
-        target = _TRANSITIONS.get((self.state, event))
+        target = self._target(event)
         if target is None:
             return None
         transition = Transition(self.state, target, event, now, cause)
@@ -125,7 +133,8 @@ class StateMachine:
             # a trip or an error while coming to rest is what ended the session.
             released = self.ending is not None and end_reason is EndReason.FINISHED
             self.end_reason = self.ending if released else end_reason
-        self.state, self.entered_at = target, now
+        if target is not self.state:  # STOP -> STOP (an END while stopping to stand) keeps its settle time
+            self.state, self.entered_at = target, now
         self.history.append(transition)
         return transition
 

@@ -73,3 +73,26 @@ def test_the_end_of_the_command_script_starts_the_rest(open_session, tmp_path):
         assert end.source is State.WALK and end.cause == "the command script ended"
         walked = next(t.time for t in loop.machine.history if t.target is State.WALK)
         assert 0.2 <= end.time - walked < 0.2 + 0.021  # the cycle that reached the end row
+
+
+def test_leaving_walk_for_standing_stops_stepping_first_and_stays_up(tmp_path):
+    """Key h at 0.4 m/s: cut off mid-stride and ramped straight to the default pose, the mock's Hi fell forward
+    (tilt trip); after the policy's stop it stands."""
+    options = quick_options(DEFAULT_POLICY, tmp_path / "runs", command="0.4,0,0", stand_time=0.3, rest_time=None)
+    session = Session(options)
+    try:
+        session.open()
+        session.connect()
+        loop = session.loop
+        while not (loop.machine.state is State.WALK and loop.machine.time_in_state(loop.clock.now()) >= 3.0):
+            assert loop.step()
+        loop.request(Event.STAND, "operator")
+        asked_at, tilts = loop.clock.now(), []
+        while loop.clock.now() - asked_at < 5.0:
+            assert loop.step(), loop.machine.history[-1].cause
+            tilts.append(tilt(session))
+        assert loop.machine.state is State.STAND and max(tilts) < 0.2
+        after_walk = [t.target for t in loop.machine.history][-3:]
+        assert after_walk == [State.STOP, State.RAMP, State.STAND]
+    finally:
+        session.close("finished", None)

@@ -318,11 +318,13 @@ def test_every_start_of_the_policy_resets_its_memory(open_session):
         for _ in range(5):
             loop.step()
         loop.request(Event.STAND, "operator")
+        step_until(session, State.RAMP)  # the policy stops stepping first (STOP), with the memory it walked with
+        calls = policy.calls
+        assert policy.resets == 1 and calls > 6
         step_until(session, State.STAND)
-        assert policy.resets == 1 and policy.calls == 6
         loop.request(Event.WALK, "operator")
         loop.step()
-        assert policy.resets == 2 and policy.calls == 7
+        assert policy.resets == 2 and policy.calls == calls + 1
 
 
 @pytest.mark.parametrize(("extra", "message"), [

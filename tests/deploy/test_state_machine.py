@@ -29,9 +29,23 @@ def test_passive_cannot_skip_the_ramp(event):
     assert machine.state is State.PASSIVE
 
 
-def test_leaving_walk_ramps_back_to_stand():
+def test_leaving_walk_stops_stepping_then_ramps_back_to_stand():
     machine = walked_machine()
-    assert machine.request(Event.STAND, 5.0, "operator").target is State.RAMP
+    assert machine.request(Event.STAND, 5.0, "operator").target is State.STOP
+    assert machine.automatic(6.0, ramp_done=False, stopped=False) is None
+    assert machine.automatic(6.2, ramp_done=False, stopped=True).target is State.RAMP
+    assert machine.automatic(8.0, ramp_done=True).target is State.STAND
+    assert machine.ending is None and machine.request(Event.WALK, 9.0, "operator").target is State.WALK
+
+
+def test_an_end_while_stopping_to_stand_becomes_the_end_and_releases_nothing():
+    machine = walked_machine()
+    machine.request(Event.STAND, 5.0, "operator")
+    became = machine.request(Event.END, 5.5, "operator", EndReason.INTERRUPT)
+    assert (became.source, became.target) == (State.STOP, State.STOP) and machine.ending is EndReason.INTERRUPT
+    assert machine.time_in_state(6.0) == pytest.approx(1.0)  # the stop's settle time runs on
+    assert machine.automatic(6.2, ramp_done=False, stopped=True).target is State.SIT
+    assert machine.request(Event.STAND, 6.5, "operator") is None  # no way back to standing from the end
 
 
 @pytest.mark.parametrize("reason", list(EndReason))
@@ -57,7 +71,8 @@ def test_the_schedule_ramps_then_walks_once():
     assert machine.automatic(4.4, ramp_done=False) is None
     assert machine.automatic(4.5, ramp_done=False).target is State.WALK
     machine.request(Event.STAND, 6.0, "operator")
-    machine.automatic(8.0, ramp_done=True)
+    machine.automatic(7.0, ramp_done=False, stopped=True)
+    machine.automatic(9.0, ramp_done=True)
     assert machine.state is State.STAND
     # The operator's STAND holds: the schedule does not walk a second time.
     assert machine.automatic(20.0, ramp_done=False) is None
