@@ -132,28 +132,33 @@ def rehearse_over_udp(runs) -> tuple[int, str]:
     return code, out
 
 
+def lost_share(folder) -> float:
+    """The share of the motors' replies the deploy never got, over the session."""
+    return read_meta(folder)["bus_stats"]["lost"] / (len(read_cycles(folder)["time"]) * len(ROBOT.joints))
+
+
 def test_hiwalk_mock_and_hiwalk_deploy_walk_in_two_processes_over_udp(tmp_path):
     """The rehearsal for a machine without SocketCAN: the mock in its own process, the deploy unchanged.
 
     Two real-time processes on a shared 2-core machine: a stretch without CPU for either trips the safety layer
-    as it should (a motor's reply or the IMU too old), so a session that ends in a safety trip is tried again,
-    twice at most; any other ending fails at once."""
+    as it should (a motor's reply or the IMU too old), and a starved mock answers after the deploy's next request
+    (counted lost: 5 of some 28,000 replies once in CI, 1.3-2.9 % beside a training run). The deploy rides
+    through lost replies by design (docs/reliability.md), so a session that ends in a safety trip or loses more
+    than 1 % of them is tried again, twice at most; any other ending fails at once."""
     endings = []
     for attempt in range(3):
         runs = tmp_path / f"attempt{attempt}"
         code, out = rehearse_over_udp(runs)
-        endings.append(read_meta(next(runs.iterdir()))["message"])
-        if code != EXIT_CODES["safety"]:
+        [folder] = runs.iterdir()
+        lost = lost_share(folder)
+        endings.append(f"{read_meta(folder)['message']} (replies lost: {lost:.1%})")
+        if code != EXIT_CODES["safety"] and lost <= 0.01:
             break
-    assert code == EXIT_CODES["finished"], endings
+    assert code == EXIT_CODES["finished"] and lost <= 0.01, endings
     assert "a host spoke" in out
-    [folder] = runs.iterdir()
     meta = read_meta(folder)
     assert [t[1] for t in meta["transitions"]] == ["passive", "ramp", "stand", "walk", "stop", "sit", "rest", "damp"]
     cycles = read_cycles(folder)
-    # python-can's UDP bus between two processes drops a datagram now and then on a loaded machine (5 of some
-    # 28,000 replies once in CI); the deploy rides through that by design (docs/reliability.md): at most 1 %
-    assert meta["bus_stats"]["lost"] <= 0.01 * len(cycles["time"]) * len(ROBOT.joints)
     assert meta["bus_stats"]["decode_errors"] == 0
     # walked and came to rest upright; released at once (--rest-time 0), a braked Hi falls, so DAMP is left out
     assert cycles["tilt"][cycles["state"] != STATES.index(State.DAMP)].max() < 0.3
