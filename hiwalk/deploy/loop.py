@@ -296,7 +296,6 @@ class DeployLoop:
         self._ramp: Ramp | SitDown | None = None
         gains = robot.stance_balance if config.balance else None
         self._balance = AnkleBalance(robot, gains) if gains is not None else None
-        self._ramp_on_feet = False  # a ramp back from the policy: the robot stands, as in STAND, SIT, REST
         self.started_at = math.nan
         self._walk_started_at = math.nan
         self._targets = self.default.copy()  # the last PD target sent: where a ramp back from WALK starts
@@ -420,9 +419,7 @@ class DeployLoop:
         config = self.config
         if transition.target is State.RAMP:
             # From PASSIVE: from where the robot is; from the policy (STOP): from its last target, so nothing jumps.
-            from_policy = transition.source in POLICY_STATES
-            start = self._targets if from_policy else self.safety.measured_position()
-            self._ramp_on_feet = from_policy
+            start = self._targets if transition.source in POLICY_STATES else self.safety.measured_position()
             self._ramp = Ramp(start, self.default, now, config.ramp_min_s, config.ramp_speed_rad_s)
         elif transition.target is State.SIT:
             # From the last target (the policy's in double support, the ramp's, the standing pose).
@@ -475,7 +472,9 @@ class DeployLoop:
             target = self._ramp.at(now)
         else:
             target = self.default if state is State.STAND else self.rest
-        if self._balance is None or (state is State.RAMP and not self._ramp_on_feet):
+        # a ramp from PASSIVE may lift a hanging robot; one back from the policy has it on its feet
+        from_policy = self.machine.history[-1].source in POLICY_STATES
+        if self._balance is None or (state is State.RAMP and not from_policy):
             return target
         return self._balance.apply(target, np.asarray(imu.quaternion), np.asarray(imu.gyro))
 
