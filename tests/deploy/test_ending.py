@@ -23,6 +23,12 @@ def tilt(session: Session) -> float:
     return math.acos(min(1.0, 1.0 - 2.0 * (x * x + y * y)))
 
 
+def stay(loop, state: State, seconds: float) -> None:
+    """Cycle the loop until it has been in `state` for `seconds`."""
+    while not (loop.machine.state is state and loop.machine.time_in_state(loop.clock.now()) >= seconds):
+        assert loop.step()
+
+
 @pytest.mark.parametrize("walk_s", [2.0, None], ids=["walking", "standing"])
 def test_a_normal_end_leaves_the_mock_robot_up(tmp_path, walk_s):
     options = quick_options(DEFAULT_POLICY, tmp_path / "runs", command="0.4,0,0",
@@ -34,8 +40,7 @@ def test_a_normal_end_leaves_the_mock_robot_up(tmp_path, walk_s):
         session.connect()
         loop = session.loop
         waiting_in = State.WALK if walk_s is not None else State.STAND
-        while not (loop.machine.state is waiting_in and loop.machine.time_in_state(loop.clock.now()) >= (walk_s or 1)):
-            assert loop.step()
+        stay(loop, waiting_in, walk_s or 1)
         loop.request(Event.END, "operator")
         ended_at = loop.clock.now()
         heights, tilts, states = [], [], []
@@ -84,8 +89,7 @@ def test_leaving_walk_for_standing_stops_stepping_first_and_stays_up(tmp_path):
         session.open()
         session.connect()
         loop = session.loop
-        while not (loop.machine.state is State.WALK and loop.machine.time_in_state(loop.clock.now()) >= 3.0):
-            assert loop.step()
+        stay(loop, State.WALK, 3.0)
         loop.request(Event.STAND, "operator")
         asked_at, tilts = loop.clock.now(), []
         while loop.clock.now() - asked_at < 5.0:
