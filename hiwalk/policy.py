@@ -200,6 +200,12 @@ def command_bounds(metadata: PolicyMetadata, robot: Robot) -> tuple[np.ndarray, 
     return np.maximum(trained[:, 0], allowed[:, 0]), np.minimum(trained[:, 1], allowed[:, 1])
 
 
+def command_deadband(metadata: PolicyMetadata) -> np.ndarray:
+    """Per command axis (vx, vy, wz), the magnitude under which training drew that axis as zero (zeros for a
+    policy file from before the deadband)."""
+    return np.array(metadata.commands.get("standing_deadband", (0.0, 0.0, 0.0)), dtype=float)
+
+
 def _refuse(where: str | Path, robot: Robot, problems: list[str]) -> None:
     if problems:
         raise PolicyMismatchError(f"{where}: does not fit robot {robot.name} ({robot.directory}): "

@@ -48,7 +48,9 @@ def env_config(metadata: PolicyMetadata, num_envs: int, duration_s: float, rando
                 "action_clip": metadata.action_clip},
         "gait": {"cycle_time": metadata.cycle_time,
                  **{key: list(joints) for key, joints in (metadata.gait or {}).items()}},
-        "commands": commands if commands is not None else metadata.commands,
+        # a policy file from before the deadband was trained without one
+        "commands": {"standing_deadband": [0.0, 0.0, 0.0],
+                     **(commands if commands is not None else metadata.commands)},
         "randomization": randomization,
     }
     try:

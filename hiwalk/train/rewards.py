@@ -160,6 +160,12 @@ def feet_air_time(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.
     return touchdowns * _walking(s)
 
 
+def stand_still(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
+    """number of feet off the ground, while standing: a robot told to stand that keeps stepping (or shuffles
+    its feet long after the stop) pays for every step of it."""
+    return torch.sum(~s.foot_contact, dim=1).float() * s.standing.float()
+
+
 def foot_slip(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
     """sum over feet in contact of sqrt(|v_foot_xy|)."""
     speed = torch.linalg.vector_norm(s.foot_vel[..., :2], dim=-1)

@@ -116,3 +116,24 @@ def test_a_bad_end_or_value_names_the_row(tmp_path, text, expected):
     path.write_text(text)
     with pytest.raises(CommandError, match=expected):
         ScriptedCommand.from_file(path)
+
+
+def test_the_driver_zeroes_each_axis_within_the_trained_deadband_after_the_clamp(policy_path, tmp_path):
+    from hiwalk.deploy.loop import PolicyDriver
+    from hiwalk.observation import ObservationSpec
+    from hiwalk.policy import OnnxPolicy
+
+    from .conftest import ROBOT, doctored_policy
+
+    def driver(change) -> PolicyDriver:
+        policy = OnnxPolicy(doctored_policy(policy_path, tmp_path / "doctored.onnx", change))
+        return PolicyDriver(ROBOT, policy, ObservationSpec.from_dict(policy.metadata.observation))
+
+    banded = driver(lambda record: record["commands"].update(standing_deadband=[0.1, 0.1, 0.2]))
+    assert np.array_equal(banded.bound_command(np.array([0.05, -0.09, 0.19])), [0, 0, 0])
+    assert np.allclose(banded.bound_command(np.array([0.5, 0.05, -0.3])), [0.5, 0, -0.3])
+    assert np.allclose(banded.bound_command(np.array([0.1, -0.1, 0.2])), [0.1, -0.1, 0.2])  # at the edge: kept
+    assert np.allclose(banded.bound_command(np.array([9.0, 0.0, 0.0])), [banded.command_high[0], 0, 0])
+    # a policy file from before the deadband: small commands pass as they are
+    plain = driver(lambda record: record["commands"].pop("standing_deadband"))
+    assert np.allclose(plain.bound_command(np.array([0.05, 0.0, 0.0])), [0.05, 0, 0])

@@ -39,11 +39,13 @@ def test_a_bad_command_sequence_is_refused(text):
 
 
 def test_the_robot_gets_the_sequence_and_the_gait_is_scored(policy_path, tmp_path, capsys):  # noqa: F811
-    segments = play.parse_commands("0.3,0,0@1.5;0,0,0.4@1")
+    # vy 0.05 is within the deadband the policy was trained with (0.1 m/s): it gets 0, as the deploy sends
+    segments = play.parse_commands("0.3,0.05,0@1.5;0,0,0.4@1")
     run = play.play(policy_path, segments, None, ROBOT)
     report = run.report
     assert run.video_qpos.shape[0] == 63  # 2.5 s at 25 fps (every second policy step), no fall
     assert run.track.command.shape == (63, 3) and np.allclose(run.track.command[-1], [0, 0, 0.4])
+    assert np.all(run.track.command[:, 1] == 0)
     assert np.allclose(run.track.time[:3], [0.02, 0.06, 0.10]) and run.track.shoulder_pitch.shape == (63, 2)
     vx_command = report.traces.tracking["vx (m/s)"][1]
     wz_command = report.traces.tracking["yaw rate (rad/s)"][1]

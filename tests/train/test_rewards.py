@@ -133,6 +133,12 @@ def test_foot_terms():
     close(R.feet_contact_forces(s, g, CFG), [10.0, 400.0, 0.0])
 
 
+def test_stand_still_counts_the_feet_off_the_ground_only_under_a_standing_command():
+    contact = [[1, 1], [1, 0], [0, 0], [0, 0]]
+    standing = state(4, foot_contact=contact, standing=[1, 1, 1, 0])
+    close(R.stand_still(standing, signals(4), CFG), [0.0, 1.0, 2.0, 0.0])
+
+
 def test_feet_and_knee_distance_are_lateral_in_the_heading_frame():
     facing_left = [math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)]   # yaw 90 deg: heading y is -x
     s = state(3, base_quat=[facing_left, [1.0, 0, 0, 0], [1.0, 0, 0, 0]],
