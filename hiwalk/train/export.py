@@ -59,7 +59,8 @@ def export_policy(
     record = policy_record(cfg, robot, obs_dim=actor.obs_dim, iteration=iteration, env_steps=env_steps)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f".{path.name}.partial")
+    # the process's own side file: two evaluations exporting one checkpoint at once must not share one
+    partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
     try:
         metadata = write_onnx(actor, partial, record)
         if check:

@@ -1,5 +1,7 @@
 """ONNX export: one file, state as explicit inputs/outputs, normaliser inside, torch parity, metadata."""
 
+import os
+
 import numpy as np
 import onnx
 import pytest
@@ -132,3 +134,17 @@ def test_a_failed_parity_check_leaves_no_file(tmp_path, monkeypatch):
     with pytest.raises(ExportParityError):
         export_policy(runner, cfg, ROBOT, tmp_path / "p.onnx")
     assert list(tmp_path.iterdir()) == []
+
+
+
+def test_an_export_leaves_the_side_files_of_other_writers_alone(tmp_path):
+    """Two evaluations exporting one checkpoint at once (two processes) each write their own side file: another
+    process's, half written, is neither overwritten nor removed, and the export is whole."""
+    runner, cfg = trained("mlp", "lean")
+    others = [tmp_path / ".p.onnx.partial", tmp_path / f".p.onnx.{os.getpid() + 1}.partial"]
+    for other in others:
+        other.write_bytes(b"another writer's half file")
+    export_policy(runner, cfg, ROBOT, tmp_path / "p.onnx", iteration=1)
+    check_parity(runner.alg.get_policy(), tmp_path / "p.onnx")
+    assert all(other.read_bytes() == b"another writer's half file" for other in others)
+    assert sorted(tmp_path.iterdir()) == sorted([*others, tmp_path / "p.onnx"])
