@@ -78,6 +78,7 @@ class ManagerSignals:
     hand_vel_half_cycle_ago: torch.Tensor   # (N, 2, 3)
     history_ready: torch.Tensor             # (N,) bool, the episode is at least half a cycle old
     hand_speed_rms: torch.Tensor            # (N, 2) over the last gait cycle (or the episode so far)
+    cycle_mean_velocity: torch.Tensor       # (N, 3) base vx, vy, wz averaged like hand_speed_rms
     xi: torch.Tensor                        # (N,) xi ~ N(0, sigma^2) of Eq. 2
     splay_joints: torch.Tensor              # (legs, joints per leg) action indices of cfg.splay_joints
 
@@ -96,6 +97,19 @@ def tracking_lin_vel(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> tor
 def tracking_ang_vel(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
     """exp(-k (cmd_wz - w_z)^2)."""
     return torch.exp(-torch.square(s.command[:, 2] - s.base_ang_vel[:, 2]) * c.tracking_sharpness)
+
+
+def tracking_cycle_lin_vel(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
+    """exp(-|cmd_xy - mean v_xy| / s_v), the mean over the last gait cycle, s_v = cycle_tracking_lin_scale:
+    what the evaluation scores. The instantaneous terms above mostly see the swing within a step; a steady bias
+    (a drift sideways, a side-step at half the command) is small beside it there, and plain here."""
+    error = torch.linalg.vector_norm(s.command[:, :2] - g.cycle_mean_velocity[:, :2], dim=1)
+    return torch.exp(-error / c.cycle_tracking_lin_scale)
+
+
+def tracking_cycle_ang_vel(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
+    """exp(-|cmd_wz - mean w_z| / s_w), the mean over the last gait cycle, s_w = cycle_tracking_ang_scale."""
+    return torch.exp(-torch.abs(s.command[:, 2] - g.cycle_mean_velocity[:, 2]) / c.cycle_tracking_ang_scale)
 
 
 def vel_mismatch(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
@@ -452,8 +466,8 @@ class GaitHistory:
     """Ring buffers of the arm, thigh and hand signals, shared by all envs (one write index).
 
     Half a cycle is rarely a whole number of policy steps (0.25 s / 0.02 s = 12.5), so the delayed value is
-    interpolated between the two neighbouring samples. The squared hand speeds of the last gait cycle are kept
-    apart and zeroed on reset, so their plain sum is the sum over the episode's own samples.
+    interpolated between the two neighbouring samples. The squared hand speeds and the base velocities of the
+    last gait cycle are kept apart and zeroed on reset, so their plain sums are over the episode's own samples.
     """
 
     def __init__(self, num_envs: int, device: torch.device | str, policy_dt: float,
@@ -466,18 +480,21 @@ class GaitHistory:
         # Channels: arm_pos (2), thigh_pos (2), hand_vel (2 x 3).
         self._samples = torch.zeros(num_envs, self._far + 1, 10, device=device)
         self._squared_speeds = torch.zeros(num_envs, self._window, 2, device=device)
+        self._velocities = torch.zeros(num_envs, self._window, 3, device=device)
         self._count = torch.zeros(num_envs, dtype=torch.long, device=device)
         self._step = -1
 
     def push(self, s: RewardState) -> tuple[torch.Tensor, ...]:
-        """Record this step; returns arm_pos, thigh_pos and hand_vel half a cycle ago, history_ready and
-        hand_speed_rms."""
+        """Record this step; returns arm_pos, thigh_pos and hand_vel half a cycle ago, history_ready,
+        hand_speed_rms and cycle_mean_velocity."""
         self._step += 1
         num_envs = s.arm_pos.shape[0]
         length = self._far + 1
         self._samples[:, self._step % length] = torch.cat(
             (s.arm_pos, s.thigh_pos, s.hand_vel.reshape(num_envs, 6)), dim=1)
         self._squared_speeds[:, self._step % self._window] = torch.square(s.hand_vel).sum(dim=-1)
+        self._velocities[:, self._step % self._window] = torch.cat((s.base_lin_vel[:, :2], s.base_ang_vel[:, 2:]),
+                                                                   dim=1)
         self._count += 1
         near = self._samples[:, (self._step - self._near) % length]
         far = self._samples[:, (self._step - self._far) % length]
@@ -485,11 +502,14 @@ class GaitHistory:
         ready = self._count > self._far
         samples_in_window = self._count.clamp(max=self._window)[:, None]
         rms = torch.sqrt(self._squared_speeds.sum(dim=1) / samples_in_window)
-        return delayed[:, 0:2], delayed[:, 2:4], delayed[:, 4:10].reshape(num_envs, 2, 3), ready, rms
+        mean_velocity = self._velocities.sum(dim=1) / samples_in_window
+        return (delayed[:, 0:2], delayed[:, 2:4], delayed[:, 4:10].reshape(num_envs, 2, 3), ready, rms,
+                mean_velocity)
 
     def reset(self, env_ids: torch.Tensor) -> None:
         self._count[env_ids] = 0
         self._squared_speeds[env_ids] = 0.0
+        self._velocities[env_ids] = 0.0
 
 
 class RewardManager:
@@ -526,12 +546,12 @@ class RewardManager:
 
     def compute(self, state: RewardState) -> torch.Tensor:
         """The step's reward (N,): sum of weight * term * dt, clipped at 0 if only_positive_rewards."""
-        arm_then, thigh_then, hand_then, ready, rms = self._history.push(state)
+        arm_then, thigh_then, hand_then, ready, rms, mean_velocity = self._history.push(state)
         xi = self._no_xi
         if self._samples_xi:
             noise = torch.randn(self.num_envs, generator=self._generator, device=self.device)
             xi = noise * self.cfg.perturbation_sigma
-        signals = ManagerSignals(arm_then, thigh_then, hand_then, ready, rms, xi, self._splay_joints)
+        signals = ManagerSignals(arm_then, thigh_then, hand_then, ready, rms, mean_velocity, xi, self._splay_joints)
         weighted = self._weigh(state, signals)
         self._episode_sums += weighted
         total = weighted.sum(dim=1)

@@ -51,6 +51,9 @@ REWARD_TABLE: tuple[RewardTerm, ...] = (
     RewardTerm("knee_distance", 0.2, ("knee_min_distance", "knee_max_distance")),
     RewardTerm("tracking_lin_vel", 1.5, ("tracking_sharpness",)),
     RewardTerm("tracking_ang_vel", 2.0, ("tracking_sharpness",)),
+    # v2 drifted 0.1 rad/s walking straight and side-stepped at half the command with these three alone
+    RewardTerm("tracking_cycle_lin_vel", 1.0, ("cycle_tracking_lin_scale",)),
+    RewardTerm("tracking_cycle_ang_vel", 1.0, ("cycle_tracking_ang_scale",)),
     RewardTerm("vel_mismatch", 0.5),
     RewardTerm("low_speed", 0.2),
     RewardTerm("track_vel_hard", 1.0),
@@ -120,6 +123,9 @@ class RewardsConfig:
     # Humanoid-Gym locomotion terms, scaled to the Hi (pelvis 0.46 m high at the default pose, feet 0.2 m
     # apart).
     tracking_sharpness: Positive = Field(5.0, description="exp(-error^2 * this), HG tracking_sigma")
+    # twice the evaluation's floors (0.05 m/s, 0.1 rad/s): the term is 0.61 at a floor, 0.14 at four of them
+    cycle_tracking_lin_scale: Positive = Field(0.1, description="m/s, exp(-|cycle-mean error| / this)")
+    cycle_tracking_ang_scale: Positive = Field(0.2, description="rad/s, exp(-|cycle-mean error| / this)")
     base_height_target: Positive = Field(0.46, description="m")
     base_acc_sharpness: Positive = Field(0.03, description="s^2/m; HG's 3 per 10 ms velocity step")
     feet_clearance_target: Positive = Field(0.04, description="m, swing-foot sole height (HG 0.06)")

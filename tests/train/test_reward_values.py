@@ -64,7 +64,8 @@ def random_state(seed: int) -> tuple[R.RewardState, R.ManagerSignals]:
         hand_vel_half_cycle_ago=torch.randn(N, 2, 3, generator=generator) * 0.5,
         history_ready=torch.randn(N, generator=generator) > -0.5,
         hand_speed_rms=torch.randn(N, 2, generator=generator).abs(),
-        xi=torch.randn(N, generator=generator), splay_joints=torch.tensor([[1, 2], [7, 8]]))
+        xi=torch.randn(N, generator=generator), splay_joints=torch.tensor([[1, 2], [7, 8]]),
+        cycle_mean_velocity=torch.randn(N, 3, generator=generator) * 0.5)
     return state, signals
 
 

@@ -28,7 +28,8 @@ CFG = RewardsConfig(
     soft_position_limit=0.95, soft_velocity_limit=0.9, soft_torque_limit=0.9, arm_speed_min=0.4,
     arm_speed_max=1.45, arm_speed_opt=0.8, arm_speed_penalty=1.0, arm_speed_rise=10.0, arm_speed_fall=10.0,
     perturbation_gamma=0.05, angle_ratio_left_arm=1.5, angle_ratio_right_arm=1.5, velocity_ratio_left_arm=1.0,
-    velocity_ratio_right_arm=1.0, counter_swing_softening=0.1, velocity_agreement_softening=1.0)
+    velocity_ratio_right_arm=1.0, counter_swing_softening=0.1, velocity_agreement_softening=1.0,
+    cycle_tracking_lin_scale=0.1, cycle_tracking_ang_scale=0.2)
 
 
 def state(n: int = 2, **fields: object) -> R.RewardState:
@@ -69,7 +70,8 @@ def signals(n: int = 2, **fields: object) -> R.ManagerSignals:
     z = torch.zeros
     base = dict(arm_pos_half_cycle_ago=z(n, 2), thigh_pos_half_cycle_ago=torch.full((n, 2), -0.25),
                 hand_vel_half_cycle_ago=z(n, 2, 3), history_ready=torch.ones(n, dtype=torch.bool),
-                hand_speed_rms=z(n, 2), xi=z(n), splay_joints=torch.tensor([[1, 2], [7, 8]]))
+                hand_speed_rms=z(n, 2), cycle_mean_velocity=z(n, 3), xi=z(n),
+                splay_joints=torch.tensor([[1, 2], [7, 8]]))
     base.update({k: v if isinstance(v, torch.Tensor) else torch.tensor(v) for k, v in fields.items()})
     return R.ManagerSignals(**base)
 
@@ -97,6 +99,16 @@ def test_velocity_tracking_terms():
     close(R.vel_mismatch(s, g, CFG), [(math.exp(-0.1) + math.exp(-2.5)) / 2, 1.0])
     # env 1: |e_xy| = 0.5, e_wz = 0
     close(R.track_vel_hard(s, g, CFG)[1:], [(math.exp(-5) + 1) / 2 - 0.1])
+
+
+def test_cycle_mean_tracking_scores_the_mean_velocity_not_the_instant():
+    # env 0 swings hard within the step but its cycle mean is the command; env 1 side-steps at half the command
+    s = state(command=[[0.4, 0.0, 0.5], [0.0, 0.3, 0.0]],
+              base_lin_vel=[[0.9, -0.4, 0.0], [0.0, 0.15, 0.0]], base_ang_vel=[[0.0, 0.0, 1.5], [0.0, 0.0, 0.1]])
+    g = signals(cycle_mean_velocity=[[0.4, 0.0, 0.5], [0.0, 0.15, 0.1]])
+    close(R.tracking_cycle_lin_vel(s, g, CFG), [1.0, math.exp(-0.15 / 0.1)])
+    close(R.tracking_cycle_ang_vel(s, g, CFG), [1.0, math.exp(-0.1 / 0.2)])
+    assert R.tracking_lin_vel(s, g, CFG)[0] < 0.3   # the instantaneous term punishes env 0's swing
 
 
 def test_low_speed_bands_and_sign():
@@ -317,7 +329,7 @@ def test_history_interpolates_half_a_cycle_and_reports_readiness():
     for step in range(20):
         ramp = torch.tensor([[float(step), 2.0 * step]] * 2)
         out = history.push(state(arm_pos=ramp, thigh_pos=-ramp, hand_vel=torch.full((2, 2, 3), 0.5)))
-        arm_then, thigh_then, _, ready, rms = out
+        arm_then, thigh_then, _, ready, rms, _ = out
         assert bool(ready.all()) == (step >= 13)   # 12.5 steps back needs the sample 13 steps back
     close(arm_then[0], [19 - 12.5, 2 * (19 - 12.5)])
     close(thigh_then[0], [-(19 - 12.5), -2 * (19 - 12.5)])
@@ -328,9 +340,20 @@ def test_history_rms_speed_uses_the_episode_so_far_after_a_reset():
     history = R.GaitHistory(2, "cpu", DT, CYCLE)
     history.push(state(hand_vel=[[[3.0, 0, 0], [0, 0, 0]]] * 2))
     history.reset(torch.tensor([1]))
-    *_, ready, rms = history.push(state(hand_vel=[[[0.0, 4.0, 0], [0, 0, 0]]] * 2))
+    *_, ready, rms, _ = history.push(state(hand_vel=[[[0.0, 4.0, 0], [0, 0, 0]]] * 2))
     close(rms[:, 0], [math.sqrt((9 + 16) / 2), 4.0])
     assert not ready.any()
+
+
+def test_history_cycle_mean_velocity_is_over_the_last_cycle_and_the_episode_after_a_reset():
+    history = R.GaitHistory(2, "cpu", DT, CYCLE)   # a 25-step window
+    for step in range(40):   # vx ramps 0..39, vy constant, wz alternating: a swaying but steady turn
+        mean = history.push(state(base_lin_vel=[[float(step), 0.2, 9.0]] * 2,
+                                  base_ang_vel=[[5.0, 5.0, 0.5 + (-1) ** step]] * 2))[-1]
+    close(mean[0], [sum(range(15, 40)) / 25, 0.2, 0.5 - 1 / 25])   # z velocity and roll/pitch rates left out
+    history.reset(torch.tensor([1]))
+    mean = history.push(state(base_lin_vel=[[1.0, 0.0, 0.0]] * 2, base_ang_vel=[[0.0, 0.0, 0.3]] * 2))[-1]
+    close(mean[1], [1.0, 0.0, 0.3])
 
 
 def swing(anti_phase_arms: bool, steps: int = 75) -> dict[str, float]:
