@@ -105,9 +105,9 @@ class CommandConfig:
     lin_vel_x: interval() = Field((-0.4, 0.8), description="m/s, base frame")
     lin_vel_y: interval() = Field((-0.3, 0.3), description="m/s, base frame")
     ang_vel_z: interval() = Field((-0.8, 0.8), description="rad/s")
-    resample_interval_s: Number = Field(5.0, gt=0, description="s between new commands")
-    standing_fraction: Number = Field(0.2, ge=0, le=1, description="share of zero (standing) commands")
-    single_axis_fraction: Number = Field(0.2, ge=0, le=1, description=(
+    resample_interval_s: Number = Field(4.0, gt=0, description="s between new commands")
+    standing_fraction: Number = Field(0.25, ge=0, le=1, description="share of zero (standing) commands")
+    single_axis_fraction: Number = Field(0.3, ge=0, le=1, description=(
         "share of the others with one axis only, the rest zero (turning on the spot, stepping sideways)"))
     # legged_gym zeroes small commands too: a command just off zero asks for stepping that a network can hardly
     # tell from standing, and without a gap between the two it learns a dead zone (no turn at 0.4 rad/s).

@@ -180,6 +180,12 @@ def stand_still(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Te
     return torch.sum(~s.foot_contact, dim=1).float() * s.standing.float()
 
 
+def standing_joint_speed(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
+    """sum |qdot| (rad/s) over the policy joints, while standing: with its feet still a robot told to stand
+    kept its arms swinging at the gait's rhythm (8-10 deg each way)."""
+    return torch.sum(s.joint_vel.abs(), dim=1) * s.standing.float()
+
+
 def foot_slip(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
     """sum over feet in contact of sqrt(|v_foot_xy|)."""
     speed = torch.linalg.vector_norm(s.foot_vel[..., :2], dim=-1)

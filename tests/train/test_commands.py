@@ -93,7 +93,7 @@ def test_commands_hold_until_their_interval_then_change() -> None:
 
 
 def test_resampling_some_envs_leaves_the_others() -> None:
-    commands = sampler(4, standing_fraction=0.0)
+    commands = sampler(4, standing_fraction=0.0, single_axis_fraction=0.0, standing_deadband=(0, 0, 0))
     commands.resample(torch.arange(4))
     before = commands.command.clone()
     commands.resample(torch.tensor([1, 3]))
