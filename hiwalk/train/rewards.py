@@ -180,10 +180,11 @@ def stand_still(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Te
     return torch.sum(~s.foot_contact, dim=1).float() * s.standing.float()
 
 
-def standing_joint_speed(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
-    """sum |qdot| (rad/s) over the policy joints, while standing: with its feet still a robot told to stand
-    kept its arms swinging at the gait's rhythm (8-10 deg each way)."""
-    return torch.sum(s.joint_vel.abs(), dim=1) * s.standing.float()
+def standing_arm_speed(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
+    """sum |qdot| (rad/s) of the arm joints, while standing: with its feet still a robot told to stand kept its
+    arms swinging at the gait's rhythm (8-10 deg each way). The arms only: charged for every joint, a stop after
+    walking (some 20 rad/s summed) pushed the step's total under 0, where the clip at 0 silences every term."""
+    return torch.sum(s.arm_vel.abs(), dim=1) * s.standing.float()
 
 
 def foot_slip(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:

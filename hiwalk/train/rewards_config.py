@@ -46,7 +46,7 @@ REWARD_TABLE: tuple[RewardTerm, ...] = (
     # feet_contact_number pays 0.78 for a foot down while standing; stepping in place after a stop still paid,
     # and v2 took 2-3.5 s to stand still (the arms swinging with the steps); at -1 v3 still did
     RewardTerm("stand_still", -3.0),
-    RewardTerm("standing_joint_speed", -0.2),
+    RewardTerm("standing_arm_speed", -0.2),
     RewardTerm("foot_slip", -0.05),
     RewardTerm("feet_distance", 0.2, ("feet_min_distance", "feet_max_distance")),
     RewardTerm("knee_distance", 0.2, ("knee_min_distance", "knee_max_distance")),

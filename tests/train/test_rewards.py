@@ -151,13 +151,10 @@ def test_stand_still_counts_the_feet_off_the_ground_only_under_a_standing_comman
     close(R.stand_still(standing, signals(4), CFG), [0.0, 1.0, 2.0, 0.0])
 
 
-def test_standing_joint_speed_sums_every_joint_speed_only_under_a_standing_command():
-    speeds = torch.zeros(3, 14)
-    speeds[:, 12] = 1.5          # an arm still swinging
-    speeds[:, 0] = -0.5          # a hip moving back
-    s = state(3, joint_vel=speeds, standing=[1, 0, 1])
-    s.joint_vel[2] = 0.0
-    close(R.standing_joint_speed(s, signals(3), CFG), [2.0, 0.0, 0.0])
+def test_standing_arm_speed_sums_the_arm_speeds_only_under_a_standing_command():
+    legs_moving = torch.full((3, 14), 2.0)   # not the term's: stand_still has the feet
+    s = state(3, arm_vel=[[1.5, -0.5], [1.5, -0.5], [0.0, 0.0]], joint_vel=legs_moving, standing=[1, 0, 1])
+    close(R.standing_arm_speed(s, signals(3), CFG), [2.0, 0.0, 0.0])
 
 
 def test_feet_and_knee_distance_are_lateral_in_the_heading_frame():
