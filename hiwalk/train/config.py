@@ -111,10 +111,10 @@ class CommandConfig:
         "share of the others with one axis only, the rest zero (turning on the spot, stepping sideways)"))
     # legged_gym zeroes small commands too: a command just off zero asks for stepping that a network can hardly
     # tell from standing, and without a gap between the two it learns a dead zone (no turn at 0.4 rad/s).
-    standing_deadband: Annotated[tuple[Annotated[Number, Field(ge=0)], ...], Field(min_length=3, max_length=3)] = (
-        Field((0.1, 0.1, 0.2), description=(
+    standing_deadband: Annotated[tuple[Annotated[Number, Field(ge=0, le=1)], ...],
+                                 Field(min_length=3, max_length=3)] = Field((0.1, 0.1, 0.2), description=(
             "vx, vy (m/s), wz (rad/s): an axis within this is zero, a command with every axis zero stands; "
-            "single-axis draws come from outside it; the deploy zeroes an operator's command the same way")))
+            "single-axis draws come from outside it; the deploy zeroes an operator's command the same way"))
 
 
 @section("randomization")

@@ -79,6 +79,9 @@ def test_round_trip_through_json() -> None:
      "randomization.action_latency_physics_steps[1]: expected a valid integer, got 1.5"),
     ("randomization.enabled=maybe", "randomization.enabled: expected a valid boolean, got 'maybe'"),
     ("commands.standing_fraction=1.5", "commands.standing_fraction: expected less than or equal to 1, got 1.5"),
+    ("commands.standing_deadband=[0.1, 0.1]", "commands.standing_deadband: expected at least 3 items, got 2"),
+    ("commands.standing_deadband=[0.1, 2, 0.2]",   # a policy file holds at most 1
+     "commands.standing_deadband[1]: expected less than or equal to 1, got 2"),
     ("gait.left_leg=[l_hip_pitch]", "gait.left_leg: expected at least 3 items, got 1"),
     ("observation.layout=wide", "observation.layout: expected one of paper, lean, got 'wide'"),
     ("rewards.weights.jump=1", "rewards.weights.jump: unknown setting"),
