@@ -200,10 +200,15 @@ def command_bounds(metadata: PolicyMetadata, robot: Robot) -> tuple[np.ndarray, 
     return np.maximum(trained[:, 0], allowed[:, 0]), np.minimum(trained[:, 1], allowed[:, 1])
 
 
-def zero_within_deadband(command: np.ndarray, metadata: PolicyMetadata) -> np.ndarray:
-    """`command` (..., 3: vx, vy, wz) with each axis zero where it is within the deadband training drew as zero
-    (none for a policy file from before the deadband): the policy met only standing there."""
-    deadband = np.array(metadata.commands.get("standing_deadband", (0.0, 0.0, 0.0)), dtype=float)
+def command_deadband(metadata: PolicyMetadata) -> np.ndarray:
+    """Per command axis (vx, vy, wz), the magnitude under which training drew that axis as zero (zeros for a
+    policy file from before the deadband)."""
+    return np.array(metadata.commands.get("standing_deadband", (0.0, 0.0, 0.0)), dtype=float)
+
+
+def zero_within_deadband(command: np.ndarray, deadband: np.ndarray) -> np.ndarray:
+    """`command` (..., 3: vx, vy, wz) with each axis zero where it is within `deadband` (command_deadband): the
+    policy met only standing there."""
     return np.where(np.abs(command) < deadband, 0.0, command)
 
 

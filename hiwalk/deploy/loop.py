@@ -40,7 +40,7 @@ from hiwalk.hal.imu import ImuSource
 from hiwalk.hal.imu_frames import ImuSample
 from hiwalk.hal.protocol import Mode
 from hiwalk.observation import FrameStack, ObservationSpec, actor_frame, gait_phase
-from hiwalk.policy import OnnxPolicy, command_bounds, zero_within_deadband
+from hiwalk.policy import OnnxPolicy, command_bounds, command_deadband, zero_within_deadband
 from hiwalk.robot import Robot
 
 STATES = tuple(State)
@@ -200,6 +200,7 @@ class PolicyDriver:
         self.index = robot.policy_to_model
         self.default = robot.array("default_position", robot.policy_joints)
         self.command_low, self.command_high = command_bounds(metadata, robot)
+        self.command_deadband = command_deadband(metadata)
         self.action_scale, self.action_clip = metadata.action_scale, metadata.action_clip
         self.cycle_time = metadata.cycle_time
         self.stack = FrameStack(np, 1, self.spec.actor_frames, self.spec.actor_frame_dim,
@@ -230,7 +231,7 @@ class PolicyDriver:
     def bound_command(self, wanted: np.ndarray) -> np.ndarray:
         """The velocity command clamped into the trained ranges and robot.yaml's command_limits, each axis
         within the trained deadband zero: the policy never met a command there, only standing."""
-        return zero_within_deadband(np.clip(wanted, self.command_low, self.command_high), self.policy.metadata)
+        return zero_within_deadband(np.clip(wanted, self.command_low, self.command_high), self.command_deadband)
 
     def warm(self) -> None:
         """Bring the network into the caches before a call that must be fast; changes no state."""

@@ -38,7 +38,7 @@ from hiwalk.eval.trials import EvalReport, Traces, tracking_traces
 from hiwalk.eval.video import VIDEO_FPS, Track, VideoError, render_frames, write_video
 from hiwalk.eval.viewer import LiveViewer, ViewerError, display_missing
 from hiwalk.extras import missing_extra
-from hiwalk.policy import zero_within_deadband
+from hiwalk.policy import command_deadband, zero_within_deadband
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, load_robot
 
 # Nothing above imports MuJoCo (it picks its GL backend when first imported, and main() chooses one first) or
@@ -214,7 +214,7 @@ def play(policy_path: Path, segments: list[Segment], seconds: float | None, robo
     duration = seconds if seconds is not None else sum(s.seconds for s in segments)
     steps = max(1, round(duration / dt))
     # as the deploy sends it: an axis within the trained deadband is zero
-    schedule = zero_within_deadband(command_schedule(segments, steps, dt), metadata)
+    schedule = zero_within_deadband(command_schedule(segments, steps, dt), command_deadband(metadata))
     first = schedule[0].tolist()
     # the env draws the first command (so its first observation holds it) and never redraws
     commands = {**metadata.commands, "lin_vel_x": [first[0]] * 2, "lin_vel_y": [first[1]] * 2,
