@@ -22,7 +22,7 @@ import yaml
 
 from hiwalk.eval.errors import EvalError
 from hiwalk.observation import ObservationSpec
-from hiwalk.policy import OnnxPolicy, PolicyMetadata, check_compatible
+from hiwalk.policy import OnnxPolicy, PolicyMetadata, check_compatible, command_deadband
 from hiwalk.robot import Robot
 from hiwalk.train.config import ConfigError, GaitConfig, TrainConfig
 
@@ -49,7 +49,7 @@ def env_config(metadata: PolicyMetadata, num_envs: int, duration_s: float, rando
         "gait": {"cycle_time": metadata.cycle_time,
                  **{key: list(joints) for key, joints in (metadata.gait or {}).items()}},
         # a policy file from before the deadband was trained without one
-        "commands": {"standing_deadband": [0.0, 0.0, 0.0],
+        "commands": {"standing_deadband": command_deadband(metadata).tolist(),
                      **(commands if commands is not None else metadata.commands)},
         "randomization": randomization,
     }
