@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import torch
 
@@ -79,6 +80,8 @@ class ManagerSignals:
     history_ready: torch.Tensor             # (N,) bool, the episode is at least half a cycle old
     hand_speed_rms: torch.Tensor            # (N, 2) over the last gait cycle (or the episode so far)
     cycle_mean_velocity: torch.Tensor       # (N, 3) base vx, vy, wz averaged like hand_speed_rms
+    cycle_stance_share: torch.Tensor        # (N, 2) share of the last gait cycle each foot was down
+    cycle_ready: torch.Tensor               # (N,) bool, the episode is at least one whole cycle old
     xi: torch.Tensor                        # (N,) xi ~ N(0, sigma^2) of Eq. 2
     splay_joints: torch.Tensor              # (legs, joints per leg) action indices of cfg.splay_joints
 
@@ -187,6 +190,18 @@ def standing_arm_speed(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> t
     return torch.sum(s.arm_vel.abs(), dim=1) * s.standing.float()
 
 
+def standing_arm_pose(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
+    """sum |theta_arm - theta_default| (rad), while standing: the speed term alone let the arms come to rest
+    wherever the last swing left them, and drift there (11-12 deg P98 - P2 in the standing trial)."""
+    return torch.sum((s.arm_pos - s.arm_default_pos).abs(), dim=1) * s.standing.float()
+
+
+def stance_share_asymmetry(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
+    """|share_L - share_R|, each foot's share of the last gait cycle on the ground, while walking: one foot
+    lingered on the ground 10-15 points longer than the other (the evaluation's gait symmetry index)."""
+    return (g.cycle_stance_share[:, 0] - g.cycle_stance_share[:, 1]).abs() * g.cycle_ready * _walking(s)
+
+
 def foot_slip(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
     """sum over feet in contact of sqrt(|v_foot_xy|)."""
     speed = torch.linalg.vector_norm(s.foot_vel[..., :2], dim=-1)
@@ -199,16 +214,17 @@ def feet_contact_forces(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> 
 
 
 def feet_distance(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
-    """(exp(-100 |min(d - d_min, 0)|) + exp(-100 |max(d - d_max, 0)|)) / 2, d the lateral (heading frame)
-    distance of the left sole from the right, clipped 0.5 m beyond the band; negative when the legs cross."""
+    """(exp(-100 |min(d - d_min, 0)|) + exp(-100 |max(d - d_max - t |cmd_vy|, 0)|)) / 2, d the lateral
+    (heading frame) distance of the left sole from the right, clipped 0.5 m beyond the band, negative when the
+    legs cross; t = distance_side_allowance: the band widens by the sideways stride the command asks for."""
     distance = _lateral_separation(s.foot_pos, s.base_quat)
-    return _distance_band(distance, c.feet_min_distance, c.feet_max_distance)
+    return _distance_band(distance, c.feet_min_distance, _side_step_widened(c.feet_max_distance, s, c))
 
 
 def knee_distance(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
     """feet_distance's band on the knees."""
     distance = _lateral_separation(s.knee_pos, s.base_quat)
-    return _distance_band(distance, c.knee_min_distance, c.knee_max_distance)
+    return _distance_band(distance, c.knee_min_distance, _side_step_widened(c.knee_max_distance, s, c))
 
 
 def joint_pos(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
@@ -414,7 +430,13 @@ def _lateral_separation(points: torch.Tensor, base_quat: torch.Tensor) -> torch.
     return -torch.sin(yaw) * offset[:, 0] + torch.cos(yaw) * offset[:, 1]
 
 
-def _distance_band(distance: torch.Tensor, minimum: float, maximum: float) -> torch.Tensor:
+def _side_step_widened(maximum: float, s: RewardState, c: RewardsConfig) -> torch.Tensor:
+    """The band's upper edge plus the stride of a commanded side-step: a fixed edge 0.08 m past the 0.2 m stance
+    leaves no room for the range's 0.3 m/s, a 0.15 m stride per 0.5 s cycle."""
+    return maximum + c.distance_side_allowance * s.command[:, 1].abs()
+
+
+def _distance_band(distance: torch.Tensor, minimum: float, maximum: float | torch.Tensor) -> torch.Tensor:
     too_close = (distance - minimum).clamp(-0.5, 0.0)
     too_far = (distance - maximum).clamp(0.0, 0.5)
     return (torch.exp(-too_close.abs() * 100.0) + torch.exp(-too_far.abs() * 100.0)) / 2.0
@@ -469,12 +491,26 @@ def _markdown(value: object) -> str:
     return str(value).replace("|", "\\|")
 
 
+class CycleSignals(NamedTuple):
+    """GaitHistory's view of the step it was just given: ManagerSignals' history fields."""
+
+    arm_pos_half_cycle_ago: torch.Tensor
+    thigh_pos_half_cycle_ago: torch.Tensor
+    hand_vel_half_cycle_ago: torch.Tensor
+    history_ready: torch.Tensor
+    hand_speed_rms: torch.Tensor
+    cycle_mean_velocity: torch.Tensor
+    cycle_stance_share: torch.Tensor
+    cycle_ready: torch.Tensor
+
+
 class GaitHistory:
     """Ring buffers of the arm, thigh and hand signals, shared by all envs (one write index).
 
     Half a cycle is rarely a whole number of policy steps (0.25 s / 0.02 s = 12.5), so the delayed value is
-    interpolated between the two neighbouring samples. The squared hand speeds and the base velocities of the
-    last gait cycle are kept apart and zeroed on reset, so their plain sums are over the episode's own samples.
+    interpolated between the two neighbouring samples. The squared hand speeds, the base velocities and the foot
+    contacts of the last gait cycle are kept apart and zeroed on reset, so their plain sums are over the
+    episode's own samples.
     """
 
     def __init__(self, num_envs: int, device: torch.device | str, policy_dt: float,
@@ -488,12 +524,12 @@ class GaitHistory:
         self._samples = torch.zeros(num_envs, self._far + 1, 10, device=device)
         self._squared_speeds = torch.zeros(num_envs, self._window, 2, device=device)
         self._velocities = torch.zeros(num_envs, self._window, 3, device=device)
+        self._contacts = torch.zeros(num_envs, self._window, 2, device=device)
         self._count = torch.zeros(num_envs, dtype=torch.long, device=device)
         self._step = -1
 
-    def push(self, s: RewardState) -> tuple[torch.Tensor, ...]:
-        """Record this step; returns arm_pos, thigh_pos and hand_vel half a cycle ago, history_ready,
-        hand_speed_rms and cycle_mean_velocity."""
+    def push(self, s: RewardState) -> CycleSignals:
+        """Record this step and return what the history says about it."""
         self._step += 1
         num_envs = s.arm_pos.shape[0]
         length = self._far + 1
@@ -502,6 +538,7 @@ class GaitHistory:
         self._squared_speeds[:, self._step % self._window] = torch.square(s.hand_vel).sum(dim=-1)
         self._velocities[:, self._step % self._window] = torch.cat((s.base_lin_vel[:, :2], s.base_ang_vel[:, 2:]),
                                                                    dim=1)
+        self._contacts[:, self._step % self._window] = s.foot_contact.float()
         self._count += 1
         near = self._samples[:, (self._step - self._near) % length]
         far = self._samples[:, (self._step - self._far) % length]
@@ -510,13 +547,15 @@ class GaitHistory:
         samples_in_window = self._count.clamp(max=self._window)[:, None]
         rms = torch.sqrt(self._squared_speeds.sum(dim=1) / samples_in_window)
         mean_velocity = self._velocities.sum(dim=1) / samples_in_window
-        return (delayed[:, 0:2], delayed[:, 2:4], delayed[:, 4:10].reshape(num_envs, 2, 3), ready, rms,
-                mean_velocity)
+        stance_share = self._contacts.sum(dim=1) / samples_in_window
+        return CycleSignals(delayed[:, 0:2], delayed[:, 2:4], delayed[:, 4:10].reshape(num_envs, 2, 3), ready,
+                            rms, mean_velocity, stance_share, self._count >= self._window)
 
     def reset(self, env_ids: torch.Tensor) -> None:
         self._count[env_ids] = 0
         self._squared_speeds[env_ids] = 0.0
         self._velocities[env_ids] = 0.0
+        self._contacts[env_ids] = 0.0
 
 
 class RewardManager:
@@ -553,12 +592,12 @@ class RewardManager:
 
     def compute(self, state: RewardState) -> torch.Tensor:
         """The step's reward (N,): sum of weight * term * dt, clipped at 0 if only_positive_rewards."""
-        arm_then, thigh_then, hand_then, ready, rms, mean_velocity = self._history.push(state)
+        history = self._history.push(state)
         xi = self._no_xi
         if self._samples_xi:
             noise = torch.randn(self.num_envs, generator=self._generator, device=self.device)
             xi = noise * self.cfg.perturbation_sigma
-        signals = ManagerSignals(arm_then, thigh_then, hand_then, ready, rms, mean_velocity, xi, self._splay_joints)
+        signals = ManagerSignals(**history._asdict(), xi=xi, splay_joints=self._splay_joints)
         weighted = self._weigh(state, signals)
         self._episode_sums += weighted
         total = weighted.sum(dim=1)

@@ -65,7 +65,9 @@ def random_state(seed: int) -> tuple[R.RewardState, R.ManagerSignals]:
         history_ready=torch.randn(N, generator=generator) > -0.5,
         hand_speed_rms=torch.randn(N, 2, generator=generator).abs(),
         xi=torch.randn(N, generator=generator), splay_joints=torch.tensor([[1, 2], [7, 8]]),
-        cycle_mean_velocity=torch.randn(N, 3, generator=generator) * 0.5)
+        cycle_mean_velocity=torch.randn(N, 3, generator=generator) * 0.5,
+        cycle_stance_share=torch.rand(N, 2, generator=generator),
+        cycle_ready=torch.randn(N, generator=generator) > -0.5)
     return state, signals
 
 

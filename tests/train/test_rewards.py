@@ -70,7 +70,8 @@ def signals(n: int = 2, **fields: object) -> R.ManagerSignals:
     z = torch.zeros
     base = dict(arm_pos_half_cycle_ago=z(n, 2), thigh_pos_half_cycle_ago=torch.full((n, 2), -0.25),
                 hand_vel_half_cycle_ago=z(n, 2, 3), history_ready=torch.ones(n, dtype=torch.bool),
-                hand_speed_rms=z(n, 2), cycle_mean_velocity=z(n, 3), xi=z(n),
+                hand_speed_rms=z(n, 2), cycle_mean_velocity=z(n, 3), cycle_stance_share=z(n, 2),
+                cycle_ready=torch.ones(n, dtype=torch.bool), xi=z(n),
                 splay_joints=torch.tensor([[1, 2], [7, 8]]))
     base.update({k: v if isinstance(v, torch.Tensor) else torch.tensor(v) for k, v in fields.items()})
     return R.ManagerSignals(**base)
@@ -155,6 +156,28 @@ def test_standing_arm_speed_sums_the_arm_speeds_only_under_a_standing_command():
     legs_moving = torch.full((3, 14), 2.0)   # not the term's: stand_still has the feet
     s = state(3, arm_vel=[[1.5, -0.5], [1.5, -0.5], [0.0, 0.0]], joint_vel=legs_moving, standing=[1, 0, 1])
     close(R.standing_arm_speed(s, signals(3), CFG), [2.0, 0.0, 0.0])
+
+
+def test_standing_arm_pose_sums_the_arms_offsets_from_their_defaults_only_under_a_standing_command():
+    default = policy_array("default_position")[[NAMES.index("l_shoulder_pitch"), NAMES.index("r_shoulder_pitch")]]
+    s = state(3, arm_pos=default + torch.tensor([[0.2, -0.1], [0.2, -0.1], [0.0, 0.0]]),
+              arm_default_pos=default, standing=[1, 0, 1])
+    close(R.standing_arm_pose(s, signals(3), CFG), [0.3, 0.0, 0.0])
+
+
+def test_stance_share_asymmetry_is_the_feet_s_share_difference_over_a_whole_walking_cycle():
+    s = state(4, standing=[0, 0, 1, 0])
+    g = signals(4, cycle_stance_share=[[0.6, 0.45], [0.5, 0.5], [0.6, 0.4], [0.9, 0.3]],
+                cycle_ready=[True, True, True, False])
+    close(R.stance_share_asymmetry(s, g, CFG), [0.15, 0.0, 0.0, 0.0])
+
+
+def test_a_side_step_command_widens_the_distance_bands_by_its_stride():
+    wide = dict(foot_pos=[[[0.0, 0.18, 0], [0.0, -0.18, 0]]] * 3, knee_pos=[[[0.0, 0.17, 0.2], [0.0, -0.17, 0.2]]] * 3)
+    s = state(3, command=[[0.0, 0.0, 0.0], [0.0, -0.2, 0.0], [0.0, 0.1, 0.0]], **wide)
+    # 0.36 m apart: 0.08 past the feet's 0.28 edge at no side-step, inside 0.28 + 0.5 * 0.2, 0.02 past 0.28 + 0.05
+    close(R.feet_distance(s, signals(3), CFG), [(1 + math.exp(-8)) / 2, 1.0, (1 + math.exp(-3)) / 2])
+    close(R.knee_distance(s, signals(3), CFG), [(1 + math.exp(-8)) / 2, 1.0, (1 + math.exp(-3)) / 2])
 
 
 def test_feet_and_knee_distance_are_lateral_in_the_heading_frame():
@@ -335,31 +358,44 @@ def test_history_interpolates_half_a_cycle_and_reports_readiness():
     for step in range(20):
         ramp = torch.tensor([[float(step), 2.0 * step]] * 2)
         out = history.push(state(arm_pos=ramp, thigh_pos=-ramp, hand_vel=torch.full((2, 2, 3), 0.5)))
-        arm_then, thigh_then, _, ready, rms, _ = out
-        assert bool(ready.all()) == (step >= 13)   # 12.5 steps back needs the sample 13 steps back
-    close(arm_then[0], [19 - 12.5, 2 * (19 - 12.5)])
-    close(thigh_then[0], [-(19 - 12.5), -2 * (19 - 12.5)])
-    close(rms, [[math.sqrt(0.75)] * 2] * 2)
+        assert bool(out.history_ready.all()) == (step >= 13)   # 12.5 steps back needs the sample 13 steps back
+    close(out.arm_pos_half_cycle_ago[0], [19 - 12.5, 2 * (19 - 12.5)])
+    close(out.thigh_pos_half_cycle_ago[0], [-(19 - 12.5), -2 * (19 - 12.5)])
+    close(out.hand_speed_rms, [[math.sqrt(0.75)] * 2] * 2)
 
 
 def test_history_rms_speed_uses_the_episode_so_far_after_a_reset():
     history = R.GaitHistory(2, "cpu", DT, CYCLE)
     history.push(state(hand_vel=[[[3.0, 0, 0], [0, 0, 0]]] * 2))
     history.reset(torch.tensor([1]))
-    *_, ready, rms, _ = history.push(state(hand_vel=[[[0.0, 4.0, 0], [0, 0, 0]]] * 2))
-    close(rms[:, 0], [math.sqrt((9 + 16) / 2), 4.0])
-    assert not ready.any()
+    out = history.push(state(hand_vel=[[[0.0, 4.0, 0], [0, 0, 0]]] * 2))
+    close(out.hand_speed_rms[:, 0], [math.sqrt((9 + 16) / 2), 4.0])
+    assert not out.history_ready.any()
 
 
 def test_history_cycle_mean_velocity_is_over_the_last_cycle_and_the_episode_after_a_reset():
     history = R.GaitHistory(2, "cpu", DT, CYCLE)   # a 25-step window
     for step in range(40):   # vx ramps 0..39, vy constant, wz alternating: a swaying but steady turn
         mean = history.push(state(base_lin_vel=[[float(step), 0.2, 9.0]] * 2,
-                                  base_ang_vel=[[5.0, 5.0, 0.5 + (-1) ** step]] * 2))[-1]
+                                  base_ang_vel=[[5.0, 5.0, 0.5 + (-1) ** step]] * 2)).cycle_mean_velocity
     close(mean[0], [sum(range(15, 40)) / 25, 0.2, 0.5 - 1 / 25])   # z velocity and roll/pitch rates left out
     history.reset(torch.tensor([1]))
-    mean = history.push(state(base_lin_vel=[[1.0, 0.0, 0.0]] * 2, base_ang_vel=[[0.0, 0.0, 0.3]] * 2))[-1]
+    mean = history.push(state(base_lin_vel=[[1.0, 0.0, 0.0]] * 2,
+                              base_ang_vel=[[0.0, 0.0, 0.3]] * 2)).cycle_mean_velocity
     close(mean[1], [1.0, 0.0, 0.3])
+
+
+def test_history_stance_share_is_each_foot_s_share_of_the_last_cycle_and_ready_after_one():
+    history = R.GaitHistory(2, "cpu", DT, CYCLE)   # a 25-step window
+    for step in range(30):   # the left foot down 3 steps in 5, the right 2 in 5
+        down = step % 5 < 3
+        out = history.push(state(foot_contact=[[down, not down]] * 2))
+        assert bool(out.cycle_ready.all()) == (step >= 24)
+    close(out.cycle_stance_share, [[0.6, 0.4]] * 2)
+    history.reset(torch.tensor([1]))
+    out = history.push(state(foot_contact=[[True, False]] * 2))
+    close(out.cycle_stance_share[1], [1.0, 0.0])
+    assert out.cycle_ready.tolist() == [True, False]
 
 
 def swing(anti_phase_arms: bool, steps: int = 75) -> dict[str, float]:
