@@ -196,6 +196,14 @@ def standing_arm_pose(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> to
     return torch.sum((s.arm_pos - s.arm_default_pos).abs(), dim=1) * s.standing.float()
 
 
+def arm_swing_excess(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
+    """sum max(|theta_arm - theta_default| - h, 0) (rad), h = arm_swing_half_range, while walking: with
+    velocity tracking doubled, v4's arms swung 40-46 deg peak to peak at 0.6-0.8 m/s, past the evaluation's
+    35 deg, where the Eq. 1-9 terms (arm to thigh 1.5 : 1) held them back too weakly."""
+    excess = ((s.arm_pos - s.arm_default_pos).abs() - c.arm_swing_half_range).clamp(min=0.0)
+    return excess.sum(dim=1) * _walking(s)
+
+
 def stance_share_asymmetry(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
     """|share_L - share_R|, each foot's share of the last gait cycle on the ground, while walking: one foot
     lingered on the ground 10-15 points longer than the other (the evaluation's gait symmetry index)."""

@@ -46,17 +46,19 @@ REWARD_TABLE: tuple[RewardTerm, ...] = (
     # feet_contact_number pays 0.78 for a foot down while standing; stepping in place after a stop still paid,
     # and v2 took 2-3.5 s to stand still (the arms swinging with the steps); at -1 v3 still did
     RewardTerm("stand_still", -3.0),
-    RewardTerm("standing_arm_speed", -0.2),
-    RewardTerm("standing_arm_pose", -0.5),
+    RewardTerm("standing_arm_speed", -0.4),
+    RewardTerm("standing_arm_pose", -1.0),
     RewardTerm("foot_slip", -0.05),
     RewardTerm("feet_distance", 0.2, ("feet_min_distance", "feet_max_distance", "distance_side_allowance")),
     RewardTerm("knee_distance", 0.2, ("knee_min_distance", "knee_max_distance", "distance_side_allowance")),
+    RewardTerm("arm_swing_excess", -10.0, ("arm_swing_half_range",)),
     # v3's right foot was down 10-15 points of the cycle longer than its left (gait symmetry index 11-12 %)
     RewardTerm("stance_share_asymmetry", -2.0),
     RewardTerm("tracking_lin_vel", 1.5, ("tracking_sharpness",)),
     RewardTerm("tracking_ang_vel", 2.0, ("tracking_sharpness",)),
-    # v2 drifted 0.1 rad/s walking straight and side-stepped at half the command with these three alone
-    RewardTerm("tracking_cycle_lin_vel", 1.0, ("cycle_tracking_lin_scale",)),
+    # v2 drifted 0.1 rad/s walking straight and side-stepped at half the command with these three alone; v3
+    # (the linear one at 1.0) still side-stepped at half; at 2.0 v4 reaches two thirds
+    RewardTerm("tracking_cycle_lin_vel", 2.0, ("cycle_tracking_lin_scale",)),
     RewardTerm("tracking_cycle_ang_vel", 1.0, ("cycle_tracking_ang_scale",)),
     RewardTerm("vel_mismatch", 0.5),
     RewardTerm("low_speed", 0.2),
@@ -140,6 +142,9 @@ class RewardsConfig:
     feet_max_distance: Positive = Field(0.28, description="m")
     knee_min_distance: Positive = Field(0.15, description="m")
     knee_max_distance: Positive = Field(0.26, description="m")
+    arm_swing_half_range: Positive = Field(
+        0.28, description="rad, arm swing about the default pose left free (16 deg: the floor's 35 deg span, less "
+                          "a margin)")
     distance_side_allowance: NonNegative = Field(
         0.5, description="s, both bands' upper edges widen by this times |cmd_vy| (the gait cycle: one stride)")
     soft_position_limit: Fraction = Field(0.95, description="fraction of the range")

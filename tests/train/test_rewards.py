@@ -165,6 +165,13 @@ def test_standing_arm_pose_sums_the_arms_offsets_from_their_defaults_only_under_
     close(R.standing_arm_pose(s, signals(3), CFG), [0.3, 0.0, 0.0])
 
 
+def test_arm_swing_excess_sums_the_arms_swing_past_the_free_half_range_only_while_walking():
+    default = policy_array("default_position")[[NAMES.index("l_shoulder_pitch"), NAMES.index("r_shoulder_pitch")]]
+    s = state(3, arm_pos=default + torch.tensor([[0.38, -0.30], [0.38, -0.30], [0.2, -0.2]]),
+              arm_default_pos=default, standing=[0, 1, 0])
+    close(R.arm_swing_excess(s, signals(3), CFG), [0.12, 0.0, 0.0])
+
+
 def test_stance_share_asymmetry_is_the_feet_s_share_difference_over_a_whole_walking_cycle():
     s = state(4, standing=[0, 0, 1, 0])
     g = signals(4, cycle_stance_share=[[0.6, 0.45], [0.5, 0.5], [0.6, 0.4], [0.9, 0.3]],
