@@ -57,9 +57,9 @@ REWARD_TABLE: tuple[RewardTerm, ...] = (
     RewardTerm("tracking_lin_vel", 1.5, ("tracking_sharpness",)),
     RewardTerm("tracking_ang_vel", 2.0, ("tracking_sharpness",)),
     # v2 drifted 0.1 rad/s walking straight and side-stepped at half the command with these three alone; v3
-    # (the linear one at 1.0) still side-stepped at half; at 2.0 v4 reaches two thirds
+    # (these at 1.0) still side-stepped at half; v4 doubled them, the linear one first
     RewardTerm("tracking_cycle_lin_vel", 2.0, ("cycle_tracking_lin_scale",)),
-    RewardTerm("tracking_cycle_ang_vel", 1.0, ("cycle_tracking_ang_scale",)),
+    RewardTerm("tracking_cycle_ang_vel", 2.0, ("cycle_tracking_ang_scale",)),
     RewardTerm("vel_mismatch", 0.5),
     RewardTerm("low_speed", 0.2),
     RewardTerm("track_vel_hard", 1.0),
@@ -80,7 +80,7 @@ REWARD_TABLE: tuple[RewardTerm, ...] = (
     RewardTerm("arm_speed_asymmetry", -0.1, paper=True),                   # Eq. 3, -lambda_1
     RewardTerm("arm_position_asymmetry", -0.2, paper=True),                # Eq. 4, -lambda_2
     RewardTerm("arm_same_direction", -0.1, paper=True),                    # Eq. 5, -lambda_3
-    RewardTerm("thigh_asymmetry", -0.2, paper=True),                       # Eq. 6, -lambda_4
+    RewardTerm("thigh_asymmetry", -1.0, paper=True),                       # Eq. 6, -lambda_4 (v4; -0.2 before)
     RewardTerm("arm_counter_swing", 0.1, ("counter_swing_softening",), paper=True),   # Eq. 7, lambda_5
     # Eq. 8, lambda_6 (negative: the equation measures mismatch)
     RewardTerm("arm_thigh_angle_mismatch", -0.2, ("angle_ratio_left_arm", "angle_ratio_right_arm"), paper=True),
