@@ -198,8 +198,8 @@ def standing_arm_pose(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> to
 
 def arm_swing_excess(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
     """sum max(|theta_arm - theta_default| - h, 0) (rad), h = arm_swing_half_range, while walking: with
-    velocity tracking doubled, v4's arms swung 40-46 deg peak to peak at 0.6-0.8 m/s, past the evaluation's
-    35 deg, where the Eq. 1-9 terms (arm to thigh 1.5 : 1) held them back too weakly."""
+    velocity tracking doubled, v4's arms swung 40-46 deg peak to peak at 0.8 m/s and side-stepping, past the
+    evaluation's 35 deg, where the Eq. 1-9 terms (arm to thigh 1.5 : 1) held them back too weakly."""
     excess = ((s.arm_pos - s.arm_default_pos).abs() - c.arm_swing_half_range).clamp(min=0.0)
     return excess.sum(dim=1) * _walking(s)
 
