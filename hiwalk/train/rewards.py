@@ -516,9 +516,8 @@ class GaitHistory:
     """Ring buffers of the arm, thigh and hand signals, shared by all envs (one write index).
 
     Half a cycle is rarely a whole number of policy steps (0.25 s / 0.02 s = 12.5), so the delayed value is
-    interpolated between the two neighbouring samples. The squared hand speeds, the base velocities and the foot
-    contacts of the last gait cycle are kept apart and zeroed on reset, so their plain sums are over the
-    episode's own samples.
+    interpolated between the two neighbouring samples. The last gait cycle's squared hand speeds, base velocities
+    and foot contacts share one window, zeroed on reset, so its plain sums are over the episode's own samples.
     """
 
     def __init__(self, num_envs: int, device: torch.device | str, policy_dt: float,
@@ -530,9 +529,8 @@ class GaitHistory:
         self._window = max(1, round(cycle_time / policy_dt))
         # Channels: arm_pos (2), thigh_pos (2), hand_vel (2 x 3).
         self._samples = torch.zeros(num_envs, self._far + 1, 10, device=device)
-        self._squared_speeds = torch.zeros(num_envs, self._window, 2, device=device)
-        self._velocities = torch.zeros(num_envs, self._window, 3, device=device)
-        self._contacts = torch.zeros(num_envs, self._window, 2, device=device)
+        # Channels: squared hand speeds (2), base vx, vy, wz (3), foot contacts (2); averaged over the window.
+        self._cycle = torch.zeros(num_envs, self._window, 7, device=device)
         self._count = torch.zeros(num_envs, dtype=torch.long, device=device)
         self._step = -1
 
@@ -543,27 +541,23 @@ class GaitHistory:
         length = self._far + 1
         self._samples[:, self._step % length] = torch.cat(
             (s.arm_pos, s.thigh_pos, s.hand_vel.reshape(num_envs, 6)), dim=1)
-        self._squared_speeds[:, self._step % self._window] = torch.square(s.hand_vel).sum(dim=-1)
-        self._velocities[:, self._step % self._window] = torch.cat((s.base_lin_vel[:, :2], s.base_ang_vel[:, 2:]),
-                                                                   dim=1)
-        self._contacts[:, self._step % self._window] = s.foot_contact.float()
+        self._cycle[:, self._step % self._window] = torch.cat(
+            (torch.square(s.hand_vel).sum(dim=-1), s.base_lin_vel[:, :2], s.base_ang_vel[:, 2:],
+             s.foot_contact.float()), dim=1)
         self._count += 1
         near = self._samples[:, (self._step - self._near) % length]
         far = self._samples[:, (self._step - self._far) % length]
         delayed = near + self._fraction * (far - near)
         ready = self._count > self._far
         samples_in_window = self._count.clamp(max=self._window)[:, None]
-        rms = torch.sqrt(self._squared_speeds.sum(dim=1) / samples_in_window)
-        mean_velocity = self._velocities.sum(dim=1) / samples_in_window
-        stance_share = self._contacts.sum(dim=1) / samples_in_window
+        cycle_mean = self._cycle.sum(dim=1) / samples_in_window
         return CycleSignals(delayed[:, 0:2], delayed[:, 2:4], delayed[:, 4:10].reshape(num_envs, 2, 3), ready,
-                            rms, mean_velocity, stance_share, self._count >= self._window)
+                            torch.sqrt(cycle_mean[:, 0:2]), cycle_mean[:, 2:5], cycle_mean[:, 5:7],
+                            self._count >= self._window)
 
     def reset(self, env_ids: torch.Tensor) -> None:
         self._count[env_ids] = 0
-        self._squared_speeds[env_ids] = 0.0
-        self._velocities[env_ids] = 0.0
-        self._contacts[env_ids] = 0.0
+        self._cycle[env_ids] = 0.0
 
 
 class RewardManager:
