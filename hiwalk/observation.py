@@ -184,9 +184,18 @@ def quat_to_rpy(xp: Any, quat_wxyz: Any) -> Any:
     return xp.concatenate([roll[..., None], pitch[..., None], yaw[..., None]], axis=-1)
 
 
-def gait_phase(time_s: Any, cycle_time: float) -> Any:
-    """Position in the gait cycle, in [0, 1)."""
-    return (time_s / cycle_time) % 1.0
+def advance_gait_phase(xp: Any, phase: Any, cycles: Any, standing: Any, standing_clock: str) -> Any:
+    """The gait phase in [0, 1) `cycles` of the clock later.
+
+    Walking, the clock runs on. Under a standing command a clock that `holds` runs to the end of its cycle and
+    stops at 0 (double support, both feet on the floor), so a standing robot sees a constant clock and nothing
+    drives it to step or swing; the next walking command restarts it from there. A clock that `runs` (policies
+    before hiwalk-policy/4) never stops.
+    """
+    later = phase + cycles
+    if standing_clock == "runs":
+        return later % 1.0
+    return xp.where(standing & ((later >= 1.0) | (phase == 0.0)), 0.0 * later, later % 1.0)
 
 
 def actor_frame(xp: Any, spec: ObservationSpec, *, phase: Any, command: Any, joint_pos_rel: Any,

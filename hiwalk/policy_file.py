@@ -8,10 +8,12 @@ model (graph, weights, opsets, every other metadata entry) serialised without th
 record can carry it: the exporter stamps it, and `read_policy_file` recomputes it and refuses a file whose
 network is not the one the record was stamped for. Nothing here imports torch.
 
-Formats: `hiwalk-policy/3` (what hiwalk-export writes) adds what evaluation reads back, the gait reference's
-joints and the training randomisation ranges; `hiwalk-policy/2` (the network digest, without them) is still
-read, deployed and evaluated, evaluation falling back to its defaults; `hiwalk-policy/1` (no digest) is refused
-with the command that re-stamps it as `hiwalk-policy/2`.
+Formats: `hiwalk-policy/4` (what hiwalk-export writes) says how its gait clock behaves under a standing command
+(`gait.standing_clock`); `hiwalk-policy/3` adds, to the network digest, what evaluation reads back (the gait
+reference's joints, the training randomisation ranges), and its clock runs on while standing; `hiwalk-policy/2`
+(the network digest only) is still read, deployed and evaluated, evaluation falling back to its defaults;
+`hiwalk-policy/1` (no digest) is refused with the command that re-stamps it as `hiwalk-policy/2`.
+An older reader refuses a newer format rather than build an observation the policy was not trained on.
 """
 
 from __future__ import annotations
@@ -34,11 +36,12 @@ if TYPE_CHECKING:
     import onnx  # at run time imported where a model is read or written: it costs a second, --help does not
 
 METADATA_KEY = "hiwalk_policy"
-FORMAT = "hiwalk-policy/3"
+FORMAT = "hiwalk-policy/4"
+RUNNING_CLOCK_FORMAT = "hiwalk-policy/3"  # the gait clock runs on while standing: still read
 DIGEST_FORMAT = "hiwalk-policy/2"  # the network digest without the gait joints and randomisation: still read
-FORMATS = (DIGEST_FORMAT, FORMAT)
+FORMATS = (DIGEST_FORMAT, RUNNING_CLOCK_FORMAT, FORMAT)
 OLD_FORMATS = ("hiwalk-policy/1",)  # no network digest: hiwalk-export --restamp adds one
-EVALUATION_FIELDS = ("gait", "randomization")  # in a FORMAT record, not in a DIGEST_FORMAT one
+EVALUATION_FIELDS = ("gait", "randomization")  # in every record but a DIGEST_FORMAT one
 MAX_RECORD_CHARS = 1 << 16  # the shipped record is 2 kB
 MAX_POLICY_BYTES = 1 << 28  # 256 MB; the shipped policy is 0.65 MB
 # The gait clock: sampled at least twice per cycle (else its phase aliases), and a cycle slower than this is
@@ -104,6 +107,7 @@ class GaitRecord(TypedDict):
     left_leg: tuple[Name, Name, Name]
     right_leg: tuple[Name, Name, Name]
     arms: tuple[Name, Name]
+    standing_clock: NotRequired[Literal["holds", "runs"]]  # FORMAT only (RUNNING_CLOCK_FORMAT: it runs)
 
 
 # `RandomizationConfig` as trained, a table of flags, numbers and [low, high] pairs; what each entry means is
@@ -134,9 +138,9 @@ class PolicyMetadata:
     iteration: Count
     env_steps: Count
     network_sha256: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
-    gait: GaitRecord | None = None  # FORMAT only: the gait reference's joints
-    randomization: RandomizationRecord | None = None  # FORMAT only: the training randomisation ranges
-    format: Literal["hiwalk-policy/2", "hiwalk-policy/3"] = FORMAT
+    gait: GaitRecord | None = None  # not in DIGEST_FORMAT: the gait reference's joints (and clock)
+    randomization: RandomizationRecord | None = None  # not in DIGEST_FORMAT: the training randomisation ranges
+    format: Literal["hiwalk-policy/2", "hiwalk-policy/3", "hiwalk-policy/4"] = FORMAT
 
     @model_validator(mode="after")
     def _consistent(self) -> PolicyMetadata:
@@ -151,17 +155,28 @@ class PolicyMetadata:
             raise ValueError(f"cycle_time: expected a gait cycle of {shortest:g} s (two policy steps) to "
                              f"{MAX_CYCLE_TIME_S:g} s, got {self.cycle_time:g}")
         carried = [name for name in EVALUATION_FIELDS if getattr(self, name) is not None]
-        if self.format == FORMAT and len(carried) < len(EVALUATION_FIELDS):
+        if self.format != DIGEST_FORMAT and len(carried) < len(EVALUATION_FIELDS):
             missing = next(name for name in EVALUATION_FIELDS if name not in carried)
-            raise ValueError(f"{missing}: missing required field (format {FORMAT})")
+            raise ValueError(f"{missing}: missing required field (format {self.format})")
         if self.format == DIGEST_FORMAT and carried:
-            raise ValueError(f"{carried[0]}: not a field of format {DIGEST_FORMAT} (it came with {FORMAT})")
+            raise ValueError(f"{carried[0]}: not a field of format {DIGEST_FORMAT} (it came with "
+                             f"{RUNNING_CLOCK_FORMAT})")
+        clock_said = self.gait is not None and "standing_clock" in self.gait
+        if self.format == FORMAT and not clock_said:
+            raise ValueError(f"gait.standing_clock: missing required field (format {FORMAT})")
+        if self.format != FORMAT and clock_said:
+            raise ValueError(f"gait.standing_clock: not a field of format {self.format} (it came with {FORMAT})")
         return self
 
     @property
     def carries_evaluation_fields(self) -> bool:
         """Whether the record says how it was trained (gait joints, randomisation), or evaluation must guess."""
-        return self.format == FORMAT
+        return self.format != DIGEST_FORMAT
+
+    @property
+    def standing_clock(self) -> Literal["holds", "runs"]:
+        """What the gait clock does under a standing command (`advance_gait_phase`)."""
+        return self.gait["standing_clock"] if self.gait is not None and "standing_clock" in self.gait else "runs"
 
     def to_json(self) -> str:
         record = dataclasses.asdict(self)

@@ -19,7 +19,9 @@ from hiwalk.policy import OnnxPolicy
 from hiwalk.policy_file import (
     DIGEST_FORMAT,
     FORMAT,
+    FORMATS,
     METADATA_KEY,
+    RUNNING_CLOCK_FORMAT,
     PolicyFileError,
     PolicyMetadata,
     network_digest,
@@ -55,8 +57,8 @@ def _refused(text: str, match: str) -> str:
 
 def test_the_shipped_record_parses_and_round_trips(shipped_record):
     metadata = parse_metadata(json.dumps(shipped_record), "p.onnx")
-    assert metadata.format in (FORMAT, DIGEST_FORMAT) and metadata.joint_names[0] == "l_hip_pitch"
-    assert metadata.carries_evaluation_fields == (metadata.format == FORMAT)
+    assert metadata.format in FORMATS and metadata.joint_names[0] == "l_hip_pitch"
+    assert metadata.carries_evaluation_fields == (metadata.format != DIGEST_FORMAT)
     assert parse_metadata(metadata.to_json(), "p.onnx") == metadata
 
 
@@ -68,8 +70,10 @@ def test_an_older_record_round_trips_without_the_newer_fields(record):
     assert (metadata.gait, metadata.randomization, metadata.carries_evaluation_fields) == (None, None, False)
 
 
-GAIT = {"left_leg": ["l_hip_pitch", "l_knee", "l_ankle_pitch"], "right_leg": ["r_hip_pitch", "r_knee", "r_ankle_pitch"],
-        "arms": ["l_shoulder_pitch", "r_shoulder_pitch"]}
+RUNNING_GAIT = {"left_leg": ["l_hip_pitch", "l_knee", "l_ankle_pitch"],
+                "right_leg": ["r_hip_pitch", "r_knee", "r_ankle_pitch"],
+                "arms": ["l_shoulder_pitch", "r_shoulder_pitch"]}
+GAIT = {**RUNNING_GAIT, "standing_clock": "holds"}
 RANDOMIZATION = {"enabled": True, "friction": [0.3, 1.5], "action_latency_physics_steps": [0, 4], "push_lin_vel": 1.0}
 
 
@@ -80,6 +84,15 @@ def test_the_newer_record_carries_what_evaluation_needs_and_round_trips(record):
     assert metadata.gait["arms"] == tuple(GAIT["arms"])
     assert parse_metadata(metadata.to_json(), "p.onnx") == metadata
     assert type(metadata.randomization["action_latency_physics_steps"][0]) is int  # integer steps stay integers
+    assert metadata.standing_clock == "holds"
+
+
+def test_a_record_before_the_standing_clock_runs_its_clock_while_standing(record):
+    older = {**record, "format": RUNNING_CLOCK_FORMAT, "gait": RUNNING_GAIT, "randomization": RANDOMIZATION}
+    metadata = parse_metadata(json.dumps(older), "p.onnx")
+    assert metadata.carries_evaluation_fields and metadata.standing_clock == "runs"
+    assert json.loads(metadata.to_json()) == older
+    assert parse_metadata(json.dumps(record), "p.onnx").standing_clock == "runs"  # hiwalk-policy/2
 
 
 @pytest.mark.parametrize(("change", "message"), [
@@ -91,6 +104,12 @@ def test_the_newer_record_carries_what_evaluation_needs_and_round_trips(record):
     ({"format": FORMAT, "gait": GAIT, "randomization": {"friction": [0.3, float("nan")]}},
      r"randomization\.friction"),
     ({"format": FORMAT, "gait": GAIT, "randomization": {"friction": "wide"}}, r"randomization\.friction"),
+    ({"format": FORMAT, "gait": RUNNING_GAIT, "randomization": RANDOMIZATION},
+     r"gait\.standing_clock: missing required field \(format hiwalk-policy/4\)"),
+    ({"format": RUNNING_CLOCK_FORMAT, "gait": GAIT, "randomization": RANDOMIZATION},
+     r"gait\.standing_clock: not a field of format hiwalk-policy/3"),
+    ({"format": FORMAT, "gait": {**GAIT, "standing_clock": "stops"}, "randomization": RANDOMIZATION},
+     r"gait\.standing_clock: expected 'holds' or 'runs', got 'stops'"),
 ])
 def test_the_newer_fields_come_together_with_their_format_and_are_checked(record, change, message):
     message_text = _refused(json.dumps({**record, **change}), message)
@@ -126,7 +145,7 @@ def _set(path: str, value):
     (_set("surprise", 1), r"surprise: unknown field"),
     (lambda r: r.pop("kd"), r"kd: missing required field"),
     (_set("format", "hiwalk-policy/9"),
-     r"format: expected 'hiwalk-policy/2' or 'hiwalk-policy/3', got 'hiwalk-policy/9'"),
+     r"format: expected 'hiwalk-policy/2', 'hiwalk-policy/3' or 'hiwalk-policy/4', got 'hiwalk-policy/9'"),
 ])
 def test_a_bad_record_is_one_line_naming_the_field(record, change, message):
     bad = json.loads(json.dumps(record))

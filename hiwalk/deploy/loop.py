@@ -39,7 +39,7 @@ from hiwalk.hal.bus import JointState
 from hiwalk.hal.imu import ImuSource
 from hiwalk.hal.imu_frames import ImuSample
 from hiwalk.hal.protocol import Mode
-from hiwalk.observation import FrameStack, ObservationSpec, actor_frame, gait_phase
+from hiwalk.observation import FrameStack, ObservationSpec, actor_frame, advance_gait_phase
 from hiwalk.policy import OnnxPolicy, command_bounds, command_deadband, zero_within_deadband
 from hiwalk.robot import Robot
 
@@ -202,7 +202,9 @@ class PolicyDriver:
         self.command_low, self.command_high = command_bounds(metadata, robot)
         self.command_deadband = command_deadband(metadata)
         self.action_scale, self.action_clip = metadata.action_scale, metadata.action_clip
-        self.cycle_time = metadata.cycle_time
+        self.cycle_time, self.standing_clock = metadata.cycle_time, metadata.standing_clock
+        self.phase = 0.0  # the gait clock, advanced by each observation as training's environment does
+        self._phase_at: float | None = None
         self.stack = FrameStack(np, 1, self.spec.actor_frames, self.spec.actor_frame_dim,
                                 like=np.zeros(1, np.float32))
         self.last_action = np.zeros(metadata.action_dim)
@@ -212,12 +214,18 @@ class PolicyDriver:
         """A new episode: zero recurrent state, empty history, no last action."""
         self.policy.reset()
         self.last_action = np.zeros_like(self.last_action)
+        self.phase, self._phase_at = 0.0, None
         self._fresh = True
 
-    def observe(self, walk_time_s: float, command: np.ndarray, state: JointState, imu: ImuSample
-                ) -> np.ndarray:
+    def observe(self, now: float, command: np.ndarray, state: JointState, imu: ImuSample) -> np.ndarray:
+        """The actor's input at `now` (s, session clock): the gait clock advances by the time since the last
+        observation (a missed period included), under `command`."""
+        if self._phase_at is not None:
+            cycles = (now - self._phase_at) / self.cycle_time
+            self.phase = float(advance_gait_phase(np, self.phase, cycles, not command.any(), self.standing_clock))
+        self._phase_at = now
         frame = actor_frame(
-            np, self.spec, phase=gait_phase(walk_time_s, self.cycle_time), command=command,
+            np, self.spec, phase=self.phase, command=command,
             joint_pos_rel=state.position[self.index] - self.default, joint_vel=state.velocity[self.index],
             last_action=self.last_action, base_ang_vel=np.asarray(imu.gyro),
             base_quat=np.asarray(imu.quaternion),
@@ -409,7 +417,7 @@ class DeployLoop:
         """STOP may hand over: zero command long enough, and both feet on the floor by the gait clock."""
         if self.machine.state is not State.STOP or self.machine.time_in_state(now) < self.config.stop_settle_s:
             return False
-        angle = 2.0 * math.pi * gait_phase(now - self._walk_started_at, self.driver.cycle_time)
+        angle = 2.0 * math.pi * self.driver.phase
         return abs(math.sin(angle)) < self.config.double_support and math.cos(angle) > 0.0
 
     def _take(self, transition: Transition | None, now: float) -> None:
@@ -451,7 +459,7 @@ class DeployLoop:
         if current not in POLICY_STATES:
             return Decision(*self.safety.mit(self._held_target(current, now, imu), self.kp, self.kd))
         velocity = self._velocity_command(now)
-        observation = self.driver.observe(now - self._walk_started_at, velocity, state, imu)
+        observation = self.driver.observe(now, velocity, state, imu)
         trip = self.safety.check_finite("observation", observation)
         if trip is not None:
             self._trip(trip, now)

@@ -33,7 +33,15 @@ from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging, pos
 from hiwalk.eval.errors import USER_ERRORS, EvalError
 from hiwalk.eval.metrics import GAIT_SETTLE_S, gait_metrics_over, tracking_metrics
 from hiwalk.eval.report import format_table, write_plots
-from hiwalk.eval.rollout import env_config, fallback_notice, load_policy, make_env, randomization_settings, rollout
+from hiwalk.eval.rollout import (
+    env_config,
+    fallback_notice,
+    hold_commands,
+    load_policy,
+    make_env,
+    randomization_settings,
+    rollout,
+)
 from hiwalk.eval.trials import EvalReport, Traces, tracking_traces
 from hiwalk.eval.video import VIDEO_FPS, Track, VideoError, render_frames, write_video
 from hiwalk.eval.viewer import LiveViewer, ViewerError, display_missing
@@ -205,8 +213,6 @@ def main(argv: list[str] | None = None) -> int:
 def play(policy_path: Path, segments: list[Segment], seconds: float | None, robot: Robot,
          watch: bool = False) -> PlayRun:
     """Run the sequence on one robot; `watch`: in MuJoCo's viewer, in real time."""
-    import torch
-
     policy = load_policy(policy_path, robot, batch_size=1)
     metadata = policy.metadata
     check_ranges(segments, metadata.commands)
@@ -228,8 +234,10 @@ def play(policy_path: Path, segments: list[Segment], seconds: float | None, robo
     if viewer is not None:
         viewer.open(env.backend.model, robot.links.base)
 
+    commanded = hold_commands(env, lambda k: schedule[k][None])
+
     def set_command(k: int, alive: np.ndarray) -> None:
-        env.commands.command[0] = torch.from_numpy(schedule[k])
+        commanded(k, alive)
         if viewer is not None:
             viewer.show(env.backend.read("qpos")[0].numpy())
 

@@ -46,8 +46,9 @@ def env_config(metadata: PolicyMetadata, num_envs: int, duration_s: float, rando
         "env": {"num_envs": num_envs, "episode_length_s": 2.0 * duration_s, "num_threads": 1,
                 "policy_rate_hz": metadata.policy_rate_hz, "action_scale": metadata.action_scale,
                 "action_clip": metadata.action_clip},
-        "gait": {"cycle_time": metadata.cycle_time,
-                 **{key: list(joints) for key, joints in (metadata.gait or {}).items()}},
+        "gait": {"cycle_time": metadata.cycle_time, "standing_clock": metadata.standing_clock,
+                 **{key: list(metadata.gait[key]) for key in ("left_leg", "right_leg", "arms")
+                    if metadata.gait is not None}},
         # a policy file from before the deadband was trained without one
         "commands": {"standing_deadband": command_deadband(metadata).tolist(),
                      **(commands if commands is not None else metadata.commands)},

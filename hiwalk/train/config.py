@@ -98,6 +98,8 @@ class GaitConfig:
     arms: names(2) = Field(("l_shoulder_pitch", "r_shoulder_pitch"), description="left and right arm joints")
     arm_amplitude: Number = Field(0.25, ge=0, description="rad; each arm follows the opposite hip")
     double_support: Number = Field(0.1, ge=0, le=1, description="|sin| below this: both feet in stance")
+    standing_clock: Literal["runs", "holds"] = Field("holds", description=(
+        "under a standing command the gait clock holds at the end of its cycle, or runs on (hiwalk-policy/3)"))
 
 
 @section("commands")

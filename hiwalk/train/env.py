@@ -21,7 +21,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from hiwalk.observation import ACTOR_TERMS, FrameStack, actor_frame, critic_frame
+from hiwalk.observation import ACTOR_TERMS, FrameStack, actor_frame, advance_gait_phase, critic_frame
 from hiwalk.robot import Robot
 from hiwalk.train.backend import MujocoBatchBackend, PhysicsBackend
 from hiwalk.train.commands import CommandSampler
@@ -123,7 +123,8 @@ class HiWalkEnv(VecEnv):
         self.num_envs, self.num_actions = cfg.env.num_envs, len(robot.policy_joints)
         self.policy_dt, self.decimation = timing.policy_dt, timing.decimation
         self.max_episode_length = math.ceil(cfg.env.episode_length_s / self.policy_dt)
-        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
+        self._episode_steps = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
+        self._gait_phase = torch.zeros(self.num_envs, device=self.device)
         generator = torch.Generator(device=self.device).manual_seed(seed)
         self._generator = generator
 
@@ -174,6 +175,17 @@ class HiWalkEnv(VecEnv):
     def get_observations(self) -> TensorDict:
         return self._observations
 
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        return self._episode_steps
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, steps: torch.Tensor) -> None:
+        """rsl-rl's `init_at_random_ep_len` spreads the episodes' starts this way: the gait clocks spread with them,
+        as if each had walked that long, so the first rollouts do not step in unison."""
+        self._episode_steps = steps
+        self._gait_phase = (steps * (self.policy_dt / self.cfg.gait.cycle_time)) % 1.0
+
     @_one_torch_thread
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         clip = self.cfg.env.action_clip
@@ -185,8 +197,10 @@ class HiWalkEnv(VecEnv):
         if self.randomizer.limits_torque:
             self.randomizer.limit_torques()
         self.backend.step(self.decimation)
-        self.episode_length_buf += 1
+        self._episode_steps += 1
         self.commands.step()
+        self._gait_phase = advance_gait_phase(torch, self._gait_phase, self.policy_dt / self.cfg.gait.cycle_time,
+                                              self.commands.standing, self.cfg.gait.standing_clock)
 
         snapshot = self._measure()
         state = snapshot.state
@@ -196,7 +210,7 @@ class HiWalkEnv(VecEnv):
 
         fallen = (state.base_height < self.cfg.env.fall_height) | self.backend.unstable()
         fallen |= torch.acos(torch.clamp(-state.projected_gravity[:, 2], -1.0, 1.0)) > self.cfg.env.fall_tilt
-        time_outs = (self.episode_length_buf >= self.max_episode_length) & ~fallen
+        time_outs = (self._episode_steps >= self.max_episode_length) & ~fallen
         dones = fallen | time_outs
         extras: dict = {"time_outs": time_outs, "log": {}}
         reset_ids = dones.nonzero().squeeze(-1)
@@ -220,7 +234,7 @@ class HiWalkEnv(VecEnv):
 
     def _reset(self, env_ids: torch.Tensor, fallen: torch.Tensor | None = None) -> dict[str, float]:
         log = {f"/rewards/{term}": value for term, value in self.rewards.reset(env_ids).items()}
-        log["/env/episode_length_s"] = float(self.episode_length_buf[env_ids].float().mean()) * self.policy_dt
+        log["/env/episode_length_s"] = float(self._episode_steps[env_ids].float().mean()) * self.policy_dt
         if fallen is not None:
             log["/env/fall_fraction"] = float(fallen[env_ids].float().mean())
             self.randomizer.update_push_level(env_ids, fallen[env_ids])
@@ -231,8 +245,9 @@ class HiWalkEnv(VecEnv):
         held = (self._default_model - self.randomizer.encoder_bias[env_ids])[:, self._index.actuator_joint]
         self.backend.reset(env_ids, qpos, qvel, held)
         self.commands.resample(env_ids)
-        self.episode_length_buf[env_ids] = 0
-        for buffer in (self.actions, self._last_actions, self._last_last_actions, self._feet_air_time):
+        self._episode_steps[env_ids] = 0
+        for buffer in (self.actions, self._last_actions, self._last_last_actions, self._feet_air_time,
+                       self._gait_phase):
             buffer[env_ids] = 0.0
         return log
 
@@ -244,14 +259,14 @@ class HiWalkEnv(VecEnv):
             sites=read("site_xpos", index.sites), cvel=read("cvel", index.site_bodies),
             root_com=read("subtree_com", [index.root_body]), forces=read("cfrc_ext", index.contact_bodies),
             knee_pos=read("xpos", index.knees), joint_torque=read("actuator_force", index.policy_actuators),
-            episode_time=self.episode_length_buf * self.policy_dt, command=self.commands.command,
+            gait_phase=self._gait_phase, command=self.commands.command,
             standing=self.commands.standing, feet_air_time=self._feet_air_time, last_base_vel=self._last_base_vel,
             last_joint_vel=self._last_joint_vel, actions=self.actions, last_actions=self._last_actions,
             last_last_actions=self._last_last_actions)
 
     def _derive_snapshot(self, *, qpos: torch.Tensor, qvel: torch.Tensor, imu: torch.Tensor, sites: torch.Tensor,
                          cvel: torch.Tensor, root_com: torch.Tensor, forces: torch.Tensor, knee_pos: torch.Tensor,
-                         joint_torque: torch.Tensor, episode_time: torch.Tensor, command: torch.Tensor,
+                         joint_torque: torch.Tensor, gait_phase: torch.Tensor, command: torch.Tensor,
                          standing: torch.Tensor, feet_air_time: torch.Tensor, last_base_vel: torch.Tensor,
                          last_joint_vel: torch.Tensor, actions: torch.Tensor, last_actions: torch.Tensor,
                          last_last_actions: torch.Tensor) -> _Snapshot:
@@ -269,8 +284,7 @@ class HiWalkEnv(VecEnv):
         body_contact = (torch.linalg.vector_norm(forces[:, 2:, 3:], dim=-1) > self.cfg.env.contact_force).sum(1)
         first_contact = (feet_air_time > 0.0) & foot_contact
         joint_pos, joint_vel = qpos[:, index.policy_qpos], qvel[:, index.policy_dofs]
-        phase = self.gait.phase(episode_time)
-        ref, stance = self.gait.reference(phase, standing)
+        ref, stance = self.gait.reference(gait_phase, standing)
         gravity = torch.zeros_like(base_pos)
         gravity[:, 2] = -1.0
         state = RewardState(
@@ -285,7 +299,7 @@ class HiWalkEnv(VecEnv):
             foot_pos=sites[:, :2], foot_vel=site_vel[:, :2], foot_contact=foot_contact,
             foot_contact_force=foot_force, feet_air_time=feet_air_time + self.policy_dt,
             first_contact=first_contact, knee_pos=knee_pos, stance_mask=stance,
-            gait_phase=phase, body_contact=body_contact, hand_vel=hand_rel,
+            gait_phase=gait_phase, body_contact=body_contact, hand_vel=hand_rel,
             arm_pos=joint_pos[:, self._arm_index], arm_vel=joint_vel[:, self._arm_index],
             thigh_pos=joint_pos[:, self._thigh_index], thigh_vel=joint_vel[:, self._thigh_index],
             arm_default_pos=self._default[self._arm_index], thigh_default_pos=self._default[self._thigh_index],

@@ -92,7 +92,7 @@ def policy_record(
         "cycle_time": float(cfg.gait.cycle_time),
         "commands": _plain(cfg.commands),
         "gait": {"left_leg": list(cfg.gait.left_leg), "right_leg": list(cfg.gait.right_leg),
-                 "arms": list(cfg.gait.arms)},
+                 "arms": list(cfg.gait.arms), "standing_clock": cfg.gait.standing_clock},
         "randomization": _plain(cfg.randomization),
         "arch": cfg.model.arch,
         "iteration": iteration,

@@ -5,6 +5,7 @@ negative in the second half, when the left leg swings. A swinging leg lifts its 
 ankle pitch proportional to |sin|; near the sign change both feet stand (double support) and the legs hold the
 default pose. Each arm's shoulder pitch follows the opposite leg's hip with a full sine, so arms and legs counter-
 swing as in human walking. A standing command holds every joint at the default pose with both feet in stance.
+The clock itself is the environment's state (`advance_gait_phase`): it holds still under a standing command.
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ import math
 
 import torch
 
-from hiwalk.observation import gait_phase
 from hiwalk.robot import Robot
 from hiwalk.train.config import ConfigError, GaitConfig
 
@@ -35,9 +35,6 @@ class GaitReference:
         self.arm_offset = cfg.arm_amplitude * math.copysign(1.0, cfg.swing_gains[0])
         self.default = torch.tensor(robot.array("default_position", robot.policy_joints), dtype=torch.float32,
                                     device=device)
-
-    def phase(self, time_s: torch.Tensor) -> torch.Tensor:
-        return gait_phase(time_s, self.cfg.cycle_time)
 
     def reference(self, phase: torch.Tensor, standing: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Reference joint positions (N, 14), absolute, and the expected stance (N, 2) of (left, right) foot."""

@@ -16,9 +16,11 @@ import numpy as np
 import pytest
 
 from hiwalk.eval import play, video
+from hiwalk.eval.rollout import make_env
+from hiwalk.policy_file import RUNNING_CLOCK_FORMAT
 from hiwalk.train import cli as train_cli
 
-from ..deploy.conftest import ROBOT, policy_path  # noqa: F401 (a fixture)
+from ..deploy.conftest import ROBOT, doctored_policy, policy_path  # noqa: F401 (a fixture)
 
 GAIT_METRICS = ("arm_leg_correlation_left", "arm_leg_correlation_right", "swing_amplitude_deg_left",
                 "swing_amplitude_deg_right", "gait_symmetry_index")
@@ -59,6 +61,25 @@ def test_the_robot_gets_the_sequence_and_the_gait_is_scored(policy_path, tmp_pat
         assert (tmp_path / "out" / name).stat().st_size > 1000
     table = capsys.readouterr().out
     assert all(name in table for name in GAIT_METRICS)
+
+
+@pytest.mark.parametrize(("standing_clock", "phase"), [("holds", 0.0), ("runs", 0.4)])
+def test_a_zero_command_is_a_standing_one_for_the_gait_clock(policy_path, tmp_path, monkeypatch,  # noqa: F811
+                                                             standing_clock, phase):
+    def trained_with(record: dict) -> None:
+        if standing_clock == "runs":
+            record["format"] = RUNNING_CLOCK_FORMAT
+            del record["gait"]["standing_clock"]
+
+    built = []
+    monkeypatch.setattr(play, "make_env", lambda *args, **kwargs: built.append(make_env(*args, **kwargs))
+                        or built[-1])
+    policy = doctored_policy(policy_path, tmp_path / "p.onnx", trained_with)
+    run = play.play(policy, play.parse_commands("0.3,0,0@0.3;0,0,0@0.4"), None, ROBOT)  # 0.6 + 0.8 cycles
+    env = built[0]
+    assert run.report.metrics["fall_rate"] == 0.0 and bool(env.commands.standing[0])
+    assert env.cfg.gait.standing_clock == standing_clock
+    assert float(env._gait_phase[0]) == pytest.approx(phase, abs=1e-4)  # held at the cycle's end, or ran on
 
 
 def test_a_video_is_rendered_offscreen(policy_path, tmp_path):  # noqa: F811

@@ -159,6 +159,7 @@ def test_the_environment_is_rebuilt_from_the_policys_own_record(tmp_path, policy
     assert table["push_lin_vel"] == 0.0 and table["push_ang_vel"] == 0.0  # the trials push on their own
     cfg = env_config(metadata, 1, 1.0, table)
     assert cfg.randomization.friction == (0.9, 0.9) and list(cfg.gait.arms) == SWAPPED_ARMS
+    assert cfg.gait.standing_clock == metadata.standing_clock == "holds"  # what hiwalk-export writes
     assert randomization_settings("off", metadata, policy)[0] == {"enabled": False}
 
 
@@ -172,6 +173,7 @@ def test_an_older_record_takes_the_run_config_beside_it_or_the_defaults_and_says
     assert source == str(tmp_path / "config.yaml")
     assert table["friction"] == [0.9, 0.9] and table["push_lin_vel"] == 0.0
     assert env_config(metadata, 1, 1.0, table).gait.arms == GaitConfig().arms
+    assert env_config(metadata, 1, 1.0, table).gait.standing_clock == "runs"  # as it was trained
     notice = fallback_notice(metadata, policy, source)
     assert notice is not None and "\n" not in notice
     assert notice.startswith(f"{policy}: a hiwalk-policy/2 record carries no gait joints") and source in notice

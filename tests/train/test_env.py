@@ -50,6 +50,7 @@ def test_observation_sizes(layout: str, actor: int, critic: int) -> None:
 
 def test_actor_frame_reads_joints_imu_command_and_clock() -> None:
     env = HiWalkEnv(config(3), ROBOT)
+    env.commands.standing[:] = False  # the clock runs
     actions = torch.linspace(-1, 1, 14).repeat(3, 1)
     for _ in range(5):
         obs, *_ = env.step(actions)
@@ -70,6 +71,31 @@ def test_actor_frame_reads_joints_imu_command_and_clock() -> None:
     torso_rpy = quat_to_rpy(torch, qpos[:, 3:7])
     torso_rpy[:, 2] += qpos[:, 7 + waist]
     torch.testing.assert_close(frame[:, slot("base_rpy")], torso_rpy, atol=2e-3, rtol=0)
+
+
+def phase_seen(obs: dict) -> torch.Tensor:
+    frame = obs["policy"]
+    return torch.atan2(frame[:, slot("phase_sin")], frame[:, slot("phase_cos")])[:, 0] / (2 * math.pi) % 1.0
+
+
+@pytest.mark.parametrize("standing_clock", ["holds", "runs"])
+def test_the_gait_clock_holds_at_the_end_of_its_cycle_under_a_standing_command(standing_clock: str) -> None:
+    cfg = config(2)
+    cfg.gait.standing_clock = standing_clock
+    env = HiWalkEnv(cfg, ROBOT)
+    step = env.policy_dt / cfg.gait.cycle_time
+    env.commands.standing[:] = torch.tensor([False, True])
+    for _ in range(4):
+        obs, *_ = env.step(torch.zeros(2, 14))
+    held = 0.0 if standing_clock == "holds" else 4 * step
+    torch.testing.assert_close(phase_seen(obs), torch.tensor([4 * step, held]), atol=1e-5, rtol=0)
+    env.commands.standing[:] = torch.tensor([True, False])  # robot 0 stops mid-cycle, robot 1 starts walking
+    steps_to_end = round((1.0 - 4 * step) / step)
+    for _ in range(steps_to_end + 3):
+        obs, *_ = env.step(torch.zeros(2, 14))
+    walked = (4 + steps_to_end + 3) * step % 1.0
+    expected = [0.0, (steps_to_end + 3) * step] if standing_clock == "holds" else [walked, walked]
+    torch.testing.assert_close(phase_seen(obs), torch.tensor(expected), atol=1e-4, rtol=0)
 
 
 def test_actions_are_clipped_targets_around_the_default_pose() -> None:
@@ -140,7 +166,8 @@ def test_time_outs_end_every_episode_and_are_reported() -> None:
 
 def test_random_episode_starts_move_the_gait_clock() -> None:
     env = HiWalkEnv(config(2), ROBOT)
-    env.episode_length_buf[:] = torch.tensor([10, 17])   # as rsl-rl's init_at_random_ep_len does
+    env.episode_length_buf = torch.tensor([10, 17])   # as rsl-rl's init_at_random_ep_len does
+    env.commands.standing[:] = False
     obs, *_ = env.step(torch.zeros(2, 14))
     phase = torch.tensor([11, 18]) * env.policy_dt / env.cfg.gait.cycle_time
     torch.testing.assert_close(obs["policy"][:, 0], torch.sin(2 * math.pi * phase))

@@ -89,7 +89,7 @@ def test_parity_check_leaves_the_training_rollout_state_alone(tmp_path):
 
 
 def test_metadata_binds_the_file_to_robot_and_training_config(tmp_path):
-    runner, cfg = trained("gru", "lean", "env.action_scale=0.3", "gait.cycle_time=0.6")
+    runner, cfg = trained("gru", "lean", "env.action_scale=0.3", "gait.cycle_time=0.6", "gait.standing_clock=runs")
     written = export_policy(runner, cfg, ROBOT, tmp_path / "p.onnx", iteration=7, env_steps=210)
     metadata = read_metadata(tmp_path / "p.onnx")
     assert metadata == written
@@ -103,7 +103,8 @@ def test_metadata_binds_the_file_to_robot_and_training_config(tmp_path):
     assert ObservationSpec.from_dict(metadata.observation) == cfg.observation
     assert metadata.commands["lin_vel_x"] == list(cfg.commands.lin_vel_x)
     # what evaluation rebuilds the training environment from
-    assert metadata.gait == {"left_leg": cfg.gait.left_leg, "right_leg": cfg.gait.right_leg, "arms": cfg.gait.arms}
+    assert metadata.gait == {"left_leg": cfg.gait.left_leg, "right_leg": cfg.gait.right_leg, "arms": cfg.gait.arms,
+                             "standing_clock": "runs"}
     assert TrainConfig.from_dict({"randomization": metadata.randomization}).randomization == cfg.randomization
     model = onnx.load(str(tmp_path / "p.onnx"))
     assert [p.key for p in model.metadata_props] == [METADATA_KEY]

@@ -71,8 +71,3 @@ def test_standing_holds_the_default_pose_on_both_feet() -> None:
 def test_gait_joints_must_be_policy_joints() -> None:
     with pytest.raises(ConfigError, match=r"^gait\.left_leg: 'waist_yaw' is not a policy joint"):
         GaitReference(GaitConfig(left_leg=("l_hip_pitch", "l_knee", "waist_yaw")), ROBOT, "cpu")
-
-
-def test_phase_comes_from_the_cycle_time() -> None:
-    gait = GaitReference(GaitConfig(cycle_time=0.8), ROBOT, "cpu")
-    torch.testing.assert_close(gait.phase(torch.tensor([0.0, 0.2, 0.8, 1.0])), torch.tensor([0.0, 0.25, 0.0, 0.25]))

@@ -20,8 +20,8 @@ from hiwalk.observation import (
     ObservationSpec,
     ObservationSpecError,
     actor_frame,
+    advance_gait_phase,
     critic_frame,
-    gait_phase,
     quat_to_rpy,
 )
 
@@ -89,11 +89,35 @@ def test_rpy_inverts_mujoco_euler(roll: float, pitch: float, yaw: float) -> None
     np.testing.assert_allclose(rpy, [roll, pitch, yaw], atol=1e-6)
 
 
-def test_gait_phase_wraps_into_unit_interval() -> None:
-    times = np.array([0.0, 0.125, 0.5, 0.74, 12.3])
-    phase = gait_phase(times, 0.5)
-    assert np.all((phase >= 0) & (phase < 1))
-    np.testing.assert_allclose(phase, [0.0, 0.25, 0.0, 0.48, 0.6], atol=1e-9)
+def test_a_walking_gait_clock_runs_and_wraps_into_the_unit_interval() -> None:
+    phase = np.array([0.0, 0.25, 0.9, 0.99])
+    for clock in ("holds", "runs"):
+        later = advance_gait_phase(np, phase, 0.04, np.zeros(4, bool), clock)
+        np.testing.assert_allclose(later, [0.04, 0.29, 0.94, 0.03], atol=1e-12)
+
+
+def test_a_holding_clock_runs_to_the_end_of_its_cycle_under_standing_and_stays_at_zero() -> None:
+    standing = np.ones(4, bool)
+    later = advance_gait_phase(np, np.array([0.0, 0.25, 0.9, 0.99]), 0.04, standing, "holds")
+    np.testing.assert_allclose(later, [0.0, 0.29, 0.94, 0.0], atol=1e-12)
+    phase = np.array([0.5])
+    for _ in range(30):  # 30 steps of 0.04 cycles: past the end of the cycle, then held
+        phase = advance_gait_phase(np, phase, 0.04, standing[:1], "holds")
+    assert phase[0] == 0.0
+    # a walking command restarts it from there
+    np.testing.assert_allclose(advance_gait_phase(np, phase, 0.04, ~standing[:1], "holds"), [0.04])
+
+
+def test_a_running_clock_ignores_standing() -> None:
+    later = advance_gait_phase(np, np.array([0.0, 0.99]), 0.04, np.ones(2, bool), "runs")
+    np.testing.assert_allclose(later, [0.04, 0.03], atol=1e-12)
+
+
+def test_the_gait_clock_is_the_same_in_torch() -> None:
+    phase = torch.tensor([0.0, 0.25, 0.99, 0.5])
+    standing = torch.tensor([True, True, True, False])
+    later = advance_gait_phase(torch, phase, 0.04, standing, "holds")
+    np.testing.assert_allclose(later.numpy(), [0.0, 0.29, 0.0, 0.54], atol=1e-6)
 
 
 def test_critic_frame_appends_privileged_terms_after_the_clean_actor_frame() -> None:
