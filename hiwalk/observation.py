@@ -187,15 +187,20 @@ def quat_to_rpy(xp: Any, quat_wxyz: Any) -> Any:
 def advance_gait_phase(xp: Any, phase: Any, cycles: Any, standing: Any, standing_clock: str) -> Any:
     """The gait phase in [0, 1) `cycles` of the clock later.
 
-    Walking, the clock runs on. Under a standing command a clock that `holds` runs to the end of its cycle and
-    stops at 0 (double support, both feet on the floor), so a standing robot sees a constant clock and nothing
-    drives it to step or swing; the next walking command restarts it from there. A clock that `runs` (policies
+    Walking, the clock runs on. Under a standing command a clock that `holds` runs on to the next double
+    support, the end of the step under way (phase 0 or 0.5, both feet on the floor), and stops there, so a
+    standing robot sees a constant clock and nothing drives it to step or swing; the next walking command
+    restarts it from there, with the other leg than the one that stepped last. A clock that `runs` (policies
     before hiwalk-policy/4) never stops.
     """
     later = phase + cycles
     if standing_clock == "runs":
         return later % 1.0
-    return xp.where(standing & ((later >= 1.0) | (phase == 0.0)), 0.0 * later, later % 1.0)
+    step = xp.floor(2.0 * phase)  # 0: the right leg's half of the cycle, 1: the left's
+    at_boundary = 2.0 * phase == step
+    crossed = xp.floor(2.0 * later) > step
+    held = xp.where(at_boundary, phase, ((step + 1.0) / 2.0) % 1.0)
+    return xp.where(standing & (at_boundary | crossed), held, later % 1.0)
 
 
 def actor_frame(xp: Any, spec: ObservationSpec, *, phase: Any, command: Any, joint_pos_rel: Any,

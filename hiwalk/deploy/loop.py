@@ -55,9 +55,10 @@ class LoopConfig:
     ramp_min_s: float = 2.0  # the ramp to the default pose never takes less
     ramp_speed_rad_s: float = 0.5  # peak joint speed of the ramp: a long way takes longer than ramp_min_s
     # Ending while walking: the policy with a zero command at least this long (the robot stops travelling; the
-    # policy steps in place), then it hands over in the double support that closes the gait cycle (phase near
-    # 0: |sin(2 pi phase)| under `double_support`, cos > 0), both feet on the floor as training's gait reference
-    # has it. On the mock the shipped policy's hand-over at phase 0.5 fell backwards; at phase 0 it stood.
+    # policy steps in place), then it hands over in a double support (|sin(2 pi phase)| under `double_support`),
+    # both feet on the floor as training's gait reference has it. A clock that holds under a standing command
+    # has stopped in one by then (phase 0 or 0.5). A clock that runs (hiwalk-policy/3 and before): only in the
+    # one that closes the cycle (cos > 0); on the mock v1's hand-over at phase 0.5 fell backwards, at 0 it stood.
     stop_settle_s: float = 1.0
     double_support: float = 0.2
     # Sitting down: back to the default pose (a policy's last target is not a pose to hold), stand there until
@@ -418,7 +419,8 @@ class DeployLoop:
         if self.machine.state is not State.STOP or self.machine.time_in_state(now) < self.config.stop_settle_s:
             return False
         angle = 2.0 * math.pi * self.driver.phase
-        return abs(math.sin(angle)) < self.config.double_support and math.cos(angle) > 0.0
+        both_down = abs(math.sin(angle)) < self.config.double_support
+        return both_down and (self.driver.standing_clock == "holds" or math.cos(angle) > 0.0)
 
     def _take(self, transition: Transition | None, now: float) -> None:
         """Log a transition and do what entering its target state needs."""

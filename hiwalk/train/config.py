@@ -99,7 +99,7 @@ class GaitConfig:
     arm_amplitude: Number = Field(0.25, ge=0, description="rad; each arm follows the opposite hip")
     double_support: Number = Field(0.1, ge=0, le=1, description="|sin| below this: both feet in stance")
     standing_clock: Literal["runs", "holds"] = Field("holds", description=(
-        "under a standing command the gait clock holds at the end of its cycle, or runs on (hiwalk-policy/3)"))
+        "under a standing command the gait clock holds at the end of the step, or runs on (hiwalk-policy/3)"))
 
 
 @section("commands")

@@ -1,5 +1,5 @@
 """The deploy's gait clock: it advances with the session's time, under the command the policy sees, as
-training's environment advances it; a hiwalk-policy/4 clock holds at the end of its cycle while standing."""
+training's environment advances it; a hiwalk-policy/4 clock holds at the end of the step while standing."""
 
 from __future__ import annotations
 
@@ -51,8 +51,8 @@ def test_the_clock_advances_with_time_and_holds_only_when_the_policy_says_so(pol
     driver = driver_with_clock(policy_path, tmp_path, standing_clock)
     cycle = driver.cycle_time
     assert phase_seen(driver, 10.0, WALK) == 0.0  # a new episode starts its clock at 0
-    assert phase_seen(driver, 10.0 + 0.2 * cycle, WALK) == pytest.approx(0.2)
-    assert phase_seen(driver, 10.0 + 0.7 * cycle, STAND) == pytest.approx(0.7)  # mid-cycle: it runs on
+    assert phase_seen(driver, 10.0 + 0.6 * cycle, WALK) == pytest.approx(0.6)
+    assert phase_seen(driver, 10.0 + 0.8 * cycle, STAND) == pytest.approx(0.8)  # mid-step: it runs on
     stopped = phase_seen(driver, 10.0 + 1.1 * cycle, STAND)
     later = phase_seen(driver, 10.0 + 2.9 * cycle, STAND)
     restarted = phase_seen(driver, 10.0 + 3.2 * cycle, WALK)
@@ -60,5 +60,6 @@ def test_the_clock_advances_with_time_and_holds_only_when_the_policy_says_so(pol
         assert (stopped, later, restarted) == (0.0, 0.0, pytest.approx(0.3))
     else:
         assert (stopped, later, restarted) == (pytest.approx(0.1), pytest.approx(0.9), pytest.approx(0.2))
+    assert phase_seen(driver, 10.0 + 3.6 * cycle, STAND) == pytest.approx(0.5 if standing_clock == "holds" else 0.6)
     driver.reset()
     assert phase_seen(driver, 99.0, WALK) == 0.0

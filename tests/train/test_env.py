@@ -79,7 +79,7 @@ def phase_seen(obs: dict) -> torch.Tensor:
 
 
 @pytest.mark.parametrize("standing_clock", ["holds", "runs"])
-def test_the_gait_clock_holds_at_the_end_of_its_cycle_under_a_standing_command(standing_clock: str) -> None:
+def test_the_gait_clock_holds_at_the_end_of_the_step_under_a_standing_command(standing_clock: str) -> None:
     cfg = config(2)
     cfg.gait.standing_clock = standing_clock
     env = HiWalkEnv(cfg, ROBOT)
@@ -89,12 +89,12 @@ def test_the_gait_clock_holds_at_the_end_of_its_cycle_under_a_standing_command(s
         obs, *_ = env.step(torch.zeros(2, 14))
     held = 0.0 if standing_clock == "holds" else 4 * step
     torch.testing.assert_close(phase_seen(obs), torch.tensor([4 * step, held]), atol=1e-5, rtol=0)
-    env.commands.standing[:] = torch.tensor([True, False])  # robot 0 stops mid-cycle, robot 1 starts walking
-    steps_to_end = round((1.0 - 4 * step) / step)
+    env.commands.standing[:] = torch.tensor([True, False])  # robot 0 stops mid-step, robot 1 starts walking
+    steps_to_end = round((0.5 - 4 * step) / step)
     for _ in range(steps_to_end + 3):
         obs, *_ = env.step(torch.zeros(2, 14))
     walked = (4 + steps_to_end + 3) * step % 1.0
-    expected = [0.0, (steps_to_end + 3) * step] if standing_clock == "holds" else [walked, walked]
+    expected = [0.5, (steps_to_end + 3) * step] if standing_clock == "holds" else [walked, walked]
     torch.testing.assert_close(phase_seen(obs), torch.tensor(expected), atol=1e-4, rtol=0)
 
 

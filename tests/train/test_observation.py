@@ -96,16 +96,18 @@ def test_a_walking_gait_clock_runs_and_wraps_into_the_unit_interval() -> None:
         np.testing.assert_allclose(later, [0.04, 0.29, 0.94, 0.03], atol=1e-12)
 
 
-def test_a_holding_clock_runs_to_the_end_of_its_cycle_under_standing_and_stays_at_zero() -> None:
+def test_a_holding_clock_runs_to_the_next_double_support_under_standing_and_stays_there() -> None:
     standing = np.ones(4, bool)
     later = advance_gait_phase(np, np.array([0.0, 0.25, 0.9, 0.99]), 0.04, standing, "holds")
     np.testing.assert_allclose(later, [0.0, 0.29, 0.94, 0.0], atol=1e-12)
-    phase = np.array([0.5])
-    for _ in range(30):  # 30 steps of 0.04 cycles: past the end of the cycle, then held
-        phase = advance_gait_phase(np, phase, 0.04, standing[:1], "holds")
-    assert phase[0] == 0.0
+    phase = np.array([0.3, 0.7])
+    for _ in range(30):  # 30 steps of 0.04 cycles: past the end of the step under way, then held
+        phase = advance_gait_phase(np, phase, 0.04, standing[:2], "holds")
+    assert phase.tolist() == [0.5, 0.0]  # the next double support: the left leg steps next, then the right
     # a walking command restarts it from there
-    np.testing.assert_allclose(advance_gait_phase(np, phase, 0.04, ~standing[:1], "holds"), [0.04])
+    np.testing.assert_allclose(advance_gait_phase(np, phase, 0.04, ~standing[:2], "holds"), [0.54, 0.04])
+    # a step held at its end stays held, however long the gap (a deploy's missed periods)
+    assert advance_gait_phase(np, 0.3, 2.7, True, "holds") == 0.5
 
 
 def test_a_running_clock_ignores_standing() -> None:
