@@ -176,7 +176,7 @@ class PolicyMetadata:
     @property
     def standing_clock(self) -> Literal["holds", "runs"]:
         """What the gait clock does under a standing command (`advance_gait_phase`)."""
-        return self.gait["standing_clock"] if self.gait is not None and "standing_clock" in self.gait else "runs"
+        return "runs" if self.gait is None else self.gait.get("standing_clock", "runs")
 
     def to_json(self) -> str:
         record = dataclasses.asdict(self)

@@ -122,6 +122,7 @@ class HiWalkEnv(VecEnv):
         self.cfg, self.robot, self.device = cfg, robot, torch.device(device)
         self.num_envs, self.num_actions = cfg.env.num_envs, len(robot.policy_joints)
         self.policy_dt, self.decimation = timing.policy_dt, timing.decimation
+        self._cycles_per_step = self.policy_dt / cfg.gait.cycle_time  # how far one step moves the gait clock
         self.max_episode_length = math.ceil(cfg.env.episode_length_s / self.policy_dt)
         self._episode_steps = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self._gait_phase = torch.zeros(self.num_envs, device=self.device)
@@ -184,7 +185,7 @@ class HiWalkEnv(VecEnv):
         """rsl-rl's `init_at_random_ep_len` spreads the episodes' starts this way: the gait clocks spread with them,
         as if each had walked that long, so the first rollouts do not step in unison."""
         self._episode_steps = steps
-        self._gait_phase = (steps * (self.policy_dt / self.cfg.gait.cycle_time)) % 1.0
+        self._gait_phase = (steps * self._cycles_per_step) % 1.0
 
     @_one_torch_thread
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
@@ -199,8 +200,8 @@ class HiWalkEnv(VecEnv):
         self.backend.step(self.decimation)
         self._episode_steps += 1
         self.commands.step()
-        self._gait_phase = advance_gait_phase(torch, self._gait_phase, self.policy_dt / self.cfg.gait.cycle_time,
-                                              self.commands.standing, self.cfg.gait.standing_clock)
+        self._gait_phase = advance_gait_phase(torch, self._gait_phase, self._cycles_per_step, self.commands.standing,
+                                              self.cfg.gait.standing_clock)
 
         snapshot = self._measure()
         state = snapshot.state
