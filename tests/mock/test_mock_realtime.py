@@ -84,13 +84,24 @@ def test_hiwalk_mock_holds_the_robot_until_a_host_speaks(capsys, channels):
 
 def test_hiwalk_mock_runs_for_the_time_asked_from_the_first_frame(capsys, channels):
     host = MotorBus(ROBOT, interface="virtual", channels=channels)
-    speak = threading.Timer(0.3, lambda: host.send(JointCommand.idle(Mode.STOP, N)))
+    done = threading.Event()
+
+    def speak() -> None:
+        # from 0.3 s on, every 50 ms, as a host does: a single frame is lost if it comes before the mock listens
+        done.wait(0.3)
+        while not done.wait(0.05):
+            host.send(JointCommand.idle(Mode.STOP, N))
+
+    speaker = threading.Thread(target=speak)
     with host:
         started = time.monotonic()
-        speak.start()
-        assert main(["--can", ",".join(channels.values()), "--interface", "virtual", "--seconds", "0.8"]) == 0
+        speaker.start()
+        try:
+            assert main(["--can", ",".join(channels.values()), "--interface", "virtual", "--seconds", "0.8"]) == 0
+        finally:
+            done.set()
+            speaker.join()
         wall = time.monotonic() - started
-        speak.join()
     out = capsys.readouterr().out
     assert "a host spoke; simulating from 0.00 s" in out
     simulated = float(re.search(r"stopped at ([\d.]+) s simulated", out).group(1))
