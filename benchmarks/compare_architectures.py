@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from hiwalk.robot import load_robot
 from hiwalk.train.cli import LOG_FILE
 from hiwalk.train.config import PRESETS, ConfigError, TrainConfig, apply_overrides, parse_override, preset
 from hiwalk.train.models import ModelSetupError
@@ -58,19 +59,21 @@ FPS = "Perf/total_fps"
 VALUE_LOSS = "Loss/value"
 SURROGATE_LOSS = "Loss/surrogate"
 
+# Table III compares the families as the paper has them: the recurrent ones unmirrored, like the others.
 ARCH_SETTINGS: dict[str, tuple[str, ...]] = {
     "mlp": ("model.arch=mlp",),
-    "gru": ("model.arch=gru",),
+    "gru": ("model.arch=gru", "model.mirror=false"),
     "cnn1d": ("model.arch=cnn1d",),
-    "lstm": ("model.arch=lstm",),
-    "lstm_no_arm": ("model.arch=lstm", "rewards.arm_and_coordination=false"),
+    "lstm": ("model.arch=lstm", "model.mirror=false"),
+    "lstm_no_arm": ("model.arch=lstm", "model.mirror=false", "rewards.arm_and_coordination=false"),
 }
 LABELS = {"mlp": "Original (MLP)", "gru": "GRU", "cnn1d": "CNN1D", "lstm": "LSTM",
           "lstm_no_arm": "LSTM, no arm/coordination rewards"}
 # what makes the comparison fair is set by its own options, never by --set
 OWN_SETTINGS = {"observation.layout": "--layout", "env.num_envs": "--num-envs", "runner.seed": "--seeds",
                 "runner.max_iterations": "--iterations", "model.arch": "--archs",
-                "rewards.arm_and_coordination": "--archs ...,lstm_no_arm"}
+                "rewards.arm_and_coordination": "--archs ...,lstm_no_arm",
+                "model.mirror": "--archs; each family is compared unmirrored, as Table III has it"}
 REFERENCE_ARCH = "mlp"  # the other architectures are timed to this one's peak reward
 # settings a run may be resumed with changed: how long and on how many threads, not what it learns
 RUNTIME_SETTINGS = ("runner.max_iterations", "env.num_threads")
@@ -284,6 +287,7 @@ def plan_runs(archs: Sequence[str], seeds: Sequence[int], preset_name: str, layo
             raise UsageError(f"--set {text}: the comparison sets {key} itself (use {OWN_SETTINGS[key]})")
     if physics_threads is not None and not any(parse_override(t)[0] == "env.num_threads" for t in extra):
         extra = (*extra, f"env.num_threads={physics_threads}")
+    robot = load_robot()
     specs = []
     for arch in archs:
         for seed in seeds:
@@ -291,7 +295,7 @@ def plan_runs(archs: Sequence[str], seeds: Sequence[int], preset_name: str, layo
                          f"runner.seed={seed}", f"runner.max_iterations={iterations}", *ARCH_SETTINGS[arch])
             try:
                 config = apply_overrides(preset(preset_name), list(overrides))
-                build_train_cfg(config)
+                build_train_cfg(config, robot)
             except (ConfigError, ModelSetupError) as exc:
                 raise UsageError(f"{arch}: {exc}") from None
             specs.append(RunSpec(arch, seed, config, overrides))

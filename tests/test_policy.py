@@ -32,7 +32,7 @@ ROBOT = load_robot()
 
 def export(path, arch: str):
     cfg = apply_overrides(preset("default"), [f"model.arch={arch}", "env.num_envs=4"])
-    runner = OnPolicyRunner(null_env_for(cfg, ROBOT), build_train_cfg(cfg), log_dir=None)
+    runner = OnPolicyRunner(null_env_for(cfg, ROBOT), build_train_cfg(cfg, ROBOT), log_dir=None)
     export_policy(runner, cfg, ROBOT, path, check=False)
     return path
 

@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         robot = load_robot(args.robot)
-        cfg, run_dir = _resolve_run(args)
+        cfg, run_dir = _resolve_run(args, robot)
     except _USER_ERRORS as exc:
         parser.exit(2, f"hiwalk-train: error: {exc}\n")
     if args.background:
@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _resolve_run(args: argparse.Namespace) -> tuple[TrainConfig, Path]:
+def _resolve_run(args: argparse.Namespace, robot: Robot) -> tuple[TrainConfig, Path]:
     """The config and run directory, checked before anything is written or spawned."""
     from hiwalk.train.runner import CONFIG_FILE, build_train_cfg, check_run_dir, distributed_rank, load_config
 
@@ -145,7 +145,7 @@ def _resolve_run(args: argparse.Namespace) -> tuple[TrainConfig, Path]:
     if world_size > 1 and cfg.runner.device.startswith("cuda"):
         # torchrun: each process its own GPU, as rsl-rl's multi-GPU training expects
         cfg = apply_overrides(cfg, [f"runner.device=cuda:{os.getenv('LOCAL_RANK', '0')}"])
-    build_train_cfg(cfg)  # refuses model/batch settings that cannot be built, before the run starts
+    build_train_cfg(cfg, robot)  # refuses model/batch settings that cannot be built, before the run starts
     return cfg, run_dir
 
 

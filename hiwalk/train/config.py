@@ -185,6 +185,8 @@ class ModelConfig:
 
     arch: Arch = Field("lstm", description="network family of the actor")
     rnn_hidden_dim: Integer = Field(128, ge=1, description="recurrent state size (lstm, gru)")
+    mirror: Flag = Field(True, description="an lstm or gru actor is left-right symmetric by construction: it "
+                                           "averages its actions with those for the mirrored observation")
     actor_hidden_dims: Sizes = Field((256, 128), description="actor MLP layer widths")
     critic_hidden_dims: Sizes = Field((256, 256, 128), description="critic MLP layer widths")
     critic_temporal: Flag = Field(True, description="the critic has a temporal module like the actor's (else an MLP)")
@@ -281,7 +283,8 @@ PRESETS = ("default", "paper")
 
 
 def preset(name: str) -> TrainConfig:
-    """`default`: the CPU setup (512 envs, one observation frame: the LSTM remembers). `paper`: Table II."""
+    """`default`: the CPU setup (512 envs, one observation frame: the LSTM remembers; a mirrored actor).
+    `paper`: Table II, its actor as the paper has it, unmirrored."""
     if name == "default":
         # entropy 0.005 keeps exploring with few samples per update; the critic sees privileged state and
         # needs no memory, and an MLP critic halves the update (docs/training.md)
@@ -294,7 +297,7 @@ def preset(name: str) -> TrainConfig:
             observation=ObservationSpec(layout="paper"),
             algorithm=AlgorithmConfig(num_learning_epochs=2, gamma=0.994, lam=0.95, entropy_coef=0.001,
                                       learning_rate=1e-5),
-            model=ModelConfig(arch="lstm", rnn_hidden_dim=128),
+            model=ModelConfig(arch="lstm", rnn_hidden_dim=128, mirror=False),
         )
     raise ConfigError(f"preset: expected one of {', '.join(PRESETS)}, got {name!r}")
 

@@ -22,15 +22,16 @@ from typing import Any
 import numpy as np
 import onnx
 import torch
-from rsl_rl.models import MLPModel, RNNModel
+from rsl_rl.models import MLPModel
 from rsl_rl.runners import OnPolicyRunner
+from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
 from hiwalk.policy import ACTIONS_OUTPUT, OBS_INPUT, OnnxPolicy
 from hiwalk.policy_file import PolicyMetadata, stamp
 from hiwalk.robot import Robot
 from hiwalk.train.config import TrainConfig, control_timing, preset
-from hiwalk.train.models import model_cfgs
+from hiwalk.train.models import configured_model_cfgs
 
 OPSET = 18
 PARITY_TOLERANCE = 1e-5
@@ -178,11 +179,9 @@ def export_untrained_lstm(robot: Robot, path: str | Path, seed: int = 0) -> Path
     """An untrained LSTM actor of the `default` preset, exported as training exports it: a real policy's
     shapes, metadata and inference cost, for wiring, testing and timing the deploy stack."""
     cfg = preset("default")
-    actor_cfg, _ = model_cfgs("lstm", actor_frames=cfg.observation.actor_frames,
-                              critic_frames=cfg.observation.critic_frames)
-    actor_cfg.pop("class_name")
+    actor_class, actor_cfg = resolve_class(configured_model_cfgs(cfg, robot)[0])
     torch.manual_seed(seed)
     obs = TensorDict({"policy": torch.zeros(1, cfg.observation.actor_dim)}, batch_size=[1])
-    actor = RNNModel(obs, {"actor": ["policy"]}, "actor", len(robot.policy_joints), **actor_cfg)
+    actor = actor_class(obs, {"actor": ["policy"]}, "actor", len(robot.policy_joints), **actor_cfg)
     export_policy(actor, cfg, robot, path)
     return Path(path)

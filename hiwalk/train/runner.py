@@ -43,7 +43,7 @@ from hiwalk.schema import read_yaml
 from hiwalk.train.config import ConfigError, TrainConfig
 from hiwalk.train.errors import CheckpointError
 from hiwalk.train.export import export_policy
-from hiwalk.train.models import model_cfgs
+from hiwalk.train.models import RECURRENT_CLASSES, configured_model_cfgs
 
 log = logging.getLogger(__name__)
 CONFIG_FILE = "config.yaml"
@@ -86,17 +86,12 @@ def load_checkpoint(path: str | Path, map_location: str | None = None) -> dict[s
     return loaded
 
 
-def build_train_cfg(cfg: TrainConfig, run_name: str | None = None) -> dict[str, Any]:
+def build_train_cfg(cfg: TrainConfig, robot: Robot, run_name: str | None = None) -> dict[str, Any]:
     """The rsl-rl 5.5 train_cfg dict (runner keys, obs_groups, algorithm, actor, critic, logger)."""
-    model, algorithm = cfg.model, cfg.algorithm
-    actor, critic = model_cfgs(
-        model.arch, actor_frames=cfg.observation.actor_frames, critic_frames=cfg.observation.critic_frames,
-        rnn_hidden_dim=model.rnn_hidden_dim, actor_hidden_dims=model.actor_hidden_dims,
-        critic_hidden_dims=model.critic_hidden_dims, critic_temporal=model.critic_temporal,
-        conv_channels=model.conv_channels, kernel_size=model.kernel_size, activation=model.activation,
-        init_noise_std=model.init_noise_std, obs_normalization=model.obs_normalization)
+    algorithm = cfg.algorithm
+    actor, critic = configured_model_cfgs(cfg, robot)
     # Recurrent mini-batches split environments, flat ones split samples; either way every batch needs one.
-    recurrent = "RNNModel" in (actor["class_name"], critic["class_name"])
+    recurrent = any(part["class_name"] in RECURRENT_CLASSES for part in (actor, critic))
     units = cfg.env.num_envs if recurrent else cfg.env.num_envs * cfg.runner.num_steps_per_env
     if cfg.runner.logger == "wandb" and (missing := missing_extra("wandb")):
         raise ConfigError(f"runner.logger: wandb {missing}")
@@ -251,7 +246,7 @@ class HiWalkRunner(OnPolicyRunner):
                  run_name: str = "run") -> None:
         self.train_config = cfg
         self.robot = robot
-        super().__init__(env, build_train_cfg(cfg, run_name), log_dir=str(run_dir) if run_dir else None,
+        super().__init__(env, build_train_cfg(cfg, robot, run_name), log_dir=str(run_dir) if run_dir else None,
                          device=cfg.runner.device)
         self._details = (run_dir / DETAILS_FILE).open("a", buffering=1) if run_dir else None
         self.logger = ProgressLogger(

@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 import torch
 
+from hiwalk.robot import load_robot
+
 TORCHRUN = Path(sys.executable).with_name("torchrun")
 
 # Each process trains on the zero-cost env (its observations drawn from the process's seed, so the two see
@@ -61,9 +63,9 @@ def test_under_torchrun_each_process_takes_its_own_gpu_and_only_rank_0_checks_th
     monkeypatch.setenv("RANK", "1")
     monkeypatch.setenv("LOCAL_RANK", "1")
     args = cli._train_parser().parse_args(["--device", "cuda", "--runs-dir", str(tmp_path), "--run-name", "walk"])
-    cfg, run_dir = cli._resolve_run(args)
+    cfg, run_dir = cli._resolve_run(args, load_robot())
     assert cfg.runner.device == "cuda:1" and run_dir == tmp_path / "walk"
     monkeypatch.setenv("RANK", "0")
     monkeypatch.setenv("LOCAL_RANK", "0")
     with pytest.raises(cli.ConfigError):   # rank 0 refuses to start a new run over an old one
-        cli._resolve_run(args)
+        cli._resolve_run(args, load_robot())

@@ -27,7 +27,7 @@ def trained(arch: str, layout: str, *extra: str, seed: int = 0):
         f"model.arch={arch}", f"observation.layout={layout}", "env.num_envs=6", "runner.num_steps_per_env=5",
         "algorithm.num_mini_batches=2", "algorithm.num_learning_epochs=1", *extra])
     torch.manual_seed(seed)
-    runner = OnPolicyRunner(null_env_for(cfg, ROBOT, seed=seed), build_train_cfg(cfg), log_dir=None)
+    runner = OnPolicyRunner(null_env_for(cfg, ROBOT, seed=seed), build_train_cfg(cfg, ROBOT), log_dir=None)
     runner.learn(1)
     return runner, cfg
 

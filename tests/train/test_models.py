@@ -21,18 +21,19 @@ def tiny(arch: str, layout: str, *extra: str):
 
 
 def runner_for(cfg) -> OnPolicyRunner:
-    return OnPolicyRunner(null_env_for(cfg, ROBOT), build_train_cfg(cfg), log_dir=None)
+    return OnPolicyRunner(null_env_for(cfg, ROBOT), build_train_cfg(cfg, ROBOT), log_dir=None)
 
 
-@pytest.mark.parametrize(("arch", "layout", "actor_class", "recurrent"), [
-    ("lstm", "lean", "RNNModel", True),
-    ("gru", "lean", "RNNModel", True),
-    ("mlp", "lean", "MLPModel", False),
-    ("cnn1d", "paper", "CNN1DModel", False),
-    ("lstm", "paper", "RNNModel", True),
+@pytest.mark.parametrize(("arch", "layout", "extra", "actor_class", "recurrent"), [
+    ("lstm", "lean", (), "MirroredRNNModel", True),
+    ("gru", "lean", (), "MirroredRNNModel", True),
+    ("lstm", "lean", ("model.mirror=false",), "RNNModel", True),
+    ("mlp", "lean", (), "MLPModel", False),
+    ("cnn1d", "paper", (), "CNN1DModel", False),
+    ("lstm", "paper", (), "MirroredRNNModel", True),
 ])
-def test_each_arch_builds_and_one_update_changes_both_networks(arch, layout, actor_class, recurrent):
-    runner = runner_for(tiny(arch, layout))
+def test_each_arch_builds_and_one_update_changes_both_networks(arch, layout, extra, actor_class, recurrent):
+    runner = runner_for(tiny(arch, layout, *extra))
     actor, critic = runner.alg.actor, runner.alg.critic
     assert type(actor).__name__ == actor_class and actor.is_recurrent == recurrent
     if arch in ("lstm", "gru"):
@@ -82,15 +83,15 @@ def test_cnn1d_convolves_along_time_not_across_values():
 
 def test_cnn1d_needs_a_frame_history():
     with pytest.raises(ModelSetupError, match=r"model.arch: cnn1d .* 1 frame\(s\)"):
-        build_train_cfg(tiny("cnn1d", "lean"))
+        build_train_cfg(tiny("cnn1d", "lean"), ROBOT)
     with pytest.raises(ModelSetupError, match=r"model\.kernel_size"):
-        build_train_cfg(tiny("cnn1d", "paper", "model.kernel_size=1"))
+        build_train_cfg(tiny("cnn1d", "paper", "model.kernel_size=1"), ROBOT)
 
 
 def test_more_recurrent_mini_batches_than_environments_is_refused():
     with pytest.raises(ConfigError, match=r"algorithm\.num_mini_batches: 16 .* 8"):
-        build_train_cfg(tiny("lstm", "lean", "algorithm.num_mini_batches=16"))
-    build_train_cfg(tiny("mlp", "lean", "algorithm.num_mini_batches=16"))  # flat batches split 48 samples
+        build_train_cfg(tiny("lstm", "lean", "algorithm.num_mini_batches=16"), ROBOT)
+    build_train_cfg(tiny("mlp", "lean", "algorithm.num_mini_batches=16"), ROBOT)  # flat batches split 48 samples
 
 
 @pytest.mark.filterwarnings("ignore:`torch.jit.script` is deprecated:DeprecationWarning")
