@@ -263,7 +263,8 @@ def _raw_actions(path: Path, steps: int = 50) -> np.ndarray:
     """onnxruntime on the file as it is, recurrent state carried: what the network computes."""
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     obs = np.random.default_rng(0).normal(size=(steps, 1, 53)).astype(np.float32)
-    h = c = np.zeros((1, 1, 128), np.float32)
+    state_size = session.get_inputs()[1].shape[2]
+    h = c = np.zeros((1, 1, state_size), np.float32)
     actions = []
     for row in obs:
         action, h, c = session.run(["actions", "h_out", "c_out"], {"obs": row, "h_in": h, "c_in": c})
