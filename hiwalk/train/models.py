@@ -239,20 +239,21 @@ class MirroredRNNModel(RNNModel):
 
 def _unpacked(state: HiddenState) -> HiddenState:
     """(layers, N, 2 * hidden) side by side -> (layers, 2N, hidden), the observation's stream first."""
-    if state is None:
-        return None
-    if isinstance(state, tuple):
-        return tuple(_unpacked(part) for part in state)  # type: ignore[return-value]
-    return torch.cat(state.chunk(2, dim=-1), dim=-2)
+    return _regrouped(state, split=-1, join=-2)
 
 
 def _packed(state: HiddenState) -> HiddenState:
     """Inverse of `_unpacked`."""
+    return _regrouped(state, split=-2, join=-1)
+
+
+def _regrouped(state: HiddenState, split: int, join: int) -> HiddenState:
+    """Each tensor of `state` cut in two along `split` (the two streams) and the halves joined along `join`."""
     if state is None:
         return None
     if isinstance(state, tuple):
-        return tuple(_packed(part) for part in state)  # type: ignore[return-value]
-    return torch.cat(state.chunk(2, dim=-2), dim=-1)
+        return tuple(_regrouped(part, split, join) for part in state)  # type: ignore[return-value]
+    return torch.cat(state.chunk(2, dim=split), dim=join)
 
 
 class _OnnxMirroredRNN(nn.Module):
