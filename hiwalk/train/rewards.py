@@ -165,6 +165,13 @@ def feet_clearance(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch
     return torch.sum(near_target & ~s.stance_mask, dim=1).float()
 
 
+def swing_foot_lift(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
+    """sum over swing feet (not in the stance mask) of clamp(z_sole / z_target, 0, 1): the way up to the
+    clearance target that feet_clearance pays only within its band."""
+    lift = (s.foot_pos[..., 2] / c.feet_clearance_target).clamp(0.0, 1.0)
+    return torch.sum(lift * ~s.stance_mask, dim=1)
+
+
 def feet_contact_number(s: RewardState, g: ManagerSignals, c: RewardsConfig) -> torch.Tensor:
     """mean over feet of (1 if contact == stance mask else -0.3)."""
     return torch.where(s.foot_contact == s.stance_mask, 1.0, -0.3).mean(dim=1)

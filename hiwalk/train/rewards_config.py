@@ -41,6 +41,9 @@ ARM_SPEED = ("arm_speed_min", "arm_speed_max", "arm_speed_opt", "arm_speed_penal
 REWARD_TABLE: tuple[RewardTerm, ...] = (
     RewardTerm("joint_pos", 1.2),
     RewardTerm("feet_clearance", 1.0, ("feet_clearance_target", "feet_clearance_tolerance")),
+    # the gait reference lifts a swing foot 1.9 cm, below feet_clearance's 3-5 cm band: fresh runs shuffled,
+    # their feet on the floor, for 1,400 iterations, and could walk forward but not turn or side-step
+    RewardTerm("swing_foot_lift", 1.0, ("feet_clearance_target",)),
     RewardTerm("feet_contact_number", 1.2),
     RewardTerm("feet_air_time", 1.0, ("feet_air_time_max",)),
     # feet_contact_number pays 0.78 for a foot down while standing; stepping in place after a stop still paid,

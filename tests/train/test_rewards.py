@@ -139,6 +139,8 @@ def test_foot_terms():
               foot_contact_force=[[200.0, 100.0], [700.0, 0.0], [0.0, 0.0]])
     g = signals(3)
     close(R.feet_clearance(s, g, CFG), [1.0, 1.0, 0.0])
+    # swing feet only, linear up to the 0.04 m target: 0.02 m is half way, 0.041 and 0.045 are there
+    close(R.swing_foot_lift(s, g, CFG), [1.0, 0.5 + 1.0, 0.0])
     # contact vs stance: (T,F)/(F,T) -> both wrong; (T,T)/(F,F) -> both wrong; (F,T)/(T,T) -> one right
     close(R.feet_contact_number(s, g, CFG), [-0.3, -0.3, (1 - 0.3) / 2])
     close(R.feet_air_time(s, g, CFG), [0.3 + 0.4, 0.0, 0.0])
