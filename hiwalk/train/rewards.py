@@ -612,6 +612,10 @@ class RewardManager:
         total = weighted.sum(dim=1)
         return total.clamp(min=0.0) if self.cfg.only_positive_rewards else total
 
+    def running_sums(self) -> dict[str, torch.Tensor]:
+        """Each active term's weighted sum (N,) over every robot's episode so far (a copy)."""
+        return {name: self._episode_sums[:, i].clone() for i, name in enumerate(self.term_names)}
+
     def reset(self, env_ids: torch.Tensor | Sequence[int]) -> dict[str, float]:
         """Mean episode sum of each term over `env_ids` (ids or a bool mask), for
         extras["log"]["/rewards/<term>"]; then zeroes those sums and the envs' gait history. {} for no env."""
