@@ -27,6 +27,7 @@ import torch
 import yaml
 
 from hiwalk.cli_args import OneLineParser, non_negative_int, positive_int, positive_seconds
+from hiwalk.deploy.commands import CommandError, FixedCommand
 from hiwalk.eval.errors import EvalError
 from hiwalk.eval.rollout import env_config, hold_commands, load_policy, make_env, randomization_settings, rollout
 from hiwalk.policy import PolicyFileError, PolicyMismatchError
@@ -98,15 +99,15 @@ def tables(audits: dict[tuple[str, str], Audit], policies: Sequence[str], comman
 
 
 def _command(text: str) -> tuple[str, tuple[float, float, float]]:
-    """NAME=VX,VY,WZ -> (NAME, (vx, vy, wz))."""
+    """NAME=VX,VY,WZ -> (NAME, (vx, vy, wz)), the values read as hiwalk-deploy reads `--command vx,vy,wz`."""
     name, _, values = text.partition("=")
     try:
-        parts = tuple(float(v) for v in values.split(","))
-    except ValueError:
-        parts = ()
-    if not name or len(parts) != 3 or not all(np.isfinite(parts)):
-        raise argparse.ArgumentTypeError(f"expected NAME=VX,VY,WZ (m/s, m/s, rad/s), got {text!r}")
-    return name, (parts[0], parts[1], parts[2])
+        if not name:
+            raise CommandError(text)
+        vx, vy, wz = FixedCommand.parse(values).command(0.0)
+    except CommandError:
+        raise argparse.ArgumentTypeError(f"expected NAME=VX,VY,WZ (m/s, m/s, rad/s), got {text!r}") from None
+    return name, (float(vx), float(vy), float(wz))
 
 
 def column_names(paths: Sequence[Path]) -> list[str]:
