@@ -111,6 +111,9 @@ class CommandConfig:
     standing_fraction: Number = Field(0.25, ge=0, le=1, description="share of zero (standing) commands")
     single_axis_fraction: Number = Field(0.3, ge=0, le=1, description=(
         "share of the others with one axis only, the rest zero (turning on the spot, stepping sideways)"))
+    edge_fraction: Number = Field(0.3, ge=0, le=1, description=(
+        "share of the moving commands with one of their axes at its range's edge (top speed, fastest turn, "
+        "widest side-step), the others as drawn"))
     # legged_gym zeroes small commands too: a command just off zero asks for stepping that a network can hardly
     # tell from standing, and without a gap between the two it learns a dead zone (no turn at 0.4 rad/s).
     standing_deadband: Annotated[tuple[Annotated[Number, Field(ge=0, le=1)], ...],

@@ -99,3 +99,38 @@ def test_resampling_some_envs_leaves_the_others() -> None:
     commands.resample(torch.tensor([1, 3]))
     assert torch.equal(commands.command[[0, 2]], before[[0, 2]])
     assert torch.all(commands.command[[1, 3]] != before[[1, 3]])
+
+
+def at_edge(command: torch.Tensor) -> torch.Tensor:
+    """(n, 3) whether each axis sits on its range's low or high edge."""
+    low = torch.tensor([r[0] for r in RANGES])
+    high = torch.tensor([r[1] for r in RANGES])
+    return torch.isclose(command, low) | torch.isclose(command, high)
+
+
+def test_a_share_of_the_moving_commands_has_one_axis_at_its_edge_on_its_own_side() -> None:
+    plain = sampler(20000, standing_fraction=0.0, edge_fraction=0.0, standing_deadband=DEADBAND)
+    pushed = sampler(20000, standing_fraction=0.0, edge_fraction=0.3, standing_deadband=DEADBAND)
+    for commands in (plain, pushed):
+        commands.resample(torch.arange(20000))
+    assert not at_edge(plain.command).any()
+    edges = at_edge(pushed.command)
+    moving = ~pushed.standing
+    assert torch.all(edges.sum(dim=1) <= 1)
+    assert abs(edges.any(dim=1)[moving].float().mean().item() - 0.3) < 0.02
+    # the same draws, one axis moved outward: its sign kept, the other axes as they were
+    changed = pushed.command != plain.command
+    assert torch.equal(changed, edges)
+    assert torch.all(torch.sign(pushed.command[changed]) == torch.sign(plain.command[changed]))
+    assert torch.all(pushed.command[changed].abs() >= plain.command[changed].abs())
+    # every axis has its turn, also beside another moving axis (the top speed while turning)
+    both = (pushed.command != 0).sum(dim=1) >= 2
+    for axis in range(3):
+        assert (edges[:, axis] & both).float().mean().item() > 0.03
+
+
+def test_with_every_command_pushed_each_moving_one_has_an_axis_at_its_edge() -> None:
+    commands = sampler(5000, standing_fraction=0.2, edge_fraction=1.0, standing_deadband=DEADBAND)
+    commands.resample(torch.arange(5000))
+    moving = ~commands.standing
+    assert torch.all(at_edge(commands.command).any(dim=1) == moving)
