@@ -94,6 +94,7 @@ class CommandRecord(TypedDict):
     resample_interval_s: Positive
     standing_fraction: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
     single_axis_fraction: NotRequired[Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]]
+    edge_fraction: NotRequired[Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]]
     # vx, vy, wz: an axis within it was drawn as zero; absent (policies before it): none
     standing_deadband: NotRequired[Annotated[list[Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]],
                                              Field(min_length=3, max_length=3)]]
