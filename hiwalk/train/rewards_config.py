@@ -131,7 +131,9 @@ class RewardsConfig:
 
     # Humanoid-Gym locomotion terms, scaled to the Hi (pelvis 0.46 m high at the default pose, feet 0.2 m
     # apart).
-    tracking_sharpness: Positive = Field(5.0, description="exp(-error^2 * this), HG tracking_sigma")
+    # HG's 5 keeps 97.6 % of the term at a 0.07 m/s error: too flat to pay for the evaluation's 0.05 m/s floors,
+    # which a fresh run then missed at the side-steps; 15 keeps 93 % there, and a fresh run meets them (docs/log)
+    tracking_sharpness: Positive = Field(15.0, description="exp(-error^2 * this), HG tracking_sigma (HG: 5)")
     # twice the evaluation's floors (0.05 m/s, 0.1 rad/s): the term is 0.61 at a floor, 0.14 at four of them
     cycle_tracking_lin_scale: Positive = Field(0.1, description="m/s, exp(-|cycle-mean error| / this)")
     cycle_tracking_ang_scale: Positive = Field(0.2, description="rad/s, exp(-|cycle-mean error| / this)")

@@ -74,9 +74,9 @@ def random_state(seed: int) -> tuple[R.RewardState, R.ManagerSignals]:
 def reward_values() -> dict[str, list[float]]:
     """Each term in each form on one random state; three steps of the default manager (each form, the arm
     ablation; unclipped, and clipped at 0) on three more, with the episode sums of its weighted terms."""
-    # the weights the golden file was written with: it pins the terms and the manager, not the tuning
+    # the weights and kernel the golden file was written with: it pins the terms and the manager, not the tuning
     golden_weights = {"tracking_lin_vel": 1.2, "tracking_ang_vel": 1.1, "track_vel_hard": 0.5}
-    cfg = RewardsConfig(weights={**RewardsConfig().weights, **golden_weights})
+    cfg = RewardsConfig(weights={**RewardsConfig().weights, **golden_weights}, tracking_sharpness=5.0)
     state, signals = random_state(0)
     values = {f"{name}/{form}": R.term_function(name, form)(state, signals, cfg).tolist()
               for name in TERM_NAMES for form in ("intent", "literal")}
