@@ -464,7 +464,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--eval-episodes", type=_at_least(0), default=0,
                         help="episodes of gait evaluation per final policy (0: skip)")
     parser.add_argument("--torch-threads", type=_at_least(0), default=0,
-                        help="hiwalk-train --torch-threads (0: half the cores; with --parallel N: cores/N)")
+                        help="hiwalk-train --torch-threads (0: hiwalk-train's default; with --parallel N: cores/N)")
     parser.add_argument("--parallel", type=_at_least(1), default=1,
                         help="runs trained at a time, each on cores/N physics threads (default 1)")
     parser.add_argument("--eager", action="store_true", help="hiwalk-train --eager: no torch.compile of the env")

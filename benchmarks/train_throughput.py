@@ -27,11 +27,11 @@ import torch
 from mujoco import batch as mujoco_batch
 
 from hiwalk.robot import Robot, load_robot
-from hiwalk.train.cli import set_torch_threads
 from hiwalk.train.config import TrainConfig, apply_overrides, control_timing, preset
 from hiwalk.train.env import HiWalkEnv
 from hiwalk.train.null_env import null_env_for
 from hiwalk.train.runner import HiWalkRunner
+from hiwalk.train.threads import learner_threads
 
 FLOOR = 0.8
 RANDOMISED_FIELDS = ("geom_friction", "geom_solref", "body_mass", "body_inertia", "body_ipos", "actuator_gainprm",
@@ -165,11 +165,12 @@ def main() -> int:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--env-only", action="store_true", help="only the environment vs raw physics table")
     parser.add_argument("--env-counts", nargs="+", type=int, default=[512, 2048], help="with --env-only")
-    parser.add_argument("--torch-threads", type=int, default=0, help="as hiwalk-train's (0: half the cores)")
+    parser.add_argument("--torch-threads", type=int, default=0,
+                        help="as hiwalk-train's (0: every core, half on a busy machine)")
     parser.add_argument("--eager", action="store_true",
                         help="the env without torch.compile (hiwalk-train --eager; the tests' env)")
     args = parser.parse_args()
-    set_torch_threads(args.torch_threads)
+    learner_threads(args.torch_threads)
     robot = load_robot()
     if args.env_only:
         cfg = apply_overrides(preset("default"), [f"observation.layout={args.layouts[0]}", *args.overrides])

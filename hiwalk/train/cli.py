@@ -66,7 +66,8 @@ def _train_parser() -> argparse.ArgumentParser:
                              "mujoco_batch)")
     parser.add_argument("--device", help="torch (and Warp) device: cpu or cuda:N (default: the config's, cpu)")
     parser.add_argument("--torch-threads", type=non_negative_int, default=0,
-                        help="torch intra-op threads (default 0: half the cores, at least one)")
+                        help="torch intra-op threads (default 0: every core, down to half of them once other "
+                             "processes slow the learner)")
     parser.add_argument("--background", action="store_true",
                         help="detach: train in a new session, output to runs/NAME/train.log")
     parser.add_argument("--eager", action="store_true",
@@ -85,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     if missing := missing_extra("gpu" if args.backend == "warp" else "train"):
         parser.exit(2, f"hiwalk-train: error: {missing}\n")
     from hiwalk.train.runner import POLICY_FILE, train
+    from hiwalk.train.threads import learner_threads
 
     try:
         robot = load_robot(args.robot)
@@ -93,13 +95,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.exit(2, f"hiwalk-train: error: {exc}\n")
     if args.background:
         return _spawn_background(argv if argv is not None else sys.argv[1:], run_dir)
-    set_torch_threads(args.torch_threads)
+    threads = learner_threads(args.torch_threads)
     signal.signal(signal.SIGTERM, _interrupt)
     try:
         if not args.eager:
             log.info(f"[{run_dir.name}] compiling the environment's tensor code with torch.compile (a minute or "
                   "two the first time on this machine, seconds once cached; --eager skips it)")
-        train(cfg, robot, run_dir, functools.partial(_make_env, compiled=not args.eager), resume=args.resume)
+        train(cfg, robot, run_dir, functools.partial(_make_env, compiled=not args.eager), resume=args.resume,
+              threads=threads)
     except _USER_ERRORS as exc:
         parser.exit(2, f"hiwalk-train: error: {exc}\n")
     except KeyboardInterrupt:
@@ -174,16 +177,6 @@ def _spawn_background(argv: list[str], run_dir: Path) -> int:
              f"  stop:    kill {process.pid}   (saves a checkpoint first)\n"
              f"  resume:  hiwalk-train --run-name {run_dir.name} --runs-dir {run_dir.parent} --resume")
     return 0
-
-
-def set_torch_threads(threads: int) -> None:
-    # Physics and network take turns, so on an idle machine each could use every core; but on a shared one
-    # OpenMP threads that wait for a descheduled sibling cost 3-10x (measured on 2 cores under load), so the
-    # default leaves a core's worth of slack.
-    """torch's intra-op threads: `threads`, or for 0 half the cores this process may use."""
-    import torch
-
-    torch.set_num_threads(threads if threads > 0 else max(1, len(os.sched_getaffinity(0)) // 2))
 
 
 def _interrupt(signum: int, frame: FrameType | None) -> None:

@@ -44,6 +44,7 @@ from hiwalk.train.config import ConfigError, TrainConfig
 from hiwalk.train.errors import CheckpointError
 from hiwalk.train.export import export_policy
 from hiwalk.train.models import RECURRENT_CLASSES, configured_model_cfgs
+from hiwalk.train.threads import LearnerThreads
 
 log = logging.getLogger(__name__)
 CONFIG_FILE = "config.yaml"
@@ -219,6 +220,7 @@ class ProgressLogger(Logger):
         self.details = details
         self.iterations_logged = 0
         self.timings: list[tuple[float, float]] = []  # (collect, learn) seconds per iteration of this session
+        self.threads: LearnerThreads | None = None
         self._session_start = time.monotonic()
 
     def log(self, it: int, start_it: int, total_it: int, collect_time: float, learn_time: float,
@@ -228,6 +230,8 @@ class ProgressLogger(Logger):
                         learn_time=learn_time, **kwargs)
         self.iterations_logged += 1
         self.timings.append((collect_time, learn_time))
+        if self.threads and (change := self.threads.observe(learn_time)):
+            log.info(f"[{self.run_name}] {change}")
         steps_per_iteration = self.cfg["num_steps_per_env"] * self.num_envs
         elapsed = time.monotonic() - self._session_start
         eta = elapsed / self.iterations_logged * (total_it - it - 1)
@@ -408,10 +412,12 @@ def train(
     *,
     resume: bool = False,
     run_name: str | None = None,
+    threads: LearnerThreads | None = None,
 ) -> HiWalkRunner:
     """Train until cfg.runner.max_iterations (counted over the whole run, resumed sessions included).
 
     Writes `cfg` to the run's config.yaml first. `make_env(cfg, robot, seed)` builds the environment.
+    `threads`, if given, sees every iteration's learning time and may lower torch's thread count.
     Ctrl-C or SIGTERM (as KeyboardInterrupt) saves a checkpoint of the last finished iteration, then
     re-raises.
     """
@@ -427,6 +433,7 @@ def train(
     torch.manual_seed(seed)
     env = make_env(cfg, robot, seed)
     runner = HiWalkRunner(env, cfg, robot, run_dir if rank == 0 else None, run_name or run_dir.name)
+    runner.logger.threads = threads
     if found:
         runner.resume(found[-1][1])
     remaining = cfg.runner.max_iterations - start
