@@ -2,7 +2,7 @@
 
 Physics (MuJoCo's own threads) and the network take turns, so on an idle machine the learner can use every core:
 on 2 cores, 2 torch threads make an iteration 1.44x faster than 1. On a shared machine OpenMP threads that wait
-for a descheduled sibling make the learner 3-10x slower at every core's worth of threads, and far less at half
+for a descheduled sibling make the learner 3-16x slower at every core's worth of threads, and far less at half
 (docs/training.md, "Threads"). `LearnerThreads` starts at every core unless the machine is already busy, and steps
 down to half for the rest of the session once the learner's time per iteration stays well above what it was.
 """
@@ -73,7 +73,7 @@ def busy_cores(seconds: float = 0.5, stat: Path = Path("/proc/stat")) -> float:
     waits meanwhile); the 1-minute load average where /proc/stat is not there to read."""
     def busy_and_total() -> tuple[int, int, int]:
         lines = stat.read_text().splitlines()
-        ticks = [int(field) for field in lines[0].split()[1:]]
+        ticks = [int(field) for field in lines[0].split()[1:9]]   # user .. steal; guest time is in user's
         cpus = sum(line.startswith("cpu") and line[3:4].isdigit() for line in lines)
         return sum(ticks) - ticks[3] - ticks[4], sum(ticks), cpus   # less idle and iowait
 
