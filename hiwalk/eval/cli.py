@@ -4,9 +4,10 @@
                 [--randomization train|off] [--trials random push coordination grid standing] [--output DIR]
     hiwalk-eval --run RUN_FOLDER [--output DIR]
 
-Prints a table (metric, value, floor, pass), the command grid and the push curve, and writes DIR/eval.json and
-PNG plots (default DIR: beside the policy, <policy stem>_eval/; for a run, RUN_FOLDER/eval/). Exit 0 when the
-evaluation ran, whatever it found; 2 on bad input (one line naming the file or option).
+Prints a table (metric, value, floor, pass), the command grid and the push curve, and writes DIR/eval.json and PNG
+plots (default DIR: <policy stem>_eval/ beside a policy in a training run, else runs/eval/<policy stem>/; for a
+deploy run, RUN_FOLDER/eval/). Exit 0 when the evaluation ran, whatever it found; 2 on bad input (one line naming
+the file or option).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from hiwalk.eval.report import evaluate_run, format_grid, format_push_curve, for
 from hiwalk.eval.rollout import RANDOMIZATION_LEVELS
 from hiwalk.eval.trials import TRIALS, EvalConfig, evaluate
 from hiwalk.extras import missing_extra
+from hiwalk.outputs import default_output
 from hiwalk.robot import DEFAULT_ROBOT_DIR, load_robot
 
 grid_seconds = checked(float, lambda v: math.isfinite(v) and v > GAIT_SETTLE_S,
@@ -95,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
                              walk_speed=args.walk_speed, grid_episodes=args.grid_episodes,
                              grid_s=args.grid_seconds, trials=tuple(t for t in TRIALS if t in args.trials))
             report = evaluate(args.policy, cfg, load_robot(args.robot))
-            output = args.output or args.policy.with_name(f"{args.policy.stem}_eval")
+            output = args.output or default_output(args.policy, "eval")
     except USER_ERRORS as exc:
         p.exit(2, f"hiwalk-eval: error: {exc}\n")
     try:

@@ -5,11 +5,11 @@
 
 Each `vx,vy,wz@seconds` segment (m/s, m/s, rad/s, base frame) holds for its seconds; with --seconds the last
 command holds on (or the sequence is cut). Prints the gait metrics of hiwalk-eval, writes its PNG plots to DIR
-(default: beside the policy, <policy stem>_play/) and, with --video, renders the run offscreen (a 640x480 view
-from a camera following the pelvis beside a panel with the command and the arm-leg phase, 25 fps): MP4 through
-ffmpeg when it is installed, otherwise a GIF (Pillow). --viewer instead shows the run in MuJoCo's interactive
-viewer as it walks, in real time (where a display exists). POLICY is an exported .onnx file, or a run's
-checkpoint (runs/NAME/model_<it>.pt), exported on the fly.
+(default: <policy stem>_play/ beside a policy in a training run, else runs/play/<policy stem>/) and, with --video,
+renders the run offscreen (a 640x480 view from a camera following the pelvis beside a panel with the command and
+the arm-leg phase, 25 fps): MP4 through ffmpeg when it is installed, otherwise a GIF (Pillow). --viewer instead
+shows the run in MuJoCo's interactive viewer as it walks, in real time (where a display exists). POLICY is an
+exported .onnx file, or a run's checkpoint (runs/NAME/model_<it>.pt), exported on the fly.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ from hiwalk.eval.trials import EvalReport, Traces, tracking_traces
 from hiwalk.eval.video import VIDEO_FPS, Track, VideoError, render_frames, write_video
 from hiwalk.eval.viewer import LiveViewer, ViewerError, display_missing
 from hiwalk.extras import missing_extra
+from hiwalk.outputs import default_output
 from hiwalk.policy import command_deadband, zero_within_deadband
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, load_robot
 
@@ -196,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
             frames = render_frames(run.model, run.video_qpos, run.base_body, run.track)
         except VideoError as exc:
             log.warning(f"hiwalk-play: {exc}")
-    output = args.output or args.policy.with_name(f"{args.policy.stem}_play")
+    output = args.output or default_output(args.policy, "play")
     try:
         written = write_plots(report, output)
         if frames:

@@ -38,6 +38,7 @@ from rsl_rl.utils.log_writer import LogWriter
 from rsl_rl.utils.logger import Logger
 
 from hiwalk.extras import missing_extra
+from hiwalk.outputs import RUN_CONFIG_FILE
 from hiwalk.robot import Robot
 from hiwalk.schema import read_yaml
 from hiwalk.train.config import ConfigError, TrainConfig
@@ -47,7 +48,7 @@ from hiwalk.train.models import RECURRENT_CLASSES, configured_model_cfgs
 from hiwalk.train.threads import LearnerThreads
 
 log = logging.getLogger(__name__)
-CONFIG_FILE = "config.yaml"
+CONFIG_FILE = RUN_CONFIG_FILE
 POLICY_FILE = "latest.onnx"
 METRICS_FILE = "metrics.csv"
 DETAILS_FILE = "rsl_rl.log"
