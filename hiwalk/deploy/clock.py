@@ -91,6 +91,24 @@ def _stepper(simulator: Simulator) -> Callable[[float], None]:
 SPIN_S = 0.002
 
 
+class Wall:
+    """The wall clock a RealTimeClock keeps: the system's monotonic clock. Tests give one of their own, so that
+    no verdict depends on how busy the machine is."""
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def sleep(self, seconds: float) -> None:
+        time.sleep(seconds)
+
+    def spin_until(self, deadline: float) -> None:
+        while time.monotonic() < deadline:
+            pass
+
+
+SYSTEM_WALL = Wall()
+
+
 class RealTimeClock(ControlClock):
     """Wall-clock periods. A cycle that runs past the next start is a deadline miss; the periods it swallowed
     are skipped (the schedule keeps its phase) rather than run back to back."""
@@ -98,9 +116,10 @@ class RealTimeClock(ControlClock):
     reply_timeout_s = 0.004  # the robot's: its replies are all in about 1 ms after the send
 
     def __init__(self, period_s: float, reply_timeout_s: float = reply_timeout_s,
-                 simulator: Simulator | None = None) -> None:
+                 simulator: Simulator | None = None, wall: Wall = SYSTEM_WALL) -> None:
         self.period_s = period_s
         self.simulator = simulator
+        self.wall = wall
         # With the mock in this thread the replies are in once it has stepped: nothing to wait for.
         self.reply_timeout_s = 0.0 if simulator is not None else reply_timeout_s
         self._origin = math.nan
@@ -109,17 +128,17 @@ class RealTimeClock(ControlClock):
         self.stretched_s = 0.0  # how far the schedule was pushed back for a simulator slower than real time
 
     def now(self) -> float:
-        return self.simulator.sim_time if self.simulator is not None else time.monotonic()
+        return self.simulator.sim_time if self.simulator is not None else self.wall.now()
 
     def start(self) -> None:
-        self._origin, self._index = time.monotonic(), -1
+        self._origin, self._index = self.wall.now(), -1
         self._simulated_s = self.stretched_s = 0.0
 
     def _simulate(self, seconds: float) -> None:
         assert self.simulator is not None
-        started = time.monotonic()
+        started = self.wall.now()
         self.simulator.advance(seconds)
-        self._simulated_s += time.monotonic() - started
+        self._simulated_s += self.wall.now() - started
 
     def wait_next_tick(self) -> Tick:
         if math.isnan(self._origin):
@@ -128,7 +147,7 @@ class RealTimeClock(ControlClock):
             self._simulate(self.period_s - self.simulator.physics_dt)
         self._index += 1
         scheduled = self._origin + self._index * self.period_s
-        now = time.monotonic()
+        now = self.wall.now()
         if now > scheduled and self._index > 0:
             excused = min(now - scheduled, self._simulated_s)
             self._origin += excused
@@ -140,10 +159,9 @@ class RealTimeClock(ControlClock):
             self._index = max(self._index, math.floor((now - self._origin) / self.period_s))
             return tick
         if now < scheduled - SPIN_S:
-            time.sleep(scheduled - SPIN_S - now)
-        while time.monotonic() < scheduled:
-            pass
-        return Tick(self._index, scheduled, time.monotonic(), False)
+            self.wall.sleep(scheduled - SPIN_S - now)
+        self.wall.spin_until(scheduled)
+        return Tick(self._index, scheduled, self.wall.now(), False)
 
     def wait_for_replies(self) -> None:
         """On the robot, receive() itself waits up to reply_timeout_s; the in-process mock steps once."""
@@ -154,7 +172,7 @@ class RealTimeClock(ControlClock):
         if self.simulator is not None:
             self.simulator.advance(seconds)
         else:
-            time.sleep(seconds)
+            self.wall.sleep(seconds)
 
     @property
     def bus_wait(self) -> Callable[[float], None] | None:

@@ -3,11 +3,9 @@ reports a cycle that overran as a missed deadline."""
 
 from __future__ import annotations
 
-import time
-
 import pytest
 
-from hiwalk.deploy.clock import LockstepClock, RealTimeClock
+from hiwalk.deploy.clock import LockstepClock, RealTimeClock, Wall
 
 
 class FakeSimulator:
@@ -40,37 +38,66 @@ def test_with_a_simulator_each_cycle_is_one_physics_step_then_the_rest_of_the_pe
     assert sim.advances[-1] == sim.physics_dt
 
 
+class FakeWall(Wall):
+    """A wall clock that moves only when the clock under test sleeps or spins, or a test says time passed."""
+
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep(self, seconds: float) -> None:
+        self.t += seconds
+
+    def spin_until(self, deadline: float) -> None:
+        self.t = max(self.t, deadline)
+
+
 def test_real_time_ticks_keep_their_phase_and_skip_what_an_overrun_swallowed():
-    clock = RealTimeClock(0.02)
+    wall = FakeWall()
+    clock = RealTimeClock(0.02, wall=wall)
     assert clock.bus_wait is None and clock.reply_timeout_s > 0
     clock.start()
     first = clock.wait_next_tick()
+    wall.t += 0.005  # the loop's own work
     second = clock.wait_next_tick()
     assert not first.missed and not second.missed
     assert second.scheduled - first.scheduled == pytest.approx(0.02)
-    time.sleep(0.05)  # a cycle that took 2.5 periods
+    assert second.started == pytest.approx(second.scheduled)  # slept, then spun to the period's start
+    wall.t += 0.05  # a cycle that took 2.5 periods
     late = clock.wait_next_tick()
-    assert late.missed and late.index == 2 and late.lateness > 0.025
+    assert late.missed and late.index == 2 and late.lateness == pytest.approx(0.03)
     after = clock.wait_next_tick()
     assert after.index == 4  # period 3 was swallowed; period 4 starts on the original phase
     assert after.scheduled == pytest.approx(first.scheduled + 4 * 0.02)
 
 
+def test_the_real_time_clock_runs_on_the_system_wall_clock():
+    clock = RealTimeClock(0.01)
+    clock.start()
+    first = clock.wait_next_tick()
+    second = clock.wait_next_tick()
+    assert second.started >= first.scheduled + 0.01  # never early, however busy the machine is
+    assert clock.now() >= second.started
+
+
 class SlowSimulator(FakeSimulator):
     """Takes `wall_per_sim` wall seconds per simulated second: slower than real time when above 1."""
 
-    def __init__(self, wall_per_sim: float) -> None:
+    def __init__(self, wall: FakeWall, wall_per_sim: float) -> None:
         super().__init__()
-        self.wall_per_sim = wall_per_sim
+        self.wall, self.wall_per_sim = wall, wall_per_sim
 
     def advance(self, seconds: float) -> None:
         super().advance(seconds)
-        time.sleep(seconds * self.wall_per_sim)
+        self.wall.t += seconds * self.wall_per_sim
 
 
 def test_a_mock_slower_than_real_time_pushes_the_schedule_back_instead_of_missing_deadlines():
-    sim = SlowSimulator(wall_per_sim=1.5)
-    clock = RealTimeClock(0.02, simulator=sim)
+    wall = FakeWall()
+    sim = SlowSimulator(wall, wall_per_sim=1.5)
+    clock = RealTimeClock(0.02, simulator=sim, wall=wall)
     clock.start()
     ticks = []
     for _ in range(5):
@@ -78,17 +105,18 @@ def test_a_mock_slower_than_real_time_pushes_the_schedule_back_instead_of_missin
         clock.wait_for_replies()
     assert not any(t.missed for t in ticks)
     assert [t.index for t in ticks] == [0, 1, 2, 3, 4]  # no period skipped: simulated time stays whole
-    assert max(t.lateness for t in ticks) < 0.005
-    assert clock.stretched_s == pytest.approx(4 * 0.5 * 0.02, abs=0.015)  # each period ran half a period over
+    assert max(t.lateness for t in ticks) == pytest.approx(0.0, abs=1e-9)
+    assert clock.stretched_s == pytest.approx(4 * 0.5 * 0.02)  # each period ran half a period over
 
 
 def test_with_a_slow_mock_the_loop_still_misses_a_deadline_it_overran_itself():
-    sim = SlowSimulator(wall_per_sim=1.2)
-    clock = RealTimeClock(0.02, simulator=sim)
+    wall = FakeWall()
+    sim = SlowSimulator(wall, wall_per_sim=1.2)
+    clock = RealTimeClock(0.02, simulator=sim, wall=wall)
     clock.start()
     clock.wait_next_tick()
     clock.wait_for_replies()
-    time.sleep(0.04)  # the loop's own work: two periods, whatever the simulator took
+    wall.t += 0.04  # the loop's own work: two periods, whatever the simulator took
     late = clock.wait_next_tick()
     assert late.missed
-    assert 0.015 < late.lateness < 0.035  # the loop's own 20 ms overrun; the simulator's time is not counted
+    assert late.lateness == pytest.approx(0.02)  # the loop's own 20 ms overrun; the simulator's time excused

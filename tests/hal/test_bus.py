@@ -175,13 +175,28 @@ def test_an_ankle_is_unknown_until_both_of_its_motors_answered(rig):
     assert np.isinf(state.age_s[INDEX["l_ankle_roll"]])
 
 
-def test_receive_zero_never_blocks_and_receive_waits_for_its_deadline(rig):
+def test_receive_zero_never_waits_and_receive_waits_for_its_deadline(channels):
+    now, waits = [0.0], []
+
+    def wait(remaining_s: float) -> None:
+        waits.append(remaining_s)
+        now[0] += 0.01
+
+    motors = Motors(channels)
+    bus = MotorBus(ROBOT, interface="virtual", channels=channels, clock=lambda: now[0], wait=wait)
+    with bus:
+        bus.send(JointCommand.idle(Mode.STOP, N))
+        state = bus.receive(0)
+        assert waits == []
+        assert np.isnan(state.position).all() and np.isinf(state.age_s).all()
+        bus.receive(0.03)
+        assert now[0] >= 0.03 and waits == pytest.approx([0.03, 0.02, 0.01])
+    motors.close()
+
+
+def test_without_a_wait_hook_receive_waits_its_deadline_in_wall_time(rig):
     bus, _ = rig
     bus.send(JointCommand.idle(Mode.STOP, N))
-    start = time.monotonic()
-    state = bus.receive(0)
-    assert time.monotonic() - start < 0.05
-    assert np.isnan(state.position).all() and np.isinf(state.age_s).all()
     start = time.monotonic()
     bus.receive(0.03)
     assert time.monotonic() - start >= 0.03
@@ -351,9 +366,7 @@ def test_a_full_receiver_never_blocks_send(channels):
     motors = Motors(channels, rx_queue_size=3)
     bus = MotorBus(ROBOT, interface="virtual", channels=channels)
     with bus:
-        start = time.monotonic()
-        bus.send(JointCommand.idle(Mode.BRAKE, N))
-        assert time.monotonic() - start < 0.5
+        bus.send(JointCommand.idle(Mode.BRAKE, N))  # returns, counting what the full queues refused
     motors.close()
     assert bus.stats.send_errors == N - 3 * len(ROBOT.can.ports)
     assert bus.stats.sent == 3 * len(ROBOT.can.ports)

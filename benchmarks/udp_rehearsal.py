@@ -1,0 +1,95 @@
+"""The two-process rehearsal as the README gives it: `hiwalk-mock` in its own process on python-can's UDP bus,
+`hiwalk-deploy` in another, each session on fresh ports; how each session ended.
+
+    .venv/bin/python benchmarks/udp_rehearsal.py [--sessions 10] [--command policies/demo_commands.yaml]
+                                                 [--duration 65] [--hogs 0]
+
+Both processes run in real time on the wall clock, so the figures depend on the machine and on what else it runs
+(`--hogs N` starts N busy loops beside them); this is why the rehearsal lives here and not in the test suite.
+Printed per session: exit code, the session's own ending message, the share of motor replies lost, the share of
+late cycles; then how many of the sessions ended as planned (exit 0) and the load average.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import random
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+
+from hiwalk.cli_args import OneLineParser, non_negative_int, positive_int, positive_seconds
+from hiwalk.deploy.telemetry import read_cycles, read_meta
+from hiwalk.robot import load_robot
+
+SCRIPTS = Path(sysconfig.get_path("scripts"))
+DEMO = Path(__file__).resolve().parent.parent / "policies" / "demo_commands.yaml"
+
+
+def spin() -> None:
+    while True:
+        pass
+
+
+def one_session(index: int, command: str, duration: float, folder: Path) -> tuple[int | None, str]:
+    """One mock process and one deploy process on fresh UDP ports: the deploy's exit code and the session's
+    line of the table."""
+    ports = len(load_robot().can.ports)
+    first_port = str(random.Random().randrange(20000, 60000, ports))
+    runs = folder / f"session{index}"
+    mock = subprocess.Popen([str(SCRIPTS / "hiwalk-mock"), "--interface", "udp_multicast", "--can", first_port,
+                             "--seconds", str(duration + 60)], stdout=subprocess.PIPE, text=True)
+    try:
+        ready = mock.stdout.readline() if mock.stdout else ""
+        if "answering on udp_multicast" not in ready:
+            return None, f"{index:>3}  the mock did not start: {ready.strip()!r}"
+        deploy = subprocess.run([str(SCRIPTS / "hiwalk-deploy"), "--interface", "udp_multicast", "--can", first_port,
+                                 "--command", command, "--duration", str(duration), "--runs", str(runs), "-q"],
+                                capture_output=True, text=True, check=False)
+    finally:
+        mock.terminate()
+        mock.communicate(timeout=30)
+    folders = list(runs.iterdir()) if runs.is_dir() else []
+    if not folders:
+        return deploy.returncode, (f"{index:>3}  exit {deploy.returncode}: no run folder "
+                                   f"({deploy.stderr.strip()[-200:]})")
+    meta = read_meta(folders[0])
+    cycles = read_cycles(folders[0])
+    n_cycles = max(len(cycles["time"]), 1)
+    lost = meta["bus_stats"]["lost"] / (n_cycles * len(load_robot().joints))
+    late = float(cycles["missed"].mean())
+    return deploy.returncode, (f"{index:>3}  exit {deploy.returncode:>3}  lost {lost:6.2%}  late {late:6.2%}  "
+                               f"{meta['message']}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = OneLineParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--sessions", type=positive_int, default=10, help="sessions to run (default 10)")
+    parser.add_argument("--command", default=str(DEMO), help="hiwalk-deploy --command (default: the demo script)")
+    parser.add_argument("--duration", type=positive_seconds, default=65.0, help="seconds per session (default 65)")
+    parser.add_argument("--hogs", type=non_negative_int, default=0, help="busy loops beside the two processes")
+    args = parser.parse_args(argv)
+    hogs = [multiprocessing.Process(target=spin, daemon=True) for _ in range(args.hogs)]
+    for hog in hogs:
+        hog.start()
+    planned = 0
+    try:
+        with tempfile.TemporaryDirectory() as folder:
+            print(f"{args.sessions} sessions of {args.duration:g} s, {args.hogs} CPU hogs beside them")
+            for index in range(args.sessions):
+                code, line = one_session(index, args.command, args.duration, Path(folder))
+                planned += code == 0
+                print(line, flush=True)
+    finally:
+        for hog in hogs:
+            hog.terminate()
+    print(f"{planned} of {args.sessions} ended as planned; load average {os.getloadavg()[0]:.2f} "
+          f"on {os.cpu_count()} cores")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
