@@ -4,8 +4,10 @@
 
 Each script is the installed executable (the environment's bin folder, as a user types it), run --runs times in
 a fresh process; the table gives the median and the range of the wall time, the median CPU time (user + system)
-of the process, and the heavy libraries (torch, tensordict, rsl_rl, mujoco, matplotlib) that one more run with
-Python's import profiler saw loaded. The target is under 1 s each: heavy imports belong after argument parsing.
+of the process, its largest resident memory, and the heavy libraries that one more run with Python's import
+profiler saw loaded. The targets: under 0.3 s each on a quiet machine (best of the runs), and under 40 MB for
+hiwalk-deploy, whose --help an operator asks for on the robot's small ARM board: heavy imports belong after
+argument parsing.
 Both times count the interpreter's own start; wall time also grows when other work shares the CPU, which CPU
 time does not (much): on a loaded machine read the CPU column.
 """
@@ -14,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -23,8 +24,10 @@ import time
 from importlib.metadata import distribution
 from pathlib import Path
 
-HEAVY = ("torch", "tensordict", "rsl_rl", "mujoco", "matplotlib")
-TARGET_S = 1.0
+HEAVY = ("torch", "tensordict", "rsl_rl", "mujoco", "pinocchio", "onnxruntime", "onnx", "can", "matplotlib",
+         "pydantic", "numpy")
+TARGET_S = 0.3
+TARGET_MB = 40.0
 
 
 def console_scripts() -> dict[str, Path]:
@@ -35,14 +38,15 @@ def console_scripts() -> dict[str, Path]:
             if ep.group == "console_scripts"}
 
 
-def help_time(executable: Path) -> tuple[float, float]:
-    """Wall and CPU seconds of one `executable --help`."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+def help_time(executable: Path) -> tuple[float, float, float]:
+    """Wall and CPU seconds and the resident megabytes of one `executable --help`."""
     start = time.perf_counter()
-    subprocess.run([str(executable), "--help"], check=True, stdout=subprocess.DEVNULL)
+    process = subprocess.Popen([str(executable), "--help"], stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(process.pid, 0)
     wall = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"cli_startup.py: {executable} --help failed")
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
 
 
 def heavy_imports(executable: Path) -> list[str]:
@@ -63,18 +67,20 @@ def main(argv: list[str] | None = None) -> int:
     scripts = console_scripts()
     if not scripts:
         parser.exit(1, "cli_startup.py: hiwalk is not installed in this environment (no console scripts)\n")
-    print(f"{'script':<16} {'wall s':>7} {'min':>6} {'max':>6} {'cpu s':>6}  heavy imports   "
+    print(f"{'script':<16} {'wall s':>7} {'best':>6} {'max':>6} {'cpu s':>6} {'MB':>5}  heavy imports   "
           f"({args.runs} runs each, medians)")
-    medians = {}
+    best = {}
     for name, executable in scripts.items():
-        walls, cpus = zip(*(help_time(executable) for _ in range(args.runs)), strict=True)
-        medians[name] = statistics.median(walls)
+        walls, cpus, megabytes = zip(*(help_time(executable) for _ in range(args.runs)), strict=True)
+        best[name] = min(walls)
         heavy = ", ".join(heavy_imports(executable)) or "none"
-        flag = "" if medians[name] < TARGET_S else f"  over {TARGET_S:g} s"
-        print(f"{name:<16} {medians[name]:>7.2f} {min(walls):>6.2f} {max(walls):>6.2f} "
-              f"{statistics.median(cpus):>6.2f}  {heavy}{flag}")
-    slowest = max(medians, key=medians.__getitem__)
-    print(f"slowest median: {medians[slowest]:.2f} s ({slowest}); load average {os.getloadavg()[0]:.2f} "
+        flags = "" if best[name] < TARGET_S else f"  over {TARGET_S:g} s"
+        if name == "hiwalk-deploy" and max(megabytes) >= TARGET_MB:
+            flags += f"  over {TARGET_MB:g} MB"
+        print(f"{name:<16} {statistics.median(walls):>7.2f} {best[name]:>6.2f} {max(walls):>6.2f} "
+              f"{statistics.median(cpus):>6.2f} {max(megabytes):>5.0f}  {heavy}{flags}")
+    slowest = max(best, key=best.__getitem__)
+    print(f"slowest best-of-{args.runs}: {best[slowest]:.2f} s ({slowest}); load average {os.getloadavg()[0]:.2f} "
           f"on {os.cpu_count()} cores")
     return 0
 
