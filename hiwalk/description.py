@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 from pydantic import Field, model_validator
 
-from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
+from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, read_robot
 from hiwalk.schema import Finite, Name, Positive, Record, Vector3, invalid, read_yaml, validated
 from hiwalk.visuals import COLLISION_GROUP, VISUAL_GROUP, Visuals, mjcf_geom, read_visuals, urdf_shapes
 
@@ -363,7 +363,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="exit 1 if the files on disk are out of date")
     args = parser.parse_args(argv)
     try:
-        robot = load_robot(args.robot_dir, check_models=False)
+        robot = read_robot(args.robot_dir)
         mjcf, urdf = generate(robot)
     except RobotConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -2,23 +2,21 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-from hiwalk.robot_error import RobotConfigError
+from hiwalk.robot_file import Robot, RobotConfigError
 from hiwalk.visuals import VISUAL_GROUP
-
-if TYPE_CHECKING:
-    from hiwalk.robot import Robot
 
 TOLERANCE = 1e-6
 
 
-def check_models(robot: Robot) -> None:
-    """Both model files against robot.yaml; RobotConfigError naming the file and what differs."""
-    check_mjcf(robot)
-    check_urdf(robot)
+def check_models(robot: Robot, *, mjcf: bool = True, urdf: bool = True) -> None:
+    """The model files against robot.yaml (hi.xml unless `mjcf` is off, hi.urdf unless `urdf` is off);
+    RobotConfigError naming the file and what differs."""
+    if mjcf:
+        check_mjcf(robot)
+    if urdf:
+        check_urdf(robot)
 
 
 def _mismatch(

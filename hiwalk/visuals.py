@@ -26,7 +26,7 @@ from typing import Annotated, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from hiwalk.robot_error import RobotConfigError
+from hiwalk.robot_file import RobotConfigError
 from hiwalk.schema import describe_validation_error
 
 VISUALS_FILE = "visuals.yaml"

@@ -13,7 +13,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 HEAVY = ("torch", "tensordict", "rsl_rl", "mujoco")
 ROBOT_SIDE = (
-    "hiwalk.robot", "hiwalk.model_check", "hiwalk.observation", "hiwalk.policy",
+    "hiwalk.robot", "hiwalk.robot_file", "hiwalk.model_check", "hiwalk.observation", "hiwalk.policy",
     "hiwalk.hal.bus", "hiwalk.hal.imu", "hiwalk.hal.protocol", "hiwalk.hal.transmission", "hiwalk.hal.yesense",
     "hiwalk.deploy.cli", "hiwalk.deploy.session", "hiwalk.deploy.loop", "hiwalk.deploy.safety",
     "hiwalk.deploy.telemetry", "hiwalk.deploy.commands", "hiwalk.deploy.clock", "hiwalk.deploy.state_machine",
@@ -28,20 +28,15 @@ def run_without(blocked: tuple[str, ...], code: str) -> subprocess.CompletedProc
                           timeout=120)
 
 
-def module_imports() -> dict[str, set[str]]:
-    """Each hiwalk module -> the hiwalk modules it imports anywhere (in functions too), TYPE_CHECKING aside."""
-    files = {".".join(path.relative_to(REPO).with_suffix("").parts).removesuffix(".__init__"): path
-             for path in (REPO / "hiwalk").rglob("*.py")}
+def module_imports(root: Path = REPO, package: str = "hiwalk") -> dict[str, set[str]]:
+    """Each module of `package` -> the modules of it that it imports anywhere: at the top, in functions and in
+    TYPE_CHECKING blocks (a type-only import still ties the two modules together)."""
+    files = {".".join(path.relative_to(root).with_suffix("").parts).removesuffix(".__init__"): path
+             for path in (root / package).rglob("*.py")}
     graph = {}
     for name, path in files.items():
-        tree = ast.parse(path.read_text())
-        typing_only = {id(node) for block in ast.walk(tree)
-                       if isinstance(block, ast.If) and "TYPE_CHECKING" in ast.unparse(block.test)
-                       for node in ast.walk(block)}
         imported = set()
-        for node in ast.walk(tree):
-            if id(node) in typing_only:
-                continue
+        for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom) and node.module:
                 imported.add(node.module)
                 imported.update(f"{node.module}.{alias.name}" for alias in node.names)
@@ -88,6 +83,31 @@ def test_no_module_calls_a_command_line_and_export_lives_with_training():
 
 def test_the_cycle_finder_finds_one():
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
+
+
+def test_the_scan_sees_a_cycle_through_a_function_and_a_type_checking_block(tmp_path):
+    """The circle robot.py once had: a loader importing the model check inside a function, the model check
+    importing the loader's Robot under TYPE_CHECKING."""
+    package = tmp_path / "pkg"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "robot.py").write_text("def load():\n    from pkg.check import check\n    check()\n")
+    (package / "check.py").write_text("from typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n"
+                                      "    from pkg.robot import Robot\n")
+    assert find_cycle(module_imports(tmp_path, "pkg")) == ["pkg.check", "pkg.robot", "pkg.check"]
+
+
+def test_the_wire_protocol_sits_below_the_robot_description():
+    """The description validates can.firmware against the protocol's tables, and the rest of the HAL is built
+    from the description: so the protocol imports nothing of hiwalk outside itself, and the description nothing
+    of the HAL but the protocol's tables."""
+    graph = module_imports()
+    protocol = {name for name in graph if name.startswith("hiwalk.hal.protocol")}
+    assert protocol >= {"hiwalk.hal.protocol", "hiwalk.hal.protocol.tables"}
+    assert {d for name in protocol for d in graph[name]} <= protocol
+    description = ("hiwalk.robot_file", "hiwalk.schema", "hiwalk.shipped")
+    assert {d for name in description for d in graph[name] if d.startswith("hiwalk.hal")} == {
+        "hiwalk.hal.protocol.tables"}
 
 
 def test_the_robot_side_imports_neither_torch_nor_mujoco():

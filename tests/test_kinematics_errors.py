@@ -12,7 +12,7 @@ import yaml
 
 from hiwalk.description import main as generate_main
 from hiwalk.description import read_kinematics
-from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot
+from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, read_robot
 
 
 def _broken_copy(tmp_path: Path, edit: Callable[[list[dict]], None]) -> Path:
@@ -58,7 +58,7 @@ def test_bad_kinematics_fail_with_one_clear_line(tmp_path, case):
     edit, expected = CASES[case]
     directory = _broken_copy(tmp_path, edit)
     with pytest.raises(RobotConfigError, match=expected) as caught:
-        read_kinematics(load_robot(directory, check_models=False))
+        read_kinematics(read_robot(directory))
     assert str(caught.value).startswith(f"{directory / 'kinematics.yaml'}: ") and "\n" not in str(caught.value)
 
 
@@ -68,7 +68,7 @@ def test_a_key_given_twice_is_refused_with_its_line(tmp_path):
     path = directory / "kinematics.yaml"
     path.write_text(path.read_text().replace("mass: 1.5958,", "mass: 1.5958, mass: 15.958,", 1))
     with pytest.raises(RobotConfigError, match=re.escape(f"{path}: line 12: not valid YAML (key 'mass' given twice")):
-        read_kinematics(load_robot(directory, check_models=False))
+        read_kinematics(read_robot(directory))
 
 
 def test_the_generator_reports_a_bad_file_in_one_line_and_writes_nothing(tmp_path, capsys):

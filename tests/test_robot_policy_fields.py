@@ -7,7 +7,7 @@ import re
 
 import pytest
 
-from hiwalk.robot import RobotConfigError, load_robot
+from hiwalk.robot import RobotConfigError, load_robot, read_robot
 
 from .test_robot_config_errors import _broken_copy
 
@@ -21,7 +21,7 @@ def test_the_shipped_description_states_its_command_limits_and_pins_nothing():
 def test_pinned_digests_are_read(tmp_path):
     digests = ["0" * 64, "ab" * 32]
     directory = _broken_copy(tmp_path, lambda d: d.update(policy_digests=digests))
-    assert load_robot(directory, check_models=False).policy_digests == tuple(digests)
+    assert read_robot(directory).policy_digests == tuple(digests)
 
 
 @pytest.mark.parametrize(("edit", "message"), [
@@ -40,5 +40,5 @@ def test_pinned_digests_are_read(tmp_path):
 def test_a_bad_field_is_one_line(tmp_path, edit, message):
     directory = _broken_copy(tmp_path, edit)
     with pytest.raises(RobotConfigError, match=re.escape(message)) as caught:
-        load_robot(directory, check_models=False)
+        read_robot(directory)
     assert str(caught.value).startswith(str(directory / "robot.yaml")) and "\n" not in str(caught.value)

@@ -33,10 +33,10 @@ from hiwalk.extras import missing_extra
 from hiwalk.hal.bus import INTERFACES, REPLY_WINDOW_S, UDP_REPLY_TIMEOUT_S, MotorBus, expand_channels
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
-from hiwalk.model_check import check_mjcf, check_urdf
+from hiwalk.model_check import check_models
 from hiwalk.observation import ObservationSpec
 from hiwalk.policy import OnnxPolicy, PolicyFileError, PolicyMismatchError, check_deployable
-from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
+from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, read_robot
 from hiwalk.shipped import POLICIES
 
 if TYPE_CHECKING:  # the mock loads MuJoCo: imported with --mock only, never on the robot
@@ -112,10 +112,8 @@ class Session:
             raise SessionError("usage", f"--mock {missing}")
         try:
             # The robot's computer runs Pinocchio on hi.urdf; hi.xml is checked where MuJoCo runs it.
-            self.robot = load_robot(options.robot, check_models=False)
-            check_urdf(self.robot)
-            if options.mock:
-                check_mjcf(self.robot)
+            self.robot = read_robot(options.robot)
+            check_models(self.robot, mjcf=options.mock)
         except RobotConfigError as exc:
             raise SessionError("refused", str(exc)) from None
         try:

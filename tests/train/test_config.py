@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from hiwalk.robot import load_robot
+from hiwalk.robot import read_robot
 from hiwalk.train.config import (
     ConfigError,
     EnvConfig,
@@ -20,7 +20,7 @@ from hiwalk.train.config import (
     preset,
 )
 
-ROBOT = load_robot(check_models=False)
+ROBOT = read_robot()
 
 
 def test_paper_preset_is_table_ii() -> None:

@@ -5,11 +5,11 @@ from __future__ import annotations
 import pytest
 import torch
 
-from hiwalk.robot import load_robot
+from hiwalk.robot import read_robot
 from hiwalk.train.config import ConfigError, GaitConfig
 from hiwalk.train.gait import GaitReference
 
-ROBOT = load_robot(check_models=False)
+ROBOT = read_robot()
 INDEX = {name: i for i, name in enumerate(ROBOT.policy_joint_names)}
 PHASES = torch.linspace(0.0, 1.0, 201)[:-1]
 

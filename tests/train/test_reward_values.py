@@ -13,7 +13,7 @@ from pathlib import Path
 
 import torch
 
-from hiwalk.robot import load_robot
+from hiwalk.robot import read_robot
 from hiwalk.train import rewards as R
 from hiwalk.train.rewards_config import TERM_NAMES, RewardsConfig
 
@@ -80,7 +80,7 @@ def reward_values() -> dict[str, list[float]]:
     state, signals = random_state(0)
     values = {f"{name}/{form}": R.term_function(name, form)(state, signals, cfg).tolist()
               for name in TERM_NAMES for form in ("intent", "literal")}
-    names = load_robot(check_models=False).policy_joint_names
+    names = read_robot().policy_joint_names
     unclipped = {"only_positive_rewards": False}
     for label, changes in (("intent", unclipped), ("literal", {**unclipped, "coordination_form": "literal"}),
                            ("ablation", {**unclipped, "arm_and_coordination": False}), ("clipped", {})):

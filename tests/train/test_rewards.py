@@ -10,11 +10,11 @@ from pathlib import Path
 import pytest
 import torch
 
-from hiwalk.robot import load_robot
+from hiwalk.robot import read_robot
 from hiwalk.train import rewards as R
 from hiwalk.train.rewards_config import REWARD_TABLE, TERM_NAMES, RewardsConfig, RewardsConfigError
 
-ROBOT = load_robot(check_models=False)
+ROBOT = read_robot()
 ARM_AND_COORDINATION_WEIGHTS = {term.name: term.weight for term in REWARD_TABLE if term.paper}
 LOCOMOTION_WEIGHTS = {term.name: term.weight for term in REWARD_TABLE if not term.paper}
 NAMES = ROBOT.policy_joint_names
