@@ -11,7 +11,7 @@ from hiwalk.robot_file import (
     DEFAULT_ROBOT_DIR,
     Joint,
     Motor,
-    MotorModel,
+    MotorSpec,
     Robot,
     RobotConfigError,
     StanceBalance,
@@ -19,7 +19,7 @@ from hiwalk.robot_file import (
 )
 
 __all__ = [
-    "COMMAND_AXES", "DEFAULT_ROBOT_DIR", "Joint", "Motor", "MotorModel", "Robot", "RobotConfigError",
+    "COMMAND_AXES", "DEFAULT_ROBOT_DIR", "Joint", "Motor", "MotorSpec", "Robot", "RobotConfigError",
     "StanceBalance", "load_robot", "read_robot",
 ]
 

@@ -47,7 +47,7 @@ class RobotConfigError(ValueError):
 
 
 @dataclass(frozen=True)
-class MotorModel:
+class MotorSpec:
     name: str
     torque_limit: float
     velocity_limit: float
@@ -60,7 +60,7 @@ class MotorModel:
 class Motor:
     port: str
     id: int
-    model: MotorModel
+    model: MotorSpec
     direction: int
     zero_offset: float
 
@@ -140,7 +140,7 @@ class Robot:
     links: Links
     imu: ImuConfig
     can: CanConfig
-    motor_models: dict[str, MotorModel]
+    motor_models: dict[str, MotorSpec]
     parallel_ankles: tuple[ParallelAnkle, ...]
     joints: tuple[Joint, ...]
     command_limits: dict[str, tuple[float, float]]  # COMMAND_AXES -> what the operator allows
@@ -159,10 +159,6 @@ class Robot:
     def policy_joints(self) -> tuple[Joint, ...]:
         """The joints the policy drives, in action order."""
         return tuple(sorted((j for j in self.joints if j.role == "policy"), key=lambda j: j.policy_index))
-
-    @cached_property
-    def held_joints(self) -> tuple[Joint, ...]:
-        return tuple(j for j in self.joints if j.role == "held")
 
     @cached_property
     def policy_joint_names(self) -> tuple[str, ...]:
@@ -401,7 +397,7 @@ def read_robot(directory: str | Path = DEFAULT_ROBOT_DIR) -> Robot:
 
 
 def _robot(file: _RobotFile, directory: Path) -> Robot:
-    models = {name: MotorModel(name, **entry.model_dump()) for name, entry in file.motor_models.items()}
+    models = {name: MotorSpec(name, **entry.model_dump()) for name, entry in file.motor_models.items()}
     joints = tuple(
         Joint(**entry.model_dump(exclude={"motor"}),
               motor=Motor(**entry.motor.model_dump(exclude={"model"}), model=models[entry.motor.model]))

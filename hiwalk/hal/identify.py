@@ -18,8 +18,8 @@ from hiwalk.hal.protocol import (
     DataType,
     FirmwareTable,
     FrameKind,
-    MotorModel,
     ProtocolError,
+    ReportedModel,
     Version,
     VersionItem,
     decode_acknowledgement,
@@ -46,7 +46,7 @@ class MotorReport:
     expected_model: str
     answered_state: bool = False  # a state reply in this table's layout (the bus decodes those)
     versions: dict[VersionItem, Version] = field(default_factory=dict)
-    model: MotorModel | None = None
+    model: ReportedModel | None = None
     undecoded: list[str] = field(default_factory=list)  # its frames no decoder accepted, as "id 0x..: hex"
     older_version: Version | None = None  # it answered the older protocol's version query
 

@@ -122,10 +122,6 @@ class YesenseImu(ImuSource):
             self._serial.close()
             self._serial = None
 
-    @property
-    def parse_errors(self) -> int:
-        return self._serial.parser.errors if self._serial is not None else 0
-
     def latest(self) -> ImuSample | None:
         if self._failure is not None:
             raise HalError(f"IMU {self.device}: the serial reader stopped: {self._failure!r}")

@@ -234,7 +234,7 @@ def decode_version_reply(arbitration_id: int, data: bytes) -> VersionReply:
 
 
 @dataclass(frozen=True)
-class MotorModel:
+class ReportedModel:
     """A model reply's bytes: ASCII (``5036_02``) or, from older firmware, one hex digit per byte's low
     nibble (the underscore then reads F)."""
 
@@ -268,7 +268,7 @@ def encode_model_reply(motor_id: int, model: str, *, nibbles: bool = False) -> t
     return reply_id(motor_id, DataType.INT16), _pad(bytes([_MODEL_REPLY, len(raw)]) + raw)
 
 
-def decode_model_reply(arbitration_id: int, data: bytes) -> tuple[int, MotorModel]:
+def decode_model_reply(arbitration_id: int, data: bytes) -> tuple[int, ReportedModel]:
     """A model reply: the motor id and the model it reports."""
     frame = _reply_frame(arbitration_id, "model reply")
     data = bytes(data)
@@ -277,7 +277,7 @@ def decode_model_reply(arbitration_id: int, data: bytes) -> tuple[int, MotorMode
     if not 0 < data[1] <= _MAX_MODEL_BYTES:
         raise ProtocolError(f"model reply length byte {data[1]} outside 1..{_MAX_MODEL_BYTES}: {data.hex(' ')}")
     _check_length("model reply", data, 2 + data[1])
-    return frame.sender, MotorModel(data[2:2 + data[1]])
+    return frame.sender, ReportedModel(data[2:2 + data[1]])
 
 
 @dataclass(frozen=True)
