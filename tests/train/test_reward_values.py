@@ -15,7 +15,8 @@ import torch
 
 from hiwalk.robot import read_robot
 from hiwalk.train import rewards as R
-from hiwalk.train.rewards_config import TERM_NAMES, RewardsConfig
+from hiwalk.train.reward_table import TERM_NAMES
+from hiwalk.train.rewards_config import RewardsConfig
 
 GOLDEN = Path(__file__).parent / "data" / "reward_values.json"
 N = 16

@@ -12,7 +12,8 @@ import torch
 
 from hiwalk.robot import read_robot
 from hiwalk.train import rewards as R
-from hiwalk.train.rewards_config import REWARD_TABLE, TERM_NAMES, RewardsConfig, RewardsConfigError
+from hiwalk.train.reward_table import REWARD_TABLE, TERM_NAMES
+from hiwalk.train.rewards_config import RewardsConfig, RewardsConfigError
 
 ROBOT = read_robot()
 ARM_AND_COORDINATION_WEIGHTS = {term.name: term.weight for term in REWARD_TABLE if term.paper}
@@ -346,7 +347,7 @@ def test_each_term_reads_the_parameters_declared_with_it_and_no_other():
 def test_every_term_function_is_in_the_table():
     registered = {R.term_function(name, form) for name in TERM_NAMES for form in ("intent", "literal")}
     term_like = {f for name, f in vars(R).items() if inspect.isfunction(f) and not name.startswith("_")
-                 and list(inspect.signature(f).parameters) == ["s", "g", "c"]}
+                 and list(inspect.signature(f).parameters) == ["s", "m", "c"]}
     assert term_like == registered
 
 
