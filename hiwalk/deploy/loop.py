@@ -58,7 +58,7 @@ class LoopConfig:
     # policy steps in place), then it hands over in a double support (|sin(2 pi phase)| under `double_support`),
     # both feet on the floor as training's gait reference has it. A clock that holds under a standing command
     # has stopped in one by then (phase 0 or 0.5). A clock that runs (hiwalk-policy/3 and before): only in the
-    # one that closes the cycle (cos > 0); on the mock v1's hand-over at phase 0.5 fell backwards, at 0 it stood.
+    # one that closes the cycle (cos > 0), since a hand-over at phase 0.5 falls backwards (on the mock).
     stop_settle_s: float = 1.0
     double_support: float = 0.2
     # Sitting down: back to the default pose (a policy's last target is not a pose to hold), stand there until
