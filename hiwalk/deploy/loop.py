@@ -35,7 +35,7 @@ from hiwalk.deploy.commands import CommandSource
 from hiwalk.deploy.safety import FilterReport, SafeBus, SafeCommand, SafetyLayer, Trip, TripCause
 from hiwalk.deploy.state_machine import EndReason, Event, Schedule, State, StateMachine, Transition
 from hiwalk.deploy.telemetry import RunLog
-from hiwalk.hal.bus import JointState
+from hiwalk.hal.bus import COMMAND_MODES, JointState
 from hiwalk.hal.imu import ImuSource
 from hiwalk.hal.imu_frames import ImuSample
 from hiwalk.hal.protocol import Mode
@@ -44,7 +44,7 @@ from hiwalk.policy import OnnxPolicy, command_bounds, command_deadband, zero_wit
 from hiwalk.robot import Robot
 
 STATES = tuple(State)
-MODES = (Mode.STOP, Mode.BRAKE, Mode.MIT)
+MODES = COMMAND_MODES  # a telemetry row records its command's mode by index here
 TRIP_CAUSES = (None, *TripCause)  # index 0: no trip
 SIT_BACK_MIN_S = 0.5  # the first part of the sit-down: in double support the policy's targets are near default
 POLICY_STATES = (State.WALK, State.STOP)  # the states the policy drives

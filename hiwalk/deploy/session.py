@@ -20,7 +20,7 @@ from hiwalk.deploy.clock import ControlClock, LockstepClock, RealTimeClock
 from hiwalk.deploy.commands import CommandError, CommandSource, command_source
 from hiwalk.deploy.loop import MODES, STATES, TRIP_CAUSES, DeployLoop, LoopConfig, PolicyDriver, cycle_fields
 from hiwalk.deploy.safety import SafeBus, SafetyConfig, SafetyLayer
-from hiwalk.deploy.state_machine import EndReason, Schedule
+from hiwalk.deploy.state_machine import ExitCode, Schedule
 from hiwalk.deploy.telemetry import (
     CAN_LOG_FILE,
     DEFAULT_RUNS_DIR,
@@ -30,7 +30,7 @@ from hiwalk.deploy.telemetry import (
     write_meta,
 )
 from hiwalk.extras import missing_extra
-from hiwalk.hal.bus import INTERFACES, REPLY_WINDOW_S, UDP_REPLY_TIMEOUT_S, MotorBus, expand_channels
+from hiwalk.hal.bus import REPLY_WINDOW_S, UDP_REPLY_TIMEOUT_S, MotorBus, check_interface, expand_channels
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
 from hiwalk.model_check import check_models
@@ -45,10 +45,7 @@ if TYPE_CHECKING:  # the mock loads MuJoCo: imported with --mock only, never on 
 
 DEFAULT_POLICY = POLICIES / "hi_lstm.onnx"
 # How a session ended -> the process's exit status; the session records both in meta.json, the CLI exits with it.
-EXIT_CODES = {"finished": 0, "error": 1, "usage": 2, "refused": 3, "hardware": 4, "safety": 5,
-              "interrupt": 130, "terminate": 143}
-_END_CODES = {EndReason.FINISHED: "finished", EndReason.SAFETY: "safety", EndReason.INTERRUPT: "interrupt",
-              EndReason.TERMINATE: "terminate", EndReason.ERROR: "error"}
+EXIT_CODES = {code.name.lower(): code.value for code in ExitCode}
 IMU_WAIT_S = 0.5  # the first IMU sample must come within this
 
 
@@ -125,15 +122,13 @@ class Session:
             self.safety = SafetyLayer(self.robot, 1.0 / self.robot.policy_rate_hz, options.safety)
         except (RobotConfigError, ValueError) as exc:
             raise SessionError("refused", f"safety layer: {exc}") from None
+        self.interface = options.interface or ("virtual" if options.mock else "socketcan")
         try:
+            check_interface(self.interface)
             self.channels = (expand_channels(self.robot, options.can) if options.can is not None
                              else {port: port for port in self.robot.can.ports})
         except HalError as exc:
             raise SessionError("usage", str(exc)) from None
-        self.interface = options.interface or ("virtual" if options.mock else "socketcan")
-        if self.interface not in INTERFACES:
-            raise SessionError("usage", f"--interface {self.interface}: expected one of "
-                                        f"{', '.join(INTERFACES)}")
         self.mock: MockRobot | None = None
         self.bus: MotorBus | None = None
         self.imu: ImuSource | None = None
@@ -265,7 +260,7 @@ class Session:
     def run(self) -> str:
         """Cycles until the session ends; the EXIT_CODES key for how it ended."""
         assert self.loop is not None
-        return _END_CODES[self.loop.run()]
+        return self.loop.run().value
 
     def close(self, code: str | None = None, message: str | None = None) -> None:
         """Release everything; meta.json gets how the session ended. Safe after a partial open; a part that

@@ -56,6 +56,19 @@ class EndReason(enum.Enum):
     ERROR = "error"  # an unexpected exception
 
 
+class ExitCode(enum.IntEnum):
+    """The process's exit status: each EndReason's (by name), and the refusals before anything moves."""
+
+    FINISHED = 0
+    ERROR = 1
+    USAGE = 2  # bad usage
+    REFUSED = 3  # the policy or the robot description was refused
+    HARDWARE = 4  # the hardware check failed
+    SAFETY = 5
+    INTERRUPT = 130  # 128 + SIGINT
+    TERMINATE = 143  # 128 + SIGTERM
+
+
 _TRANSITIONS: dict[tuple[State, Event], State] = {
     (State.CONNECT, Event.CONNECTED): State.PASSIVE,
     (State.PASSIVE, Event.START): State.RAMP,

@@ -77,7 +77,7 @@ UDP_PORTS = range(1024, 65536)
 # python-can's UDP bus costs about 30 us a frame in each process, its own frames looped back included: a cycle's
 # replies from hiwalk-mock take 3-7 ms to arrive where CAN's take about 1.
 UDP_REPLY_TIMEOUT_S = 0.012
-COMMAND_MODES = (Mode.MIT, Mode.BRAKE, Mode.STOP)
+COMMAND_MODES = (Mode.STOP, Mode.BRAKE, Mode.MIT)  # what the bus sends; telemetry records a mode by its index
 CAN_ERR_BUSOFF = 0x40  # linux/can/error.h: the error class bit SocketCAN sets when a controller goes bus-off
 VIRTUAL_RX_QUEUE = 1024  # frames a virtual channel buffers per reader: several cycles of 23 replies + IMU
 _POLL_SLICE_S = 0.0002  # wait per port while several ports still owe replies
@@ -102,10 +102,15 @@ def socketcan_missing(where: str) -> str | None:
     return None
 
 
-def open_can_channel(interface: str, channel: str, *, fd: bool) -> can.BusABC:
-    """A python-can bus with every setting explicit (python-can's env vars and config files stay out)."""
+def check_interface(interface: str) -> None:
+    """HalError unless `interface` is one of INTERFACES, the python-can interfaces the bus opens."""
     if interface not in INTERFACES:
         raise HalError(f"CAN interface {interface!r}: expected one of {', '.join(INTERFACES)}")
+
+
+def open_can_channel(interface: str, channel: str, *, fd: bool) -> can.BusABC:
+    """A python-can bus with every setting explicit (python-can's env vars and config files stay out)."""
+    check_interface(interface)
     try:
         if interface == "virtual":
             # Timestamps preserved: the mock stamps its frames with simulated time, which its host ages by.
@@ -272,8 +277,7 @@ class MotorBus:
         if query is COMMAND_QUERY:
             raise ValueError(f"MotorBus query={query.name}: the commands' layout; the state request needs "
                              "another so that their replies are told apart")
-        if interface not in INTERFACES:
-            raise HalError(f"CAN interface {interface!r}: expected one of {', '.join(INTERFACES)}")
+        check_interface(interface)
         if not robot.can.fd:
             raise HalError(f"{robot.directory / 'robot.yaml'}: can.fd is false; MotorBus speaks the CAN-FD "
                            "firmware only (its MIT and state frames exceed 8 bytes)")

@@ -131,3 +131,13 @@ def test_a_trip_while_coming_to_rest_still_damps_at_once_as_a_trip():
     machine.automatic(11.0, ramp_done=False, stopped=True)
     assert machine.request(Event.DAMP, 11.5, "safety: tilt", EndReason.SAFETY).target is State.DAMP
     assert machine.end_reason is EndReason.SAFETY
+
+
+def test_every_end_reason_has_an_exit_code_and_the_codes_are_distinct():
+    from hiwalk.deploy.session import EXIT_CODES
+    from hiwalk.deploy.state_machine import ExitCode
+
+    assert {reason.name for reason in EndReason} <= {code.name for code in ExitCode}
+    assert {reason.value for reason in EndReason} <= set(EXIT_CODES)
+    assert len(set(EXIT_CODES.values())) == len(EXIT_CODES)
+    assert EXIT_CODES["interrupt"] == 130 and EXIT_CODES["usage"] == 2
