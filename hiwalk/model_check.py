@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
 import numpy as np
 
 from hiwalk.robot_file import Robot, RobotConfigError
@@ -28,27 +32,36 @@ def _mismatch(
     )
 
 
+def _load(path: Path, field: str, reader: str, load: Callable[[str], Any],
+          errors: type[Exception] | tuple[type[Exception], ...]) -> Any:
+    """The model file robot.yaml's `field` names, as `reader` loads it; RobotConfigError if it cannot."""
+    if not path.is_file():
+        raise RobotConfigError(f"{path}: no such file (robot.yaml field {field})")
+    try:
+        return load(str(path))
+    except errors as exc:
+        raise RobotConfigError(f"{path}: {reader} cannot load it: {str(exc).splitlines()[0]}") from None
+
+
+def _check_joint_order(path: object, names: list[str], robot: Robot) -> None:
+    """The model's joints are robot.yaml's, in its order."""
+    for name in robot.joint_names:
+        if name not in names:
+            raise RobotConfigError(f"{path}: joint {name} of robot.yaml is missing from the model")
+    if names != list(robot.joint_names):
+        raise RobotConfigError(f"{path}: joint order {names} differs from robot.yaml's {list(robot.joint_names)}")
+
+
 def check_mjcf(robot: Robot) -> None:
     """hi.xml against robot.yaml: joints, axes, limits, actuators and visual geoms that do not collide."""
     import mujoco
 
     path = robot.mjcf_path
-    if not path.is_file():
-        raise RobotConfigError(f"{path}: no such file (robot.yaml field mjcf)")
-    try:
-        model = mujoco.MjModel.from_xml_path(str(path))
-    except ValueError as exc:
-        raise RobotConfigError(f"{path}: MuJoCo cannot load it: {str(exc).splitlines()[0]}") from None
+    model = _load(path, "mjcf", "MuJoCo", mujoco.MjModel.from_xml_path, ValueError)
     hinges = [
         model.joint(i).name for i in range(model.njnt) if model.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE
     ]
-    for name in robot.joint_names:
-        if name not in hinges:
-            raise RobotConfigError(f"{path}: joint {name} of robot.yaml is missing from the model")
-    if hinges != list(robot.joint_names):
-        raise RobotConfigError(
-            f"{path}: joint order {hinges} differs from robot.yaml's {list(robot.joint_names)}"
-        )
+    _check_joint_order(path, hinges, robot)
     if (
         model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE
         or model.body(model.jnt_bodyid[0]).name != robot.links.base
@@ -94,20 +107,10 @@ def check_urdf(robot: Robot) -> None:
     import pinocchio as pin
 
     path = robot.urdf_path
-    if not path.is_file():
-        raise RobotConfigError(f"{path}: no such file (robot.yaml field urdf)")
-    try:
-        model = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
-    except (ValueError, RuntimeError) as exc:
-        raise RobotConfigError(f"{path}: Pinocchio cannot load it: {str(exc).splitlines()[0]}") from None
+    model = _load(path, "urdf", "Pinocchio", lambda file: pin.buildModelFromUrdf(file, pin.JointModelFreeFlyer()),
+                  (ValueError, RuntimeError))
     names = list(model.names)[2:]  # universe, root_joint
-    for name in robot.joint_names:
-        if name not in names:
-            raise RobotConfigError(f"{path}: joint {name} of robot.yaml is missing from the model")
-    if names != list(robot.joint_names):
-        raise RobotConfigError(
-            f"{path}: joint order {names} differs from robot.yaml's {list(robot.joint_names)}"
-        )
+    _check_joint_order(path, names, robot)
     for joint in robot.joints:
         jid = model.getJointId(joint.name)
         q = model.idx_qs[jid]

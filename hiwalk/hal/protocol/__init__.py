@@ -2,10 +2,10 @@
 
 One module a layer: `tables` (modes, queries, faults, each firmware's codes), `wire` (the scale table, the word
 converter, CAN-FD lengths, arbitration ids), `motor` (command, state reply, one-to-many), `system` (system
-commands, identification replies, acknowledgements), `legacy` (the older protocol's version query, the
-classic-CAN MIT frame), `dispatch` (`frame_kind`). This package re-exports their names; `__all__` below
-sorts them into the host side (what the bus sends and reads), the motor side (what the mock reads and answers)
-and the legacy frames.
+commands, identification replies, acknowledgements), `legacy` (the older protocol's version query),
+`classic_mit` (the classic-CAN MIT frame), `dispatch` (`frame_kind`). This package re-exports their names;
+`__all__` below sorts them into the host side (what the bus sends and reads), the motor side (what the mock
+reads and answers) and the legacy frames.
 
 No I/O here: every function maps SI values to ``(arbitration_id, payload)`` or back. Callers see rad,
 rad/s, rad/s², Nm, Nm/rad, Nm·s/rad, V, A and °C; output-shaft revolutions and wire scales stay inside.
@@ -50,11 +50,9 @@ Assumptions not settled by HighTorque's documents (unverified on hardware):
 - the command timeout is 1..32767 ms (the SDK passes it as int16); what 0 does is undocumented.
 """
 
+from hiwalk.hal.protocol.classic_mit import CLASSIC_MIT_REPLY_QUERY, decode_classic_mit, encode_classic_mit
 from hiwalk.hal.protocol.dispatch import FrameKind, frame_kind
 from hiwalk.hal.protocol.legacy import (
-    CLASSIC_MIT_REPLY_QUERY,
-    decode_classic_mit,
-    encode_classic_mit,
     encode_older_version_answer,
     encode_older_version_query,
     older_version_answer,
@@ -144,7 +142,7 @@ __all__ = [  # noqa: RUF022 (grouped by side, not sorted)
     # motor side: what a motor's firmware does with the host's frames (the mock's half)
     "decode_command", "encode_reply", "decode_mit_many", "decode_enable_many", "decode_system_command",
     "encode_version_reply", "encode_model_reply", "encode_acknowledgement",
-    # legacy: frames outside the protocol the deploy stack speaks (legacy.py)
+    # legacy: frames outside the protocol the deploy stack speaks (legacy.py, classic_mit.py)
     "encode_older_version_query", "older_version_answer", "older_version_query_target",
     "encode_older_version_answer", "CLASSIC_MIT_REPLY_QUERY", "encode_classic_mit", "decode_classic_mit",
     # private, for the codec's tests: the layouts and the word converter

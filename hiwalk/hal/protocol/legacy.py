@@ -1,10 +1,9 @@
-"""Legacy frames, outside the protocol the deploy stack speaks: the older protocol's version query, sent only to
-motors that answer nothing else so that one running it is named and refused, and the classic-CAN MIT frame,
-which only the mock reads (`encode_classic_mit` exists for the tests that speak classic firmware to it)."""
+"""The older HighTorque protocol (SDK 3.3.6, ``new_协议.txt``), which the deploy stack does not speak: its version
+query, sent only to motors that answer nothing else so that one running it is named and refused, and the mock's
+side of it for a motor that runs that firmware."""
 
 from __future__ import annotations
 
-from hiwalk.hal.protocol.motor import _P, _T, _V, MotorCommand
 from hiwalk.hal.protocol.system import (
     _PACKED_KIND,
     _PACKED_MARKER,
@@ -13,28 +12,8 @@ from hiwalk.hal.protocol.system import (
     _packed_version,
     encode_version_reply,
 )
-from hiwalk.hal.protocol.tables import (
-    FIRMWARE_TABLES,
-    DataType,
-    FirmwareTable,
-    Mode,
-    ProtocolError,
-    Query,
-    Version,
-    VersionItem,
-)
-from hiwalk.hal.protocol.wire import (
-    _SENDER_SHIFT,
-    _SEVEN_BITS,
-    MAX_MOTOR_ID,
-    _check_length,
-    _check_motor_id,
-    _finite,
-    _Quantity,
-    _single_command_id,
-    _wire_units_per_si,
-    send_id,
-)
+from hiwalk.hal.protocol.tables import Version, VersionItem
+from hiwalk.hal.protocol.wire import _SENDER_SHIFT, _SEVEN_BITS, MAX_MOTOR_ID, _check_motor_id
 
 # The older protocol's firmware version query (new_协议.txt, SDK 3.3.6 read_motor_version_int16): sent only
 # to motors that gave no answer to this protocol's queries, so that one running it is named, not "silent".
@@ -70,63 +49,3 @@ def encode_older_version_answer(motor_id: int, version: Version) -> tuple[int, b
     """Motor side, for the mock's older-firmware motor: the packed layout on ``motor << 8`` (moteus style)."""
     _, body = encode_version_reply(motor_id, VersionItem.FIRMWARE, version, VersionLayout.PACKED)
     return _check_motor_id(motor_id, broadcast=False) << _SENDER_SHIFT, body
-
-
-# ---------------------------------------------------------------------------------------------------------
-# Classic-CAN MIT frame: 8 bytes, each field offset-encoded over its range (motor_can_f446)
-
-# (field, quantity, bits, half range in wire units); raw = (value + half) * 2**bits / (2 * half)
-_CLASSIC_MIT_FIELDS = (
-    ("position", _P, 16, 3.2768),
-    ("velocity", _V, 12, 10.0),
-    ("torque", _T, 12, 100.0),
-    ("kp", _Quantity.GAIN, 12, 800.0),
-    ("kd", _Quantity.GAIN, 12, 200.0),
-)
-CLASSIC_MIT_REPLY_QUERY = Query.CLASSIC_STATE
-_DEFAULT_TABLE = FIRMWARE_TABLES["hightorque-v0.3.3"]
-
-
-def _offset_encode(name: str, value: float, quantity: _Quantity, bits: int, half: float,
-                   table: FirmwareTable) -> int:
-    in_wire_units = _finite(name, value) * _wire_units_per_si(quantity, table)
-    raw = round((in_wire_units + half) * (1 << bits) / (2 * half))
-    if not 0 <= raw < 1 << bits:
-        top = (half - 2 * half / (1 << bits)) / _wire_units_per_si(quantity, table)
-        bottom = -half / _wire_units_per_si(quantity, table)
-        raise ProtocolError(f"{name}={value!r} outside the CAN-MIT range [{bottom:.6g}, {top:.6g}] "
-                            f"{quantity.value}")
-    return raw
-
-
-def encode_classic_mit(
-    motor_id: int, position: float, velocity: float, torque: float, kp: float, kd: float,
-    *, table: FirmwareTable = _DEFAULT_TABLE,
-) -> tuple[int, bytes]:
-    """The 8-byte CAN-MIT frame (id 0x58000 | motor); SI inputs like MotorCommand."""
-    arbitration_id = send_id(motor_id, DataType.INT16, mit=True)
-    values = {"position": position, "velocity": velocity, "torque": torque, "kp": kp, "kd": kd}
-    pos, vel, tqe, kp_raw, kd_raw = (_offset_encode(name, values[name], quantity, bits, half, table)
-                                     for name, quantity, bits, half in _CLASSIC_MIT_FIELDS)
-    payload = bytes([
-        pos & 0xFF, pos >> 8,
-        vel & 0xFF, vel >> 8 | (tqe & 0x0F) << 4, tqe >> 4,
-        kp_raw & 0xFF, kp_raw >> 8 | (kd_raw & 0x0F) << 4, kd_raw >> 4,
-    ])
-    return arbitration_id, payload
-
-
-def decode_classic_mit(
-    arbitration_id: int, data: bytes, *, table: FirmwareTable = _DEFAULT_TABLE
-) -> tuple[int, MotorCommand]:
-    """Motor side: ``(motor id or 0x7F, MIT command)``; answer with CLASSIC_MIT_REPLY_QUERY."""
-    frame = _single_command_id(arbitration_id, "CAN-MIT frame", mit=True)
-    if frame.dtype is not DataType.INT16:
-        raise ProtocolError(f"CAN-MIT frames are int16, id 0x{arbitration_id:X} says {frame.dtype.name}")
-    b = bytes(data)
-    _check_length("CAN-MIT frame", b, 8)
-    raws = (b[0] | b[1] << 8, b[2] | (b[3] & 0x0F) << 8, b[3] >> 4 | b[4] << 4,
-            b[5] | (b[6] & 0x0F) << 8, b[6] >> 4 | b[7] << 4)
-    values = {name: (raw * 2 * half / (1 << bits) - half) / _wire_units_per_si(quantity, table)
-              for (name, quantity, bits, half), raw in zip(_CLASSIC_MIT_FIELDS, raws, strict=True)}
-    return frame.target, MotorCommand(Mode.MIT, **values)

@@ -39,22 +39,26 @@ from hiwalk.hal.protocol.wire import (
 
 @dataclass(frozen=True)
 class StateRequest:
+    """``00 <query>``: the motor answers with a state reply of that query's layout."""
+
     query: Query
 
 
 @dataclass(frozen=True)
 class VersionQuery:
+    """``00 04|05|07``: the firmware version, the hardware version or the model."""
+
     item: VersionItem
 
 
 @dataclass(frozen=True)
 class Reboot:
-    pass
+    """``03 03 01``."""
 
 
 @dataclass(frozen=True)
 class SaveSettings:
-    pass
+    """``03 03 02``: the settings survive a power cycle."""
 
 
 @dataclass(frozen=True)
@@ -64,6 +68,8 @@ class SetZero:
 
 @dataclass(frozen=True)
 class ChangeId:
+    """``03 03 04 <id>``: the motor answers to ``new_id`` from now on."""
+
     new_id: int
 
 

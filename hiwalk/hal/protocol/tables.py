@@ -7,6 +7,7 @@ import enum
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Any
 
 
 class ProtocolError(ValueError):
@@ -160,32 +161,32 @@ class FirmwareTable:
         object.__setattr__(self, "_query_by_code", MappingProxyType({c: q for q, c in queries.items()}))
 
     def mode_code(self, mode: Mode) -> int:
-        try:
-            return self.mode_codes[mode]
-        except KeyError:
-            raise ProtocolError(f"firmware {self.name!r} has no code for mode {mode!r}") from None
+        return self._code(self.mode_codes, mode, "mode")
 
     def mode_for(self, code: int) -> Mode:
-        try:
-            return self._mode_by_code[code]
-        except KeyError:
-            raise ProtocolError(f"firmware {self.name!r}: unknown mode code 0x{code:02X}") from None
+        return self._named(self._mode_by_code, code, "mode")
 
     def reported_mode(self, code: int) -> Mode:
         """The mode a reply's mode byte names; UNKNOWN for a byte the table lacks (never an error)."""
         return self._mode_by_code.get(code, Mode.UNKNOWN)
 
     def query_code(self, query: Query) -> int:
-        try:
-            return self.query_codes[query]
-        except KeyError:
-            raise ProtocolError(f"firmware {self.name!r} has no code for query {query!r}") from None
+        return self._code(self.query_codes, query, "query")
 
     def query_for(self, code: int) -> Query:
-        try:
-            return self._query_by_code[code]
-        except KeyError:
-            raise ProtocolError(f"firmware {self.name!r}: unknown query code 0x{code:02X}") from None
+        return self._named(self._query_by_code, code, "query")
+
+    def _code(self, codes: Mapping[Any, int], key: Mode | Query, what: str) -> int:
+        code = codes.get(key)
+        if code is None:
+            raise ProtocolError(f"firmware {self.name!r} has no code for {what} {key!r}")
+        return code
+
+    def _named(self, by_code: Mapping[int, Any], code: int, what: str) -> Any:
+        named = by_code.get(code)
+        if named is None:
+            raise ProtocolError(f"firmware {self.name!r}: unknown {what} code 0x{code:02X}")
+        return named
 
 
 FIRMWARE_TABLES: dict[str, FirmwareTable] = {
