@@ -38,8 +38,9 @@ import numpy as np
 
 from hiwalk.robot import load_robot
 from hiwalk.train.cli import LOG_FILE
-from hiwalk.train.config import PRESETS, ConfigError, TrainConfig, apply_overrides, parse_override, preset
+from hiwalk.train.config import ConfigError, TrainConfig, apply_overrides, parse_override, preset
 from hiwalk.train.models import ModelSetupError
+from hiwalk.train.names import PRESETS
 from hiwalk.train.runner import (
     COLLECTION_TIME,
     CONFIG_FILE,

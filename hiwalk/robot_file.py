@@ -33,9 +33,8 @@ from hiwalk.schema import (
     read_yaml,
     validated,
 )
-from hiwalk.shipped import ROBOT_CONFIGS
+from hiwalk.shipped import DEFAULT_ROBOT_DIR
 
-DEFAULT_ROBOT_DIR = ROBOT_CONFIGS / "hi"
 MAX_POLICY_RATE_HZ = 1000.0  # a CAN-FD port carries at most about 1 kHz of state requests and commands
 _DIGEST = re.compile(r"[0-9a-f]{64}")
 Count = Annotated[int, Strict(), Field(ge=1)]

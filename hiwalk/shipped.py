@@ -21,3 +21,5 @@ def shipped(folder: str) -> Path:
 
 ROBOT_CONFIGS = shipped("robot_configs")
 POLICIES = shipped("policies")
+DEFAULT_ROBOT_DIR = ROBOT_CONFIGS / "hi"
+DEFAULT_POLICY = POLICIES / "hi_lstm.onnx"

@@ -37,13 +37,12 @@ from hiwalk.model_check import check_models
 from hiwalk.observation import ObservationSpec
 from hiwalk.policy import OnnxPolicy, PolicyFileError, PolicyMismatchError, check_deployable
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, read_robot
-from hiwalk.shipped import POLICIES
+from hiwalk.shipped import DEFAULT_POLICY
 
 if TYPE_CHECKING:  # the mock loads MuJoCo: imported with --mock only, never on the robot
     from hiwalk.mock.firmware import FirmwareIdentity
     from hiwalk.mock.robot import MockFaults, MockRobot
 
-DEFAULT_POLICY = POLICIES / "hi_lstm.onnx"
 # How a session ended -> the process's exit status; the session records both in meta.json, the CLI exits with it.
 EXIT_CODES = {code.name.lower(): code.value for code in ExitCode}
 IMU_WAIT_S = 0.5  # the first IMU sample must come within this

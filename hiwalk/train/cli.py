@@ -26,20 +26,30 @@ from typing import TYPE_CHECKING
 
 from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging, non_negative_int
 from hiwalk.extras import missing_extra
-from hiwalk.policy import PolicyFileError
-from hiwalk.policy_file import DIGEST_FORMAT, restamp
-from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
-from hiwalk.train.config import ARCHS, PRESETS, ConfigError, TrainConfig, apply_overrides, list_config, preset
-from hiwalk.train.errors import CheckpointError
+from hiwalk.shipped import DEFAULT_ROBOT_DIR
+from hiwalk.train.names import ARCHS, PRESETS
 
-# torch, rsl-rl and MuJoCo load in the functions that use them, after the arguments: --help and a usage error
-# take a fraction of a second, and a machine without them hears which extra to install.
+# Everything past the standard library and these light modules (the config schema, the robot description,
+# torch, rsl-rl, MuJoCo) loads in the functions that use it, after the arguments: --help and a usage error take a
+# fraction of a second, and a machine without them hears which extra to install.
 log = logging.getLogger("hiwalk.train.cli")  # by name: the module also runs as __main__
 if TYPE_CHECKING:
     from rsl_rl.env import VecEnv
 
+    from hiwalk.robot import Robot
+    from hiwalk.train.config import TrainConfig
+
 LOG_FILE = "train.log"
-_USER_ERRORS = (ConfigError, RobotConfigError, PolicyFileError, CheckpointError)
+
+
+def _user_errors() -> tuple[type[Exception], ...]:
+    """What a user's mistake raises (a setting, the robot description, a policy or checkpoint file)."""
+    from hiwalk.policy import PolicyFileError
+    from hiwalk.robot import RobotConfigError
+    from hiwalk.train.config import ConfigError
+    from hiwalk.train.errors import CheckpointError
+
+    return ConfigError, RobotConfigError, PolicyFileError, CheckpointError
 
 
 def _train_parser() -> argparse.ArgumentParser:
@@ -85,13 +95,15 @@ def main(argv: list[str] | None = None) -> int:
         return _list_config(parser, args)
     if missing := missing_extra("gpu" if args.backend == "warp" else "train"):
         parser.exit(2, f"hiwalk-train: error: {missing}\n")
+    from hiwalk.robot import load_robot
     from hiwalk.train.runner import POLICY_FILE, train
     from hiwalk.train.threads import learner_threads
 
+    user_errors = _user_errors()
     try:
         robot = load_robot(args.robot)
         cfg, run_dir = _resolve_run(args, robot)
-    except _USER_ERRORS as exc:
+    except user_errors as exc:
         parser.exit(2, f"hiwalk-train: error: {exc}\n")
     if args.background:
         return _spawn_background(argv if argv is not None else sys.argv[1:], run_dir)
@@ -103,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
                   "two the first time on this machine, seconds once cached; --eager skips it)")
         train(cfg, robot, run_dir, functools.partial(_make_env, compiled=not args.eager), resume=args.resume,
               threads=threads)
-    except _USER_ERRORS as exc:
+    except user_errors as exc:
         parser.exit(2, f"hiwalk-train: error: {exc}\n")
     except KeyboardInterrupt:
         return 130
@@ -113,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _resolve_run(args: argparse.Namespace, robot: Robot) -> tuple[TrainConfig, Path]:
     """The config and run directory, checked before anything is written or spawned."""
+    from hiwalk.train.config import ConfigError, apply_overrides, preset
     from hiwalk.train.runner import CONFIG_FILE, build_train_cfg, check_run_dir, distributed_rank, load_config
 
     rank, world_size = distributed_rank()
@@ -154,6 +167,8 @@ def _resolve_run(args: argparse.Namespace, robot: Robot) -> tuple[TrainConfig, P
 
 def _list_config(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     """The settings a new run would start from; needs neither torch nor MuJoCo."""
+    from hiwalk.train.config import ConfigError, apply_overrides, list_config, preset
+
     try:
         cfg = apply_overrides(preset(args.preset or "default"), args.overrides)
     except ConfigError as exc:
@@ -198,8 +213,8 @@ def export_main(argv: list[str] | None = None) -> int:
                                                     "--restamp: the file itself)")
     parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
     parser.add_argument("--restamp", type=Path, metavar="FILE",
-                        help=f"rewrite an older policy file's metadata as {DIGEST_FORMAT} with its network digest, the "
-                             "network unchanged (this vouches for the network: only for files you trust)")
+                        help="rewrite an older policy file's metadata in today's format with its network digest, "
+                             "the network unchanged (this vouches for the network: only for files you trust)")
     add_verbosity(parser)
     args = parser.parse_args(argv)
     configure_logging(args.log_level)
@@ -210,6 +225,7 @@ def export_main(argv: list[str] | None = None) -> int:
         return _restamp(parser, args.restamp, args.output or args.restamp)
     if missing := missing_extra("train"):
         parser.exit(2, f"hiwalk-export: error: {missing}\n")
+    from hiwalk.robot import load_robot
     from hiwalk.train.checkpoint_export import EXPORT_ERRORS, export_checkpoint, pick_checkpoint
 
     try:
@@ -225,6 +241,9 @@ def export_main(argv: list[str] | None = None) -> int:
 
 
 def _restamp(parser: argparse.ArgumentParser, source: Path, target: Path) -> int:
+    from hiwalk.policy import PolicyFileError
+    from hiwalk.policy_file import restamp
+
     try:
         metadata = restamp(source, target)
     except (PolicyFileError, OSError) as exc:

@@ -27,10 +27,10 @@ from pydantic.dataclasses import dataclass as pydantic_dataclass
 from hiwalk.observation import ObservationSpec, ObservationSpecError
 from hiwalk.robot import Robot
 from hiwalk.schema import describe_validation_error
+from hiwalk.train.names import PRESETS
 from hiwalk.train.rewards_config import RewardsConfig
 from hiwalk.train.sections import ConfigError, Flag, Integer, Name, Number, section
 
-ARCHS = ("lstm", "gru", "mlp", "cnn1d")  # the network families hiwalk.train.models builds
 Arch = Literal["lstm", "gru", "mlp", "cnn1d"]
 
 
@@ -281,8 +281,6 @@ def control_timing(env: EnvConfig, robot: Robot) -> ControlTiming:
                           f"{rate} Hz (expected a whole number >= 1)")
     return ControlTiming(rate, timestep, round(steps))
 
-
-PRESETS = ("default", "paper")
 
 
 def preset(name: str) -> TrainConfig:

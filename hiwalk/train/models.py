@@ -26,7 +26,8 @@ from torch import nn
 
 from hiwalk.mirror import Mirror, MirrorError, actor_mirror, joint_mirror
 from hiwalk.robot import Robot
-from hiwalk.train.config import ARCHS, ConfigError, TrainConfig
+from hiwalk.train.config import ConfigError, TrainConfig
+from hiwalk.train.names import ARCHS
 
 CNN1D_CLASS = "hiwalk.train.models:CNN1DModel"
 MIRRORED_RNN_CLASS = "hiwalk.train.models:MirroredRNNModel"
