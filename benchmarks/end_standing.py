@@ -23,9 +23,9 @@ import tempfile
 from pathlib import Path
 
 from hiwalk.cli_args import OneLineParser, positive_seconds
-from hiwalk.deploy.cli import SignalRoute
 from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionOptions
+from hiwalk.deploy.signals import SignalLatch, SignalRequests
 from hiwalk.deploy.state_machine import Event, State
 from hiwalk.robot import load_robot
 
@@ -56,12 +56,12 @@ def session(kind: str, walk_s: float, folder: Path, index: int) -> dict:
                              runs=folder / "runs", command=command,
                              loop=LoopConfig(ramp_min_s=ramp_s, duration_s=duration))
     run = Session(options)
-    signals = SignalRoute()
+    signals = SignalLatch()
     try:
         run.open()
         run.connect()
         loop, data = run.loop, run.mock.data
-        signals.to_loop(loop)
+        loop.commands = SignalRequests(loop.commands, signals)
         ended_at, rows = None, []
         waiting = State.STAND if kind == "stand" else State.WALK
         while True:

@@ -6,6 +6,7 @@ the operator's state requests (ramp, walk, stand, end), and a script may end the
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import os
 import select
@@ -19,7 +20,7 @@ from typing import Annotated, ClassVar
 import numpy as np
 from pydantic import Field, TypeAdapter, ValidationError, model_validator
 
-from hiwalk.deploy.state_machine import Event
+from hiwalk.deploy.state_machine import EndReason, Event
 from hiwalk.schema import Finite, Record, read_yaml, validated
 
 SCRIPT_COLUMNS = ("time", "vx", "vy", "wz")
@@ -29,13 +30,17 @@ class CommandError(ValueError):
     """A command option or script that cannot be used; the message names the file or option and the field."""
 
 
+OperatorRequest = tuple[Event, str, EndReason]
+
+
 class CommandSource(ABC):
     @abstractmethod
     def command(self, walk_time_s: float) -> np.ndarray:
         """(3,) vx, vy, wz for `walk_time_s` seconds after the policy started."""
 
-    def operator_events(self) -> list[Event]:
-        """State requests the operator made since the last call."""
+    def operator_events(self) -> list[Event | OperatorRequest]:
+        """State requests the operator made since the last call: an Event (a key), or an event with its cause
+        and the reason it gives the ending (a closed terminal, a signal)."""
         return []
 
     def finished(self, walk_time_s: float) -> bool:
@@ -185,11 +190,24 @@ class KeyboardCommand(CommandSource):
         self._saved = termios.tcgetattr(self._fd)
         tty.setcbreak(self._fd)
         self._command = np.zeros(3)
-        self._events: list[Event] = []
+        self._events: list[Event | OperatorRequest] = []
+        self._open = True
 
     def _read_keys(self) -> None:
-        while select.select([self._fd], [], [], 0.0)[0]:
-            key = os.read(self._fd, 1).decode(errors="replace").lower()
+        while self._open and select.select([self._fd], [], [], 0.0)[0]:
+            try:
+                data = os.read(self._fd, 1)
+            except OSError as exc:  # EIO: the terminal hung up
+                data, why = b"", f"the terminal is gone ({exc.strerror})"
+            else:
+                why = "stdin closed (end of file)"
+            if not data:
+                # Nobody can steer or stop the robot from here any more: a normal end, as SIGHUP is.
+                self._open = False
+                self._command[:] = 0.0
+                self._events.append((Event.END, f"keyboard: {why}", EndReason.HANGUP))
+                return
+            key = data.decode(errors="replace").lower()
             if key in self._NUDGES:
                 axis, sign = self._NUDGES[key]
                 self._command[axis] = round(self._command[axis] + sign * self.STEP, 6)
@@ -202,13 +220,14 @@ class KeyboardCommand(CommandSource):
         self._read_keys()
         return self._command.copy()
 
-    def operator_events(self) -> list[Event]:
+    def operator_events(self) -> list[Event | OperatorRequest]:
         self._read_keys()
         events, self._events = self._events, []
         return events
 
     def close(self) -> None:
-        termios.tcsetattr(self._fd, termios.TCSADRAIN, self._saved)
+        with contextlib.suppress(termios.error):  # the terminal is gone: nothing to restore
+            termios.tcsetattr(self._fd, termios.TCSADRAIN, self._saved)
 
 
 def command_source(spec: str) -> CommandSource:

@@ -53,6 +53,8 @@ class EndReason(enum.Enum):
     SAFETY = "safety"  # the safety layer tripped
     INTERRUPT = "interrupt"  # SIGINT (Ctrl-C)
     TERMINATE = "terminate"  # SIGTERM
+    HANGUP = "hangup"  # SIGHUP (terminal or SSH connection closed), or the keyboard's terminal closed
+    QUIT = "quit"  # SIGQUIT
     ERROR = "error"  # an unexpected exception
 
 
