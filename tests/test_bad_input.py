@@ -72,6 +72,17 @@ def first_chunk(folder: Path) -> Path:
     return sorted((folder / CYCLES_DIR).glob("*.npz"))[0]
 
 
+def first_of_two_chunks(folder: Path) -> Path:
+    """The first chunk, with a copy of it after it: a cut last one is a crash's, skipped (test_crashed_runs)."""
+    first = first_chunk(folder)
+    shutil.copy(first, first.with_name("999999.npz"))
+    return first
+
+
+# A cut record followed by a whole one: not what a crash leaves (a crash cuts the last), refused.
+CUT_THEN_WHOLE = '{"t": 1.0, "ki\n{"t": 2.0, "kind": "transition"}\n'
+
+
 def edit_chunk(folder: Path, change: Callable[[dict], None]) -> None:
     path = first_chunk(folder)
     fields = dict(np.load(path))
@@ -182,8 +193,8 @@ CASES: list[tuple[str, Callable, int, str]] = [
         r, lambda m: m["safety"].update(max_tilt_rad="high"))))]), 2, "max_tilt_rad"),
     ("plot meta states a number", lambda f, t: (plot.main, [str(_broken(f, t, lambda r: edit_meta(
         r, lambda m: m.update(states=5))))]), 2, "states"),
-    ("plot cycle chunk cut short", lambda f, t: (plot.main, [str(_broken(f, t, lambda r: cut(
-        first_chunk(r))))]), 2, ".npz"),
+    ("plot cycle chunk cut short (not the last)", lambda f, t: (plot.main, [str(_broken(f, t, lambda r: cut(
+        first_of_two_chunks(r))))]), 2, ".npz"),
     ("plot cycle chunk not a zip", lambda f, t: (plot.main, [str(_broken(f, t, lambda r: first_chunk(
         r).write_text("junk")))]), 2, ".npz"),
     ("plot cycle field too narrow", lambda f, t: (plot.main, [str(_broken(f, t, lambda r: edit_chunk(
@@ -194,17 +205,18 @@ CASES: list[tuple[str, Callable, int, str]] = [
         r, lambda c: c.update(time=c["time"][:2]))))]), 2, ".npz"),
     ("plot state index out of range", lambda f, t: (plot.main, [str(_broken(f, t, lambda r: edit_chunk(
         r, lambda c: c.update(state=c["state"] + 50))))]), 2, "state"),
-    ("plot events cut line", lambda f, t: (plot.main, [str(_broken(f, t, lambda r: (r / EVENTS_FILE).write_text(
-        (r / EVENTS_FILE).read_text() + '{"t": 1.0, "ki')))]), 2, EVENTS_FILE),
+    ("plot events cut line (not the last)", lambda f, t: (plot.main, [str(_broken(
+        f, t, lambda r: (r / EVENTS_FILE).write_text((r / EVENTS_FILE).read_text() + CUT_THEN_WHOLE)))]), 2,
+     EVENTS_FILE),
     ("plot events not objects", lambda f, t: (plot.main, [str(_broken(f, t, lambda r: (r / EVENTS_FILE).write_text(
         "[1, 2]\n")))]), 2, EVENTS_FILE),
     # hiwalk-eval
     ("eval --run meta cut short", lambda f, t: (eval_cli.main, ["--run", str(_broken(f, t, lambda r: cut(
         r / META_FILE)))]), 2, META_FILE),
-    ("eval --run chunk cut short", lambda f, t: (eval_cli.main, ["--run", str(_broken(f, t, lambda r: cut(
-        first_chunk(r))))]), 2, ".npz"),
-    ("eval --run events cut line", lambda f, t: (eval_cli.main, ["--run", str(_broken(
-        f, t, lambda r: (r / EVENTS_FILE).write_text('{"t": 1.0, "ki')))]), 2, EVENTS_FILE),
+    ("eval --run chunk cut short (not the last)", lambda f, t: (eval_cli.main, ["--run", str(_broken(
+        f, t, lambda r: cut(first_of_two_chunks(r))))]), 2, ".npz"),
+    ("eval --run events cut line (not the last)", lambda f, t: (eval_cli.main, ["--run", str(_broken(
+        f, t, lambda r: (r / EVENTS_FILE).write_text(CUT_THEN_WHOLE)))]), 2, EVENTS_FILE),
     ("eval --run position too narrow", lambda f, t: (eval_cli.main, ["--run", str(_broken(
         f, t, lambda r: edit_chunk(r, lambda c: c.update(position=c["position"][:, :3]))))]), 2, "run"),
     ("eval --episodes 0", lambda f, t: (eval_cli.main, [str(POLICY), "--episodes", "0"]), 2, "--episodes"),

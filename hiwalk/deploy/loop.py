@@ -388,8 +388,9 @@ class DeployLoop:
         self._take(transition, now)
 
     def _take_requests(self, now: float) -> None:
-        for event in self.commands.operator_events():
-            self._pending.append((event, "operator key", EndReason.FINISHED))
+        for request in self.commands.operator_events():  # a key, or a signal / a closed terminal with its cause
+            self._pending.append(request if isinstance(request, tuple) else (request, "operator key",
+                                                                              EndReason.FINISHED))
         elapsed = now - self.started_at
         # Once ending (by the operator, or a signal) the duration or the script's end must not count as a
         # second END: that releases the robot.
@@ -548,15 +549,23 @@ class DeployLoop:
         interrupted = isinstance(exc, KeyboardInterrupt)
         reason = EndReason.INTERRUPT if interrupted else EndReason.ERROR
         detail = "KeyboardInterrupt" if interrupted else "".join(traceback.format_exception_only(exc)).strip()
-        self.log.event(now - self.started_at, "exception" if not interrupted else "interrupt", detail=detail,
-                       traceback=None if interrupted else traceback.format_exc(), state=self.machine.state)
+        state = self.machine.state
         self._take(self.machine.request(Event.DAMP, now, detail, reason), now)
         brake = self.safety.brake()
+        failed: Exception | None = None
         try:
-            self.bus.send(brake)
-            for _ in range(max(1, math.ceil(self.config.damp_hold_s / self.clock.period_s))):
+            self.bus.send(brake)  # first: the brake never waits on the record (events are written at flush)
+        except Exception as second:
+            failed = second
+        self.log.event(now - self.started_at, "exception" if not interrupted else "interrupt", detail=detail,
+                       traceback=None if interrupted else traceback.format_exc(), state=state)
+        try:
+            for _ in range(max(1, math.ceil(self.config.damp_hold_s / self.clock.period_s)) if not failed else 0):
                 self.clock.wait_next_tick()
                 self.bus.send(brake)
                 self.bus.receive(self.clock.reply_timeout_s)
-        except Exception as second:  # the motors' command timeout brakes them from here
-            self.log.event(self.clock.now() - self.started_at, "brake_failed", detail=repr(second))
+        except Exception as second:
+            failed = second
+        if failed is not None:  # the motors' command timeout brakes them from here
+            self.log.event(self.clock.now() - self.started_at, "brake_failed", detail=repr(failed))
+        self.log.flush()  # the motors are braked (or their timeout will): now the record

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging
-from hiwalk.deploy.telemetry import CYCLES_DIR, META_FILE, RunFolderError, read_run
+from hiwalk.deploy.telemetry import CYCLES_DIR, META_FILE, RunFolderError, read_run, run_notes
 from hiwalk.observation import quat_to_rpy
 from hiwalk.plotting import pyplot
 
@@ -83,6 +83,8 @@ def plot_run(folder: str | Path) -> list[Path]:
     if not cycles:
         raise PlotError(f"{folder}: the run recorded no cycles (it ended before the loop started)")
     _check_plotted(folder, meta, cycles)
+    for note in run_notes(meta, cycles):  # before any figure: what the plots cannot show
+        log.warning(f"hiwalk-plot: {folder}: {note}")
     out = folder / "plots"
     out.mkdir(exist_ok=True)
     time, states, names = cycles["time"], cycles["state"], meta["states"]

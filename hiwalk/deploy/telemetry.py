@@ -8,14 +8,22 @@
 
 No thread: a writer thread would compete with the control loop for the interpreter exactly when the loop
 runs (frames arrive while it sends and receives). The loop records a row into preallocated arrays during
-its cycle and calls `flush()` after the next command is ready, in the period's slack: that drains the CAN
-sniffer into can.log and writes a full chunk. A crash loses at most one chunk (a second by default); any
-exception that reaches `close()` still saves it.
+its cycle and calls `flush()` after the next command is ready, in the period's slack: that writes the cycle's
+events, drains the CAN sniffer into can.log and writes a full chunk. A crash loses at most one chunk (a second
+by default); any exception that reaches `close()` still saves it.
+
+Control never waits on telemetry: nothing is written before the cycle's command is on the bus (a trip's event
+follows its brake), and a write that fails (a full disk, a read-only or removed folder) is one line on the log:
+the run folder's writing stops there, the session goes on. meta.json is written at the start with room to spare
+(META_RESERVE), so that its ending can still be written over it in place when nothing new fits on the disk.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
+import logging
 import os
 import time
 import zipfile
@@ -37,10 +45,16 @@ EVENTS_FILE = "events.jsonl"
 META_FILE = "meta.json"
 CAN_LOG_FILE = "can.log"
 _MAX_DRAIN = 4096  # frames read per port and flush: more than a second of traffic
+META_RESERVE = 64 * 1024  # bytes of padding after meta.json's text: room for the ending on a full disk
+log = logging.getLogger(__name__)
 
 
 class RunFolderError(ValueError):
     """A run folder file that cannot be read back; the message is one line naming the file (and line)."""
+
+
+class CutRecordError(RunFolderError):
+    """A record that ends before its end: what a crash leaves as a file's last."""
 
 
 def new_run_folder(root: str | Path = DEFAULT_RUNS_DIR) -> Path:
@@ -69,11 +83,28 @@ def _jsonable(value: Any) -> Any:
     raise TypeError(f"cannot write {type(value).__name__} to JSON")
 
 
-def write_meta(folder: Path, meta: Mapping[str, Any]) -> None:
-    """(Re)write meta.json whole: a reader never sees half a file."""
-    tmp = folder / f".{META_FILE}.tmp"
-    tmp.write_text(json.dumps(meta, indent=2, default=_jsonable))
-    os.replace(tmp, folder / META_FILE)
+def write_meta(folder: Path, meta: Mapping[str, Any], reserve: int = META_RESERVE) -> None:
+    """(Re)write meta.json whole (a reader never sees half a file), followed by `reserve` bytes of white space.
+    When the new file cannot be written (a full disk), the text goes over the old file in place, within the
+    room it has; OSError when that fails too."""
+    text = json.dumps(meta, indent=2, default=_jsonable) + "\n"
+    tmp, path = folder / f".{META_FILE}.tmp", folder / META_FILE
+    try:
+        tmp.write_text(text + " " * reserve)
+        os.replace(tmp, path)
+    except OSError as exc:
+        if not path.exists():  # nothing written before: no room held either
+            raise
+        with path.open("r+b") as file:  # the disk blocks it already holds: no new space needed
+            room = file.seek(0, os.SEEK_END)
+            data = text.encode()
+            if len(data) > room:
+                raise OSError(exc.errno, f"{exc.strerror}; and the ending does not fit in {path}'s "
+                                         f"{room} bytes") from None
+            file.seek(0)
+            file.write(data + b" " * (room - len(data)))
+            file.flush()
+            os.fsync(file.fileno())
 
 
 def read_meta(folder: Path) -> dict[str, Any]:
@@ -94,11 +125,20 @@ def read_meta(folder: Path) -> dict[str, Any]:
 
 class EventLog:
     def __init__(self, folder: Path) -> None:
-        self._file = (folder / EVENTS_FILE).open("a")
+        self.path = folder / EVENTS_FILE
+        self._file = self.path.open("a")
 
     def write(self, time_s: float, kind: str, **fields: Any) -> None:
-        record = {"t": round(time_s, 6), "wall": time.time(), "kind": kind, **fields}
-        self._file.write(json.dumps(record, default=_jsonable) + "\n")
+        self.write_record(self.record(time_s, kind, **fields))
+
+    @staticmethod
+    def record(time_s: float, kind: str, **fields: Any) -> str:
+        """One event as its line (stamped with the wall clock now)."""
+        return json.dumps({"t": round(time_s, 6), "wall": time.time(), "kind": kind, **fields},
+                          default=_jsonable) + "\n"
+
+    def write_record(self, line: str) -> None:
+        self._file.write(line)
         self._file.flush()
 
     def close(self) -> None:
@@ -116,12 +156,17 @@ def read_events(folder: Path) -> list[dict[str, Any]]:
     except (OSError, UnicodeDecodeError) as exc:
         raise RunFolderError(f"{path}: cannot read it ({exc})") from None
     events = []
+    last = max((number for number, line in enumerate(lines, start=1) if line.strip()), default=0)
     for number, line in enumerate(lines, start=1):
         if not line.strip():
             continue
         try:
             event = json.loads(line)
         except json.JSONDecodeError as exc:
+            if number == last:  # the record a crash cut: the rest of the run is whole
+                log.warning(f"{path}: line {number}: cut short (the run ended while writing it): skipped, "
+                            f"the {len(events)} events before it read")
+                break
             raise RunFolderError(f"{path}: line {number}: not valid JSON ({exc.msg}; cut short?)") from None
         if not isinstance(event, dict) or not isinstance(event.get("kind"), str) \
                 or not isinstance(event.get("t"), (int, float)):
@@ -157,6 +202,10 @@ class CycleLog:
     def full(self) -> bool:
         return self._rows == self.chunk_cycles
 
+    def drop(self) -> None:
+        """Forget the rows held (the logging stopped)."""
+        self._rows = 0
+
     def flush(self) -> None:
         """Write the rows held (a whole file, atomically) and start a new chunk."""
         if not self._rows:
@@ -175,7 +224,14 @@ def read_cycles(folder: Path) -> dict[str, np.ndarray]:
     files = sorted((folder / CYCLES_DIR).glob("[0-9]*.npz"))
     if not files:
         return {}
-    chunks = [_read_chunk(f) for f in files]
+    chunks = [_read_chunk(f) for f in files[:-1]]
+    try:
+        chunks.append(_read_chunk(files[-1]))
+    except CutRecordError as exc:  # the chunk a crash or a full disk cut: the ones before it are whole
+        log.warning(f"{exc}: skipped, the {len(chunks)} chunks before it read")
+        files = files[:-1]
+        if not chunks:
+            return {}
     for file, chunk in zip(files, chunks, strict=True):
         if set(chunk) != set(chunks[0]):
             raise RunFolderError(f"{file}: fields {sorted(chunk)} differ from {files[0].name}'s {sorted(chunks[0])}")
@@ -186,12 +242,28 @@ def read_cycles(folder: Path) -> dict[str, np.ndarray]:
     return {name: np.concatenate([c[name] for c in chunks]) for name in chunks[0]}
 
 
+def run_notes(meta: Mapping[str, Any], cycles: Mapping[str, np.ndarray]) -> list[str]:
+    """What a reader of the run must know before its figures: it has no ending (the process died: SIGKILL, a
+    crash, a power cut) or it never walked."""
+    notes = []
+    if not meta.get("ended"):
+        notes.append("the run has no ending (meta.json: no 'ended': the process died before closing it, e.g. "
+                     "SIGKILL, a crash or a power cut; the motors' own timeout braked them)")
+    states = meta.get("states")
+    walked = isinstance(states, list) and "walk" in states and "state" in cycles \
+        and bool((cycles["state"] == states.index("walk")).any())
+    if not walked:
+        ending = f": {meta['message']}" if meta.get("message") else ""
+        notes.append(f"the run never walked (no cycle in WALK{ending})")
+    return notes
+
+
 def _read_chunk(file: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(file, allow_pickle=False) as archive:
             chunk = {name: archive[name] for name in archive.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise RunFolderError(f"{file}: not a readable cycle chunk ({exc}; cut short?)") from None
+        raise CutRecordError(f"{file}: not a readable cycle chunk ({exc}; cut short?)") from None
     rows = {values.shape[0] if values.ndim else None for values in chunk.values()}
     if not chunk or len(rows) != 1 or None in rows:
         raise RunFolderError(f"{file}: expected fields with one row per cycle, got shapes "
@@ -290,9 +362,14 @@ class CanTrafficLog:
         try:
             self.drain()
         finally:
-            self._writer.stop()
-            for bus in self._buses:
-                bus.shutdown()
+            self.abandon()
+
+    def abandon(self) -> None:
+        """Stop listening and let the file go, without draining (the disk failed)."""
+        for bus in self._buses:
+            bus.shutdown()
+        self._buses = []
+        self._writer.stop()
 
 
 def _is_host_command(arbitration_id: int) -> bool:
@@ -303,7 +380,11 @@ def _is_host_command(arbitration_id: int) -> bool:
 
 
 class RunLog:
-    """The run folder's writers together: events, cycle rows and (when attached) the CAN traffic log."""
+    """The run folder's writers together: events, cycle rows and (when attached) the CAN traffic log.
+
+    `event` and `cycle` only keep what they are given (no I/O); `flush` writes it, after the cycle's command.
+    The first write that fails stops all writing (`failure` says which file and why, one line on the log).
+    """
 
     def __init__(self, folder: Path, fields: Mapping[str, tuple[tuple[int, ...], Any]],
                  chunk_cycles: int = 50) -> None:
@@ -311,29 +392,60 @@ class RunLog:
         self.events = EventLog(folder)
         self.cycles = CycleLog(folder, fields, chunk_cycles)
         self.can_log: CanTrafficLog | None = None
+        self.failure: dict[str, Any] | None = None  # the write that stopped the logging
+        self._queued: list[str] = []
 
     def event(self, time_s: float, kind: str, **fields: Any) -> None:
-        self.events.write(time_s, kind, **fields)
+        if self.failure is None:
+            self._queued.append(self.events.record(time_s, kind, **fields))
 
     def cycle(self, values: Mapping[str, Any]) -> None:
+        if self.cycles.full:  # not flushed (the logging stopped): the rows are dropped, not written now
+            self.cycles.drop()
         self.cycles.record(values)
 
     def flush(self) -> None:
-        """The slack-time part of logging: the CAN frames seen so far, and the cycle chunk once full."""
+        """The slack-time part of logging: the cycle's events, the CAN frames seen so far, and the cycle chunk
+        once full."""
+        if self.failure is not None:
+            return
+        self._write(self.events.path, self._write_events)
         if self.cycles.full:
-            self.cycles.flush()
+            self._write(self.cycles.folder, self.cycles.flush)
             if self.can_log is not None:
-                self.can_log.flush()
+                self._write(self.can_log.path, self.can_log.flush)
         elif self.can_log is not None:
-            self.can_log.drain()
+            self._write(self.can_log.path, self.can_log.drain)
+
+    def _write_events(self) -> None:
+        queued, self._queued = self._queued, []
+        for line in queued:
+            self.events.write_record(line)
+
+    def _write(self, path: Path, write: Any) -> None:
+        if self.failure is not None:
+            return
+        try:
+            write()
+        except OSError as exc:
+            self.failure = {"file": str(path), "error": exc.strerror or str(exc),
+                            "errno": errno.errorcode.get(exc.errno or 0), "wall": time.time()}
+            log.error(f"hiwalk-deploy: {path}: cannot write ({self.failure['error']}): the run folder's logging "
+                      f"stops here, the session goes on")
+            self._stop_writers()
+
+    def _stop_writers(self) -> None:
+        """After a failed write: nothing more is written, every file is let go (errors ignored: the disk failed)."""
+        self._queued.clear()
+        self.cycles.drop()
+        for close in ((self.can_log.abandon,) if self.can_log is not None else ()) + (self.events.close,):
+            with contextlib.suppress(OSError):
+                close()
 
     def close(self) -> None:
         """Everything to disk; each writer is closed even when another fails."""
-        try:
-            self.cycles.flush()
-        finally:
-            try:
-                if self.can_log is not None:
-                    self.can_log.close()
-            finally:
-                self.events.close()
+        self.flush()
+        self._write(self.cycles.folder, self.cycles.flush)
+        if self.can_log is not None:
+            self._write(self.can_log.path, self.can_log.close)
+        self._write(self.events.path, self.events.close)

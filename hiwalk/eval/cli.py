@@ -27,7 +27,7 @@ from hiwalk.cli_args import (
     positive_int,
     positive_seconds,
 )
-from hiwalk.deploy.telemetry import read_run
+from hiwalk.deploy.telemetry import read_run, run_notes
 from hiwalk.eval.errors import USER_ERRORS
 from hiwalk.eval.metrics import GAIT_SETTLE_S
 from hiwalk.eval.report import evaluate_run, format_grid, format_push_curve, format_table, write_plots, write_report
@@ -86,8 +86,10 @@ def main(argv: list[str] | None = None) -> int:
         p.exit(2, f"hiwalk-eval: error: {missing}\n")
     try:
         if args.run is not None:
-            read_run(args.run)  # every file whole and each cycle field as wide as meta.json says, first
+            meta, cycles, _ = read_run(args.run)  # every file whole, each cycle field as wide as meta.json says
             report = evaluate_run(args.run)
+            for note in run_notes(meta, cycles):  # first: a score of a run that died or never walked misleads
+                log.warning(f"hiwalk-eval: {args.run}: {note}")
             output = args.output or args.run / "eval"
         else:
             cfg = EvalConfig(episodes=args.episodes, episode_s=args.seconds, seed=args.seed,
