@@ -56,8 +56,22 @@ class SafetyConfig:
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"safety.{name}: expected a finite number >= 0, got {value!r}")
+            low, high = SAFE_RANGES[name]
+            if not (math.isfinite(value) and low <= value <= high):
+                raise ValueError(f"safety.{name}: expected a number in [{low:g}, {high:g}], got {value!r}")
+
+
+# Each SafetyConfig field's safe range: outside it a rule is switched off in effect (a tilt no fall reaches, IMU
+# data older than a step, a motor past its rated temperature) or trips an upright robot.
+SAFE_RANGES: dict[str, tuple[float, float]] = {
+    "soft_margin_rad": (0.0, 0.2),
+    "max_tilt_rad": (0.05, 1.0),  # 57 degrees: later than this the robot is on its way to the floor
+    "timeout_margin_s": (0.0, 0.1),
+    "max_imu_age_s": (0.005, 0.1),
+    "max_temperature_c": (20.0, 90.0),
+    "max_bad_readings": (1, 20),
+    "max_effort_ratio": (1.0, 3.0),
+}
 
 
 class TripCause(enum.Enum):
@@ -70,6 +84,7 @@ class TripCause(enum.Enum):
     OVERRUN = "overrun"
     IMPLAUSIBLE = "implausible"
     EFFORT = "effort"
+    FOREIGN_CONTROLLER = "foreign_controller"  # another host's command frames for our motors (hal/bus_guard.py)
 
 
 @dataclass(frozen=True)
@@ -201,6 +216,9 @@ class SafetyLayer:
         names = self.robot.joint_names
         config = self.config
 
+        if state.foreign_commands is not None:  # the motors obey whoever spoke last: nothing else here holds
+            return Trip(TripCause.FOREIGN_CONTROLLER, f"another controller's command frames on the bus: "
+                                                      f"{state.foreign_commands}")
         if state.fault.any():
             faulted = np.flatnonzero(state.fault)
             detail = ", ".join(f"{names[i]}: {describe_fault(int(state.fault[i]))}" for i in faulted)

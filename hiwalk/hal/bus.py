@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import can
 import numpy as np
 
+from hiwalk.hal.bus_guard import LISTEN_BEFORE_CLAIM_S, ForeignCommands
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.identify import Identification
 from hiwalk.hal.imu import CanImu
@@ -202,6 +203,7 @@ class JointState:
     # a command arrived shows in the replies: a motor whose watchdog fired reports a fault.
     command_gap_s: np.ndarray | None = None
     bad_readings: np.ndarray | None = None  # implausible replies of motor i in a row since its last good one
+    foreign_commands: str | None = None  # another controller's command frames heard so far (bus_guard.py)
 
 
 @dataclass
@@ -287,6 +289,7 @@ class MotorBus:
         self.table = firmware_table(robot.can.firmware)
         self.transmission = Transmission(robot)
         self.stats = BusStats()
+        self.foreign = ForeignCommands()  # command frames another controller sent (bus_guard.py)
         self.reply_window_s = reply_window_s
         self.imu_port = robot.can.ports[0]
         self._clock = clock
@@ -417,6 +420,7 @@ class MotorBus:
             stamp=now,
             command_gap_s=np.fmax(now - self._commanded_at, self._last_gap),
             bad_readings=self._bad.copy(),
+            foreign_commands=self.foreign.describe(self.channels) if self.foreign.frames else None,
         )
 
     def probe(self, timeout_s: float = 0.1, *, accept_unidentified: bool = False) -> dict[str, MotorInfo]:
@@ -425,7 +429,7 @@ class MotorBus:
         as every motor has answered everything; a motor silent to all of it is then asked in the older
         protocol, so that one running it is named for what it is."""
         identification = Identification(self.robot, self.table)
-        self._drain()
+        self._listen_before_claiming()
         before = self._replied_at.copy()
         self._begin_request(self.query, timeout_s, command=False)
         reports = identification.reports
@@ -459,6 +463,14 @@ class MotorBus:
             report.versions.get(VersionItem.FIRMWARE), report.versions.get(VersionItem.HARDWARE),
             self._mode[i], int(self._fault[i]), describe_fault(int(self._fault[i])), float(self._temperature[i]),
         ) for i, report in enumerate(reports)}
+
+    def _listen_before_claiming(self) -> None:
+        """Refuse to start beside another controller: listen for its command frames before sending any."""
+        self._collect(lambda: False, LISTEN_BEFORE_CLAIM_S, None)
+        if self.foreign.frames:
+            raise HalError(f"another controller is sending motor commands on this bus ({self.foreign.frames} "
+                           f"frames in {LISTEN_BEFORE_CLAIM_S * 1e3:.0f} ms on {self.foreign.describe(self.channels)}"
+                           f"): one controller per bus, stop it first; no motor was enabled")
 
     def set_command_timeout(self, ms: int) -> None:
         """Every motor brakes when no command reaches it for `ms` milliseconds."""
@@ -570,6 +582,8 @@ class MotorBus:
             elif self.imu is not None:
                 self.imu.feed(message.data)
             return
+        if self.foreign.feed(port, message.arbitration_id):
+            return  # we never read our own frames back: another controller's (bus_guard.py)
         data = bytes(message.data)
         if self._identification is not None:
             self._identification.feed(port, message.arbitration_id, data)

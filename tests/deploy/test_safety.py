@@ -225,3 +225,11 @@ def test_a_nan_in_the_action_trips():
     trip = SafetyLayer.check_finite("action", action)
     assert trip.cause is TripCause.NON_FINITE and "action" in trip.detail
     assert SafetyLayer.check_finite("action", np.zeros(14)) is None
+
+
+@pytest.mark.parametrize(("field", "value"), [("max_tilt_rad", 3.0), ("max_imu_age_s", 5.0),
+                                              ("max_temperature_c", 150.0), ("max_effort_ratio", 0.5),
+                                              ("max_bad_readings", 0), ("soft_margin_rad", -0.1)])
+def test_a_safety_value_outside_its_safe_range_is_one_line(field, value):
+    with pytest.raises(ValueError, match=rf"^safety\.{field}: expected a number in \[.*\], got {value}$"):
+        SafetyConfig(**{field: value})
