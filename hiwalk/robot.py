@@ -18,7 +18,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import AfterValidator, Field, Strict, field_validator, model_validator
 
-from hiwalk.hal.protocol import COMMAND_TIMEOUT_MS, FIRMWARE_TABLES
+from hiwalk.hal.protocol import FIRMWARE_TABLES
 from hiwalk.robot_error import RobotConfigError
 from hiwalk.schema import (
     Finite,
@@ -36,6 +36,10 @@ from hiwalk.schema import (
 from hiwalk.shipped import ROBOT_CONFIGS
 
 DEFAULT_ROBOT_DIR = ROBOT_CONFIGS / "hi"
+# The motors' own watchdog: at least two of the loop's frames (it feeds every motor twice a 50 Hz period, 10 ms
+# apart), at most a few periods of a walking Hi on a silent joint (at 30000 ms a knee silenced for 10.5 s caused
+# no trip and the robot tipped over). The safety layer also needs one policy period below it (safety.py).
+SAFE_COMMAND_TIMEOUT_MS = (20, 200)
 MAX_POLICY_RATE_HZ = 1000.0  # a CAN-FD port carries at most about 1 kHz of state requests and commands
 _DIGEST = re.compile(r"[0-9a-f]{64}")
 Count = Annotated[int, Strict(), Field(ge=1)]
@@ -104,7 +108,9 @@ class CanConfig(Record):
     bitrate: Count
     data_bitrate: Count
     ports: Annotated[tuple[Name, ...], Field(min_length=1)]
-    command_timeout_ms: Annotated[int, Strict(), Field(ge=COMMAND_TIMEOUT_MS.start, le=COMMAND_TIMEOUT_MS.stop - 1)]
+    # The wire carries 1..32767 ms (COMMAND_TIMEOUT_MS); safe is SAFE_COMMAND_TIMEOUT_MS: a longer one lets a
+    # silent motor hold its last target for as long (the stale-motor trip waits for nearly the same time).
+    command_timeout_ms: Annotated[int, Strict(), Field(ge=SAFE_COMMAND_TIMEOUT_MS[0], le=SAFE_COMMAND_TIMEOUT_MS[1])]
 
     @model_validator(mode="after")
     def _frames_fit(self) -> CanConfig:
@@ -146,6 +152,7 @@ class Robot:
     rest_pose: dict[str, float] = field(default_factory=dict)
     # The ankle balance of those PD-held states; None: PD alone. Not part of the description hash either.
     stance_balance: StanceBalance | None = None
+    realtime_priority: int = 0  # the deploy loop's SCHED_FIFO priority; 0: none. Outside the hash too.
 
     @cached_property
     def joint_names(self) -> tuple[str, ...]:
@@ -217,6 +224,9 @@ class Robot:
 class _Control(Record):
     policy_rate_hz: Annotated[Positive, Field(le=MAX_POLICY_RATE_HZ)]
     physics_timestep: Positive
+    # SCHED_FIFO priority of the deploy loop (hiwalk/deploy/realtime.py); 0: the default scheduler. Under the
+    # kernel's own threads at 99 (and the CAN interrupts' threads at 50 under PREEMPT_RT: see docs/deploy.md).
+    realtime_priority: Annotated[int, Strict(), Field(ge=0, le=98)] = 0
 
     @model_validator(mode="after")
     def _whole_steps(self) -> _Control:
@@ -415,6 +425,7 @@ def _robot(file: _RobotFile, directory: Path) -> Robot:
         urdf_path=directory / file.urdf,
         policy_rate_hz=file.control.policy_rate_hz,
         physics_timestep=file.control.physics_timestep,
+        realtime_priority=file.control.realtime_priority,
         links=file.links,
         imu=file.imu,
         can=file.can,

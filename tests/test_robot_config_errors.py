@@ -68,13 +68,21 @@ CASES = {
         lambda d: d["can"].update(fd=False),
         r"can\.fd: firmware hightorque-v0\.3\.3 speaks CAN-FD only .*expected true",
     ),
-    "a command timeout the wire cannot carry": (
-        lambda d: d["can"].update(command_timeout_ms=60000),
-        r"can\.command_timeout_ms: expected less than or equal to 32767, got 60000",
+    "a command timeout that switches the stale-motor rule off": (
+        lambda d: d["can"].update(command_timeout_ms=30000),
+        r"can\.command_timeout_ms: expected less than or equal to 200, got 30000",
     ),
-    "a command timeout of 0 (undocumented)": (
-        lambda d: d["can"].update(command_timeout_ms=0),
-        r"can\.command_timeout_ms: expected greater than or equal to 1, got 0",
+    "a command timeout just over the safe range": (
+        lambda d: d["can"].update(command_timeout_ms=201),
+        r"can\.command_timeout_ms: expected less than or equal to 200, got 201",
+    ),
+    "a command timeout under two of the loop's frames": (
+        lambda d: d["can"].update(command_timeout_ms=19),
+        r"can\.command_timeout_ms: expected greater than or equal to 20, got 19",
+    ),
+    "a balance gain over its range": (
+        lambda d: d["stance_balance"].update(k_angle=5.0),
+        r"stance_balance\.k_angle: expected less than or equal to 2, got 5\.0",
     ),
     "no stiffness": (
         lambda d: _joint(d, "l_knee").update(kp=0.0),

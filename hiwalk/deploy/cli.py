@@ -10,10 +10,10 @@ Before anything moves: the policy's metadata is checked against the robot descri
 answer the probe without a fault, and the IMU must deliver. Exit codes (EXIT_CODES): 0 the session ended as
 planned (duration, operator), 1 an unexpected error (motors braked), 2 bad usage, 3 the policy or robot
 description was refused, 4 the hardware check failed (no SocketCAN, a silent or faulted motor, a motor whose
-firmware or model differs from robot.yaml, no IMU), 5 the safety layer tripped, 130 SIGINT (Ctrl-C),
-143 SIGTERM. Every ending after the motors were reached is DAMP; a normal one (the duration, the script's end,
-key x, SIGINT, SIGTERM) brings the robot to rest first and holds it there (--rest-time) until it is released: a
-braked Hi falls (docs/deploy.md, "Ending a session").
+firmware or model differs from robot.yaml, no IMU), 5 the safety layer tripped, 129 SIGHUP (or the keyboard's
+terminal closed), 130 SIGINT (Ctrl-C), 131 SIGQUIT, 143 SIGTERM. Every ending after the motors were reached is
+DAMP; a normal one (the duration, the script's end, key x, any of those signals) brings the robot to rest first
+and holds it there (--rest-time) until it is released: a braked Hi falls (docs/deploy.md, "Ending a session").
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ import json
 import logging
 import math
 import re
-import signal
 import sys
 import traceback
 from dataclasses import replace
@@ -34,7 +33,8 @@ from hiwalk.deploy.commands import KeyboardCommand
 from hiwalk.deploy.loop import DeployLoop
 from hiwalk.deploy.safety import SafetyConfig
 from hiwalk.deploy.session import DEFAULT_POLICY, EXIT_CODES, Session, SessionError, SessionOptions
-from hiwalk.deploy.state_machine import EndReason, Event, Schedule, State
+from hiwalk.deploy.signals import END_CODES, SignalInterrupt, SignalLatch, SignalRequests
+from hiwalk.deploy.state_machine import Event, Schedule, State
 from hiwalk.deploy.telemetry import DEFAULT_RUNS_DIR
 from hiwalk.hal.bus import INTERFACES
 from hiwalk.robot import DEFAULT_ROBOT_DIR
@@ -48,19 +48,24 @@ def run_session(options: SessionOptions) -> int:
     """The whole command: refuse, or connect and run; always ends with the motors braked once reached."""
     session: Session | None = None
     code, message = "error", None
-    signals = SignalRoute()
+    signals = SignalLatch()  # from the first moment: a signal is latched, read between steps (signals.py)
     try:
         session = Session(options)
+        signals.check()
         session.open()
+        signals.check()
         session.connect()
+        signals.check()
         loop = session.loop
         assert loop is not None
-        signals.to_loop(loop)
+        loop.commands = SignalRequests(loop.commands, signals)
         log.info(f"hiwalk-deploy: {session.robot.name} on {session.interface} "
               f"{', '.join(f'{p}={c}' for p, c in session.channels.items())}"
               f"{' (mock, lockstep)' if options.lockstep else ' (mock, real time)' if options.mock else ''};"
               f" policy {options.policy} (network sha256 {session.policy.metadata.network_sha256});"
               f" run folder {session.folder}")
+        log.info("hiwalk-deploy: safety in force: " + ", ".join(f"{k} {json.dumps(v)}"
+                                                             for k, v in session.safety_in_force().items()))
         if isinstance(session.commands, KeyboardCommand):
             log.info("keys: " + ", ".join(f"{'space' if k == ' ' else k} {what}"
                                        for k, what in KeyboardCommand.KEYS.items()))
@@ -77,13 +82,13 @@ def run_session(options: SessionOptions) -> int:
         if session is not None and session.log is not None:
             session.log.event(0.0, "exception", detail=message, traceback=traceback.format_exc())
     finally:
-        signals.defer()  # closing must finish: a signal from here on is ignored
+        signals.close()  # closing must finish: a signal from here on is recorded, not acted on
         try:
             if session is not None:
-                session.close(code, message)
+                session.close(code, message, signals=signals.received)
         finally:
             signals.restore()
-    if code in ("refused", "hardware", "usage", "error", "interrupt", "terminate") and message:
+    if message and code in ("refused", "hardware", "usage", "error", *END_CODES.values()):
         log.error(f"hiwalk-deploy: {message}")
     if session is not None and session.loop is not None:
         summary = session.timing()
@@ -108,52 +113,6 @@ def _ending_message(loop: DeployLoop) -> str | None:
         return damp
     rested = any(t.target is State.REST for t in history)
     return f"{end}; came to rest, then {damp}" if rested else f"{end}; while coming to rest: {damp}"
-
-
-_SIGNAL_ENDS = {signal.SIGINT: ("SIGINT (Ctrl-C)", EndReason.INTERRUPT),
-                signal.SIGTERM: ("SIGTERM", EndReason.TERMINATE)}
-
-
-class SignalInterrupt(KeyboardInterrupt):
-    """SIGINT or SIGTERM before the loop runs: abandons connecting (nothing has been driven yet)."""
-
-    def __init__(self, signum: int) -> None:
-        self.name = signal.Signals(signum).name
-        self.code = "terminate" if signum == signal.SIGTERM else "interrupt"
-        super().__init__(self.name)
-
-
-class SignalRoute:
-    """Where SIGINT / SIGTERM (and SIGUSR1 / SIGUSR2) go during a session, from the first moment.
-
-    Before the loop runs, SIGINT / SIGTERM abandon the start (SignalInterrupt). Once it runs (`to_loop`), they
-    end the session as the operator would: the first brings the robot to rest, a second releases it (DAMP);
-    SIGUSR1 walks and SIGUSR2 stands. While the session closes (`defer`) they are ignored, so that the run
-    folder is closed whole (the loop has braked the motors by then). `restore` puts the previous handlers back.
-    """
-
-    def __init__(self) -> None:
-        self._previous = {signum: signal.signal(signum, self._abandon) for signum in _SIGNAL_ENDS}
-
-    @staticmethod
-    def _abandon(signum: int, frame: object) -> None:
-        raise SignalInterrupt(signum)
-
-    def to_loop(self, loop: DeployLoop) -> None:
-        requests = {**{signum: (Event.END, *end) for signum, end in _SIGNAL_ENDS.items()},
-                    signal.SIGUSR1: (Event.WALK, "SIGUSR1", EndReason.FINISHED),
-                    signal.SIGUSR2: (Event.STAND, "SIGUSR2", EndReason.FINISHED)}
-        for signum, (event, cause, reason) in requests.items():
-            previous = signal.signal(signum, lambda *_, e=event, c=cause, r=reason: loop.request(e, c, r))
-            self._previous.setdefault(signum, previous)
-
-    def defer(self) -> None:
-        for signum in self._previous:
-            signal.signal(signum, signal.SIG_IGN)
-
-    def restore(self) -> None:
-        for signum, handler in self._previous.items():
-            signal.signal(signum, handler)
 
 
 class _Manual:
@@ -236,6 +195,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--accept-unidentified-motors", action="store_true",
                    help="let motors move whose firmware answers state requests but reports no firmware version "
                         "or model (recorded in the run folder); a wrong model or firmware is refused regardless")
+    p.add_argument("--clear-timeouts", action="store_true",
+                   help="motors whose only fault is the command timeout latched by the last session get a STOP "
+                        "(zero torque), which acknowledges it, and are probed again; any other fault still refuses")
+    p.add_argument("--realtime-priority", type=int, choices=range(99), metavar="0..98",
+                   help="SCHED_FIFO priority of the loop (default robot.yaml control.realtime_priority; 0: the "
+                        "default scheduler); memory is locked with it; not asked for with --lockstep")
+    p.add_argument("--cpu", type=int, metavar="N", help="pin the loop to this core (e.g. one isolcpus= keeps free)")
     add_verbosity(p)
     return p
 
@@ -263,6 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         runs=args.runs, policy_digest=args.policy_digest, safety=safety,
         loop=replace(defaults.loop, duration_s=args.duration),
         accept_unidentified_motors=args.accept_unidentified_motors,
+        realtime_priority=args.realtime_priority, cpu=args.cpu, clear_timeouts=args.clear_timeouts,
     )
     return run_session(options)
 

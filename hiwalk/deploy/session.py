@@ -8,6 +8,7 @@ the session's outcome into its exit code and summary line; benchmarks and tests 
 from __future__ import annotations
 
 import gc
+import logging
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -19,6 +20,7 @@ import numpy as np
 from hiwalk.deploy.clock import ControlClock, LockstepClock, RealTimeClock
 from hiwalk.deploy.commands import CommandError, CommandSource, command_source
 from hiwalk.deploy.loop import MODES, STATES, TRIP_CAUSES, DeployLoop, LoopConfig, PolicyDriver, cycle_fields
+from hiwalk.deploy.realtime import RealtimeGrant, RealtimeRequest, acquire, release
 from hiwalk.deploy.safety import SafeBus, SafetyConfig, SafetyLayer
 from hiwalk.deploy.state_machine import EndReason, Schedule
 from hiwalk.deploy.telemetry import (
@@ -33,6 +35,7 @@ from hiwalk.extras import missing_extra
 from hiwalk.hal.bus import INTERFACES, REPLY_WINDOW_S, UDP_REPLY_TIMEOUT_S, MotorBus, expand_channels
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
+from hiwalk.hal.protocol import Fault
 from hiwalk.model_check import check_mjcf, check_urdf
 from hiwalk.observation import ObservationSpec
 from hiwalk.policy import OnnxPolicy, PolicyFileError, PolicyMismatchError, check_deployable
@@ -46,10 +49,12 @@ if TYPE_CHECKING:  # the mock loads MuJoCo: imported with --mock only, never on 
 DEFAULT_POLICY = POLICIES / "hi_lstm.onnx"
 # How a session ended -> the process's exit status; the session records both in meta.json, the CLI exits with it.
 EXIT_CODES = {"finished": 0, "error": 1, "usage": 2, "refused": 3, "hardware": 4, "safety": 5,
-              "interrupt": 130, "terminate": 143}
+              "hangup": 129, "interrupt": 130, "quit": 131, "terminate": 143}
 _END_CODES = {EndReason.FINISHED: "finished", EndReason.SAFETY: "safety", EndReason.INTERRUPT: "interrupt",
-              EndReason.TERMINATE: "terminate", EndReason.ERROR: "error"}
+              EndReason.TERMINATE: "terminate", EndReason.HANGUP: "hangup", EndReason.QUIT: "quit",
+              EndReason.ERROR: "error"}
 IMU_WAIT_S = 0.5  # the first IMU sample must come within this
+_log = logging.getLogger(__name__)
 
 
 class SessionError(Exception):
@@ -83,6 +88,9 @@ class SessionOptions:
     mock_identities: dict[str, FirmwareIdentity] = field(default_factory=dict)  # joint -> what its motor reports
     seed: int = 0
     accept_unidentified_motors: bool = False  # motors whose firmware reports no version or model may move
+    realtime_priority: int | None = None  # SCHED_FIFO priority; None: robot.yaml's; 0: none (realtime.py)
+    cpu: int | None = None  # pin the loop to this core
+    clear_timeouts: bool = False  # STOP motors whose only fault is a latched command timeout, then probe again
 
 
 def _simulated_stamp(timestamp: float) -> float:
@@ -147,6 +155,8 @@ class Session:
         self.infos: dict[str, Any] = {}
         self._meta: dict[str, Any] = {}
         self._heap_frozen = False
+        self.realtime: RealtimeGrant | None = None
+        self._meta_written = False  # meta.json holds its room: the ending can be written over it
 
     # ----------------------------------------------------------------------------------------------------
     def open(self) -> None:
@@ -165,7 +175,6 @@ class Session:
             self.folder = new_run_folder(options.runs)
         except OSError as exc:
             raise SessionError("usage", f"--runs {options.runs}: cannot make a run folder ({exc})") from None
-        self.log = RunLog(self.folder, cycle_fields(len(robot.joints), len(robot.policy_joints)))
         self._meta = {
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "robot": robot.name,
             "robot_dir": robot.directory, "description_hash": robot.description_hash,
@@ -175,12 +184,19 @@ class Session:
                         "command": options.command, "mock": options.mock, "lockstep": options.lockstep,
                         "one_to_many": options.one_to_many,
                         "accept_unidentified_motors": options.accept_unidentified_motors},
-            "safety": asdict(options.safety), "loop": asdict(options.loop),
+            "safety": asdict(options.safety), "safety_in_force": self.safety_in_force(), "loop": asdict(options.loop),
             "joint_names": robot.joint_names, "policy_joint_names": robot.policy_joint_names,
             "states": [s.value for s in STATES], "modes": [m.value for m in MODES],
             "trip_causes": [None if c is None else c.value for c in TRIP_CAUSES],
         }
-        write_meta(self.folder, self._meta)
+        try:
+            # meta.json first, with room for its ending: the record a full disk leaves is still read whole.
+            write_meta(self.folder, self._meta)
+            self._meta_written = True
+            self.log = RunLog(self.folder, cycle_fields(len(robot.joints), len(robot.policy_joints)))
+        except OSError as exc:
+            raise SessionError("usage", f"--runs {options.runs}: cannot write the run folder {self.folder} "
+                                        f"({exc.strerror or exc}): nothing moved") from None
         period = 1.0 / robot.policy_rate_hz
         if options.mock:
             from hiwalk.mock.robot import MockRobot
@@ -234,17 +250,25 @@ class Session:
                                                "identified": i.identified, "fault": i.fault,
                                                "temperature": i.temperature}
                                         for name, i in self.infos.items()})
+        log.flush()  # nothing is driven yet: the probe's record goes to disk now
         unidentified = [name for name, info in self.infos.items() if not info.identified]
         if unidentified:
             # The operator's override, on record where the run is judged later.
             log.event(0.0, "unidentified_motors_accepted", joints=unidentified)
             self._meta["unidentified_motors_accepted"] = unidentified
             assert self.folder is not None
-            write_meta(self.folder, self._meta)
+            try:
+                write_meta(self.folder, self._meta)
+            except OSError as exc:  # the disk failed: the probe's events say it, the session goes on
+                _log.error(f"hiwalk-deploy: {self.folder / 'meta.json'}: cannot write ({exc.strerror or exc})")
         faulted = [f"{name}: {info.fault_text}" for name, info in self.infos.items() if info.fault]
-        if faulted:
-            raise SessionError("hardware", f"motor faults before start: {'; '.join(faulted)}; clear them "
-                                           "(power-cycle or reboot the motors) before deploying")
+        latched = [name for name, info in self.infos.items() if info.fault == Fault.COMMUNICATION_TIMEOUT]
+        if faulted and not (self.options.clear_timeouts and len(latched) == len(faulted)):
+            remedy = ("their command timeout from the last session is latched (docs/hal.md): run again with "
+                      "--clear-timeouts (a STOP, zero torque, acknowledges it)" if len(latched) == len(faulted)
+                      else "clear them (power-cycle or reboot the motors)")
+            raise SessionError("hardware", f"motor faults before start: {'; '.join(faulted)}; {remedy} before "
+                                           "deploying")
         limit = self.options.safety.max_temperature_c
         hot = [f"{name} {info.temperature:.1f} C" for name, info in self.infos.items()
                if info.temperature > limit]
@@ -262,16 +286,50 @@ class Session:
         # Compile the policy's kernels now, not in the first walking cycle.
         self.policy(np.zeros(self.policy.metadata.obs_dim, np.float32))
         self.policy.reset()
+        if latched:  # last, so that the motors' watchdog, armed by the STOP, is fed by the loop right after
+            self._clear_timeouts(latched)
+        self._go_real_time()
         self.loop.begin()
+
+    def _clear_timeouts(self, latched: list[str]) -> None:
+        """--clear-timeouts: STOP (zero torque, as PASSIVE commands) acknowledges a latched command timeout;
+        the probe must then find no fault at all."""
+        assert self.loop is not None and self.log is not None and self.bus is not None
+        self.loop.bus.send(self.safety.passive())
+        self.log.event(0.0, "timeouts_cleared", joints=latched)
+        _log.info(f"hiwalk-deploy: --clear-timeouts: STOP sent to acknowledge the latched command timeout of "
+                  f"{', '.join(latched)}")
+        try:
+            self.infos = self.bus.probe(accept_unidentified=self.options.accept_unidentified_motors)
+        except HalError as exc:
+            raise SessionError("hardware", str(exc)) from None
+        faulted = [f"{name}: {info.fault_text}" for name, info in self.infos.items() if info.fault]
+        if faulted:
+            raise SessionError("hardware", f"motor faults after --clear-timeouts: {'; '.join(faulted)}; "
+                                           "power-cycle or reboot the motors before deploying")
+
+    def _go_real_time(self) -> None:
+        """SCHED_FIFO, locked memory, a core (realtime.py): asked for on the wall clock only."""
+        options = self.options
+        if options.lockstep:
+            return
+        priority = self.robot.realtime_priority if options.realtime_priority is None else options.realtime_priority
+        self.realtime = acquire(RealtimeRequest(priority=priority, cpu=options.cpu))
+        _log.info(f"hiwalk-deploy: {self.realtime.line()}")
+        assert self.log is not None
+        self.log.event(0.0, "realtime", **self.realtime.record())
+        self._meta["realtime"] = self.realtime.record()
 
     def run(self) -> str:
         """Cycles until the session ends; the EXIT_CODES key for how it ended."""
         assert self.loop is not None
         return _END_CODES[self.loop.run()]
 
-    def close(self, code: str | None = None, message: str | None = None) -> None:
-        """Release everything; meta.json gets how the session ended. Safe after a partial open; a part that
-        fails to close does not keep the others, or the run folder, from closing."""
+    def close(self, code: str | None = None, message: str | None = None,
+              signals: list[dict[str, Any]] | None = None) -> None:
+        """Release everything; meta.json gets how the session ended (and the signals the process received).
+        Safe after a partial open; a part that fails to close does not keep the others, or the run folder, from
+        closing."""
         failures = []
         for part in (self.commands, self.imu, self.bus, self.mock):
             try:
@@ -288,9 +346,9 @@ class Session:
                 self.log.event(elapsed, "refused" if code in ("refused", "hardware", "usage") else "ended",
                                code=code, detail=message)
             self.log.close()
-        if self.folder is not None:
+        if self.folder is not None and self._meta_written:
             self._meta.update(ended=time.strftime("%Y-%m-%dT%H:%M:%S%z"), exit=code,
-                              exit_code=EXIT_CODES.get(code or ""), message=message)
+                              exit_code=EXIT_CODES.get(code or ""), message=message, signals=signals or [])
             if self.loop is not None:
                 transitions = [[t.source.value, t.target.value, t.event.value, t.time, t.cause]
                                for t in self.loop.machine.history]
@@ -298,10 +356,28 @@ class Session:
                                   transitions=transitions)
             if self.mock is not None:
                 self._meta["mock_stats"] = asdict(self.mock.stats)
-            write_meta(self.folder, self._meta)
+            if self.log is not None and self.log.failure is not None:
+                self._meta["telemetry_failed"] = self.log.failure
+            try:
+                write_meta(self.folder, self._meta, reserve=0)
+            except OSError as exc:
+                _log.error(f"hiwalk-deploy: {self.folder / 'meta.json'}: cannot write the session's ending "
+                           f"({exc.strerror or exc})")
+        if self.realtime is not None:
+            release(self.realtime)
+            self.realtime = None
         if self._heap_frozen:
             gc.unfreeze()
             self._heap_frozen = False
+
+    def safety_in_force(self) -> dict[str, Any]:
+        """Every safety value this session runs with (robot.yaml's and the safety layer's), each checked against
+        its safe range when it loaded: printed at the start, recorded in meta.json."""
+        robot, balance = self.robot, self.robot.stance_balance
+        return {"policy_rate_hz": robot.policy_rate_hz, "command_timeout_ms": robot.can.command_timeout_ms,
+                "max_motor_age_ms": round(self.safety.max_motor_age_s * 1e3, 3), **asdict(self.options.safety),
+                "command_limits": robot.command_limits,
+                "stance_balance": None if balance is None else balance.model_dump()}
 
     def timing(self) -> dict[str, Any]:
         """The loop's timing summary; with the real-time mock also how far it fell behind the wall clock."""

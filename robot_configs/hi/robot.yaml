@@ -14,6 +14,7 @@ urdf: hi.urdf
 control:
   policy_rate_hz: 50          # the deploy loop and the policy step
   physics_timestep: 0.005     # hi.xml's timestep; PD runs at this rate in simulation, as on the motors
+  realtime_priority: 40       # the deploy loop's SCHED_FIFO priority (1..98; 0: none; docs/deploy.md, "Real time")
 
 links:
   base: pelvis                # the floating-base root
@@ -34,7 +35,7 @@ can:
   bitrate: 1000000
   data_bitrate: 5000000
   ports: [can0, can1, can2, can3]
-  command_timeout_ms: 100     # the motors brake when no command arrives for this long (1..32767)
+  command_timeout_ms: 100     # the motors brake when no command arrives for this long (safe: 20..200)
 
 # What the operator allows the robot to be asked for: vx, vy (m/s, base frame), wz (rad/s). A policy trained on a
 # wider range is refused; every command is clamped to these and to the policy's trained ranges.

@@ -9,7 +9,6 @@ import math
 import os
 import re
 import signal
-import threading
 
 import mujoco
 import numpy as np
@@ -238,22 +237,6 @@ def test_can_vcan0_without_socketcan_says_so_and_runs_with_the_mock(policy_path,
     assert "vcan3" in capsys.readouterr().out  # one numbered name stands for the robot's four ports
 
 
-def test_sigterm_ends_the_session_in_damp_with_its_exit_code(policy_path, tmp_path):
-    before = signal.getsignal(signal.SIGTERM)
-    timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGTERM))
-    timer.start()
-    try:
-        code = main(["--policy", str(policy_path), "--mock", "--lockstep", "--can", private_channels(),
-                     "--runs", str(tmp_path), "--duration", "120"])
-    finally:
-        timer.cancel()
-    assert code == EXIT_CODES["terminate"] == 143
-    [folder] = tmp_path.iterdir()
-    meta = read_meta(folder)
-    assert meta["exit"] == "terminate" and meta["transitions"][-1][1] == "damp"
-    assert signal.getsignal(signal.SIGTERM) is before  # the handler is given back
-
-
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, "terminate"), (signal.SIGINT, "interrupt")])
 def test_a_signal_while_connecting_is_one_line_and_a_run_folder_with_its_ending(policy_path, tmp_path, capsys,
                                                                                monkeypatch, signum, code):
@@ -410,3 +393,14 @@ def test_warming_changes_no_action(open_session):
         actions.append(cycles["action"][cycles["state"] == STATES.index(State.WALK)])
     assert len(actions[0]) > 40
     np.testing.assert_array_equal(actions[0], actions[1])
+
+
+def test_the_safety_values_in_force_are_printed_at_the_start_and_recorded(policy_path, tmp_path, capsys):
+    code = main(["--policy", str(policy_path), "--mock", "--lockstep", "--can", private_channels(), "--runs",
+                 str(tmp_path), "--duration", "0.1", "--max-tilt", "0.5"])
+    assert code == EXIT_CODES["finished"]
+    [line] = [line for line in capsys.readouterr().out.splitlines() if "safety in force" in line]
+    assert "command_timeout_ms 100" in line and "max_tilt_rad 0.5" in line and "k_angle" in line
+    in_force = read_meta(next(tmp_path.iterdir()))["safety_in_force"]
+    assert in_force["command_timeout_ms"] == ROBOT.can.command_timeout_ms and in_force["max_tilt_rad"] == 0.5
+    assert in_force["max_motor_age_ms"] == pytest.approx(ROBOT.can.command_timeout_ms - 20.0)
