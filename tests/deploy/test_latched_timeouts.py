@@ -9,6 +9,7 @@ from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionError
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_events
 from hiwalk.hal.protocol import Fault
+from hiwalk.mock import MockFaults
 
 from .conftest import ROBOT, quick_options
 
@@ -27,7 +28,7 @@ def test_a_latched_timeout_is_refused_naming_the_remedy(tmp_path):
     try:
         session.open()
         latch_timeouts(session)
-        with pytest.raises(SessionError, match="latched .*run again with --clear-timeouts") as refused:
+        with pytest.raises(SessionError, match=r"latched .*run again with --clear-timeouts") as refused:
             session.connect()
         assert refused.value.code == "hardware"
         assert session.mock.firmware.timed_out.all()  # nothing was sent to clear it
@@ -53,14 +54,12 @@ def test_clear_timeouts_acknowledges_them_and_the_session_runs(tmp_path):
 
 
 def test_clear_timeouts_does_not_clear_another_fault(tmp_path):
-    from hiwalk.mock import MockFaults
-
     faults = MockFaults(fault_codes={"l_knee": int(Fault.UNDER_VOLTAGE)})
     session = Session(quick_options(DEFAULT_POLICY, tmp_path, clear_timeouts=True, mock_faults=faults))
     try:
         session.open()
         latch_timeouts(session)
-        with pytest.raises(SessionError, match="l_knee: bus under-voltage.*power-cycle or reboot"):
+        with pytest.raises(SessionError, match=r"l_knee: bus under-voltage.*power-cycle or reboot"):
             session.connect()
     finally:
         session.close("hardware", "refused")
