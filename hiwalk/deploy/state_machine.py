@@ -53,6 +53,8 @@ class EndReason(enum.Enum):
     SAFETY = "safety"  # the safety layer tripped
     INTERRUPT = "interrupt"  # SIGINT (Ctrl-C)
     TERMINATE = "terminate"  # SIGTERM
+    HANGUP = "hangup"  # SIGHUP (terminal or SSH connection closed), or the keyboard's terminal closed
+    QUIT = "quit"  # SIGQUIT
     ERROR = "error"  # an unexpected exception
 
 
@@ -65,7 +67,9 @@ class ExitCode(enum.IntEnum):
     REFUSED = 3  # the policy or the robot description was refused
     HARDWARE = 4  # the hardware check failed
     SAFETY = 5
+    HANGUP = 129  # 128 + SIGHUP
     INTERRUPT = 130  # 128 + SIGINT
+    QUIT = 131  # 128 + SIGQUIT
     TERMINATE = 143  # 128 + SIGTERM
 
 
