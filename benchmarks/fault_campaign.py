@@ -4,6 +4,7 @@ deploy stack while the wire, the motors, the IMU, the policy or the loop misbeha
     python benchmarks/fault_campaign.py --quick                 # every fault once, lockstep, 8 s of walking
     python benchmarks/fault_campaign.py --only loss --sessions 10 --seconds 60    # the loss floors, real time
     python benchmarks/fault_campaign.py --soak 30               # 30 min walking at 1 % loss both ways
+    python benchmarks/fault_campaign.py --world --sessions 10   # the operator's world (operator_world.py)
 
 A session is the README's main job (`hiwalk-deploy --mock --command policies/demo_commands.yaml`) driven from
 here: the fault starts once the motors are connected (loss, delay: the whole session) or 2 s into walking (the
@@ -268,6 +269,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", nargs="*", default=(), help="faults whose name contains one of these words")
     parser.add_argument("--soak", type=float, default=None, metavar="MIN", help="the soak: MIN minutes walking")
     parser.add_argument("--runs", type=Path, default=None, help="keep the run folders here (default: deleted)")
+    parser.add_argument("--world", action="store_true",
+                        help="the operator's world instead: signals, a full disk, a second controller, latched motors")
     args = parser.parse_args(argv)
     sessions = args.sessions if args.sessions is not None else (1 if args.quick else 3)
     walk_s = args.seconds if args.seconds is not None else (8.0 if args.quick else 60.0)
@@ -280,6 +283,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.soak is not None:
             soak(args.soak, lockstep, runs)
             return 0
+        if args.world:
+            sys.path.insert(0, str(Path(__file__).resolve().parent))
+            from operator_world import world  # beside this script
+
+            return world(sessions, lockstep, runs, args.only)
         chosen = [s for s in scenarios() if not args.only or any(word in s.name for word in args.only)]
         if not chosen:
             parser.error(f"--only {' '.join(args.only)}: no fault matches")

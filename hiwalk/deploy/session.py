@@ -264,11 +264,12 @@ class Session:
         faulted = [f"{name}: {info.fault_text}" for name, info in self.infos.items() if info.fault]
         latched = [name for name, info in self.infos.items() if info.fault == Fault.COMMUNICATION_TIMEOUT]
         if faulted and not (self.options.clear_timeouts and len(latched) == len(faulted)):
-            remedy = ("their command timeout from the last session is latched (docs/hal.md): run again with "
-                      "--clear-timeouts (a STOP, zero torque, acknowledges it)" if len(latched) == len(faulted)
-                      else "clear them (power-cycle or reboot the motors)")
-            raise SessionError("hardware", f"motor faults before start: {'; '.join(faulted)}; {remedy} before "
-                                           "deploying")
+            if len(latched) == len(faulted):
+                raise SessionError("hardware", f"motor faults before start: command timeout (0x15) latched in "
+                                               f"{', '.join(latched)} (the last session's end, docs/hal.md): run "
+                                               "again with --clear-timeouts (a STOP, zero torque, acknowledges it)")
+            raise SessionError("hardware", f"motor faults before start: {'; '.join(faulted)}; clear them "
+                                           "(power-cycle or reboot the motors) before deploying")
         limit = self.options.safety.max_temperature_c
         hot = [f"{name} {info.temperature:.1f} C" for name, info in self.infos.items()
                if info.temperature > limit]

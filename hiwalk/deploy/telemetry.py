@@ -53,6 +53,16 @@ class RunFolderError(ValueError):
     """A run folder file that cannot be read back; the message is one line naming the file (and line)."""
 
 
+_warned: set[str] = set()
+
+
+def _warn_once(message: str) -> None:
+    """A cut record is reported once however often its run is read (eval reads a run twice)."""
+    if message not in _warned:
+        _warned.add(message)
+        log.warning(message)
+
+
 class CutRecordError(RunFolderError):
     """A record that ends before its end: what a crash leaves as a file's last."""
 
@@ -164,8 +174,8 @@ def read_events(folder: Path) -> list[dict[str, Any]]:
             event = json.loads(line)
         except json.JSONDecodeError as exc:
             if number == last:  # the record a crash cut: the rest of the run is whole
-                log.warning(f"{path}: line {number}: cut short (the run ended while writing it): skipped, "
-                            f"the {len(events)} events before it read")
+                _warn_once(f"{path}: line {number}: cut short (the run ended while writing it): skipped, "
+                           f"the {len(events)} events before it read")
                 break
             raise RunFolderError(f"{path}: line {number}: not valid JSON ({exc.msg}; cut short?)") from None
         if not isinstance(event, dict) or not isinstance(event.get("kind"), str) \
@@ -228,7 +238,7 @@ def read_cycles(folder: Path) -> dict[str, np.ndarray]:
     try:
         chunks.append(_read_chunk(files[-1]))
     except CutRecordError as exc:  # the chunk a crash or a full disk cut: the ones before it are whole
-        log.warning(f"{exc}: skipped, the {len(chunks)} chunks before it read")
+        _warn_once(f"{exc}: skipped, the {len(chunks)} chunks before it read")
         files = files[:-1]
         if not chunks:
             return {}
@@ -262,8 +272,10 @@ def _read_chunk(file: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(file, allow_pickle=False) as archive:
             chunk = {name: archive[name] for name in archive.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+    except (OSError, EOFError, zipfile.BadZipFile) as exc:  # a zip that ends early: what a crash leaves
         raise CutRecordError(f"{file}: not a readable cycle chunk ({exc}; cut short?)") from None
+    except ValueError as exc:  # not a zip at all (np.load reads it as a pickle): not a crash's
+        raise RunFolderError(f"{file}: not a readable cycle chunk ({exc})") from None
     rows = {values.shape[0] if values.ndim else None for values in chunk.values()}
     if not chunk or len(rows) != 1 or None in rows:
         raise RunFolderError(f"{file}: expected fields with one row per cycle, got shapes "

@@ -289,7 +289,8 @@ class MotorBus:
         self.table = firmware_table(robot.can.firmware)
         self.transmission = Transmission(robot)
         self.stats = BusStats()
-        self.foreign = ForeignCommands()  # command frames another controller sent (bus_guard.py)
+        # command frames another controller sent (bus_guard.py); UDP multicast loops our own back
+        self.foreign = ForeignCommands(echoes=interface == "udp_multicast")
         self.reply_window_s = reply_window_s
         self.imu_port = robot.can.ports[0]
         self._clock = clock
@@ -528,6 +529,7 @@ class MotorBus:
         bus = self._bus(port)
         message = can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=True, is_fd=self._fd,
                               bitrate_switch=self._fd)
+        self.foreign.sent(port, arbitration_id, data)
         try:
             bus.send(message, timeout=0)
             self.stats.sent += 1
@@ -582,9 +584,9 @@ class MotorBus:
             elif self.imu is not None:
                 self.imu.feed(message.data)
             return
-        if self.foreign.feed(port, message.arbitration_id):
-            return  # we never read our own frames back: another controller's (bus_guard.py)
         data = bytes(message.data)
+        if self.foreign.feed(port, message.arbitration_id, data):
+            return  # a command: another controller's, or (UDP) our own echo (bus_guard.py)
         if self._identification is not None:
             self._identification.feed(port, message.arbitration_id, data)
         try:

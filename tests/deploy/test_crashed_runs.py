@@ -58,20 +58,27 @@ def test_a_cut_last_cycle_chunk_is_reported_and_skipped(walked, tmp_path, caplog
     assert chunks[-1].name in caplog.records[0].getMessage()
 
 
-def test_plot_and_eval_say_first_that_a_run_has_no_ending(walked, tmp_path, capsys):
-    run = _copy(walked, tmp_path)
+def _crashed(walked: Path, folder: Path) -> Path:
+    """What a SIGKILL leaves: no ending in meta.json, the last event cut."""
+    run = Path(shutil.copytree(walked, folder))
     meta = json.loads((run / META_FILE).read_text())
     for key in ("ended", "exit", "exit_code", "message"):
         meta.pop(key)
     (run / META_FILE).write_text(json.dumps(meta))
-    (run / EVENTS_FILE).write_text((run / EVENTS_FILE).read_text() + '{"t": 3')  # and the crash cut a line
+    (run / EVENTS_FILE).write_text((run / EVENTS_FILE).read_text() + '{"t": 3')
+    return run
+
+
+@pytest.mark.parametrize("reader", ["plot", "eval"])
+def test_plot_and_eval_say_first_that_a_run_has_no_ending(walked, tmp_path, capsys, reader):
+    run = _crashed(walked, tmp_path / "run")
     capsys.readouterr()
-    assert plot.main([str(run)]) == 0
+    if reader == "plot":
+        assert plot.main([str(run)]) == 0
+    else:
+        assert eval_cli.main(["--run", str(run), "--output", str(tmp_path / "eval")]) == 0
     first = capsys.readouterr().err.splitlines()
-    assert "cut short" in first[0] and "has no ending" in first[1]
-    assert eval_cli.main(["--run", str(run), "--output", str(tmp_path / "eval")]) == 0
-    first = capsys.readouterr().err.splitlines()
-    assert "cut short" in first[0] and "has no ending" in first[1]
+    assert "cut short" in first[0] and "has no ending" in first[1], first[:2]
 
 
 def test_eval_says_first_that_a_run_never_walked(tmp_path, capsys):

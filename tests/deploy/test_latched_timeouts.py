@@ -28,7 +28,7 @@ def test_a_latched_timeout_is_refused_naming_the_remedy(tmp_path):
     try:
         session.open()
         latch_timeouts(session)
-        with pytest.raises(SessionError, match=r"latched .*run again with --clear-timeouts") as refused:
+        with pytest.raises(SessionError, match=r"latched in .*run again with --clear-timeouts") as refused:
             session.connect()
         assert refused.value.code == "hardware"
         assert session.mock.firmware.timed_out.all()  # nothing was sent to clear it
