@@ -30,7 +30,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging, in_range, positive_seconds
-from hiwalk.deploy.commands import KeyboardCommand
+from hiwalk.deploy.commands import OPERATOR_SOURCES
+from hiwalk.deploy.gamepad import DEFAULT_MAPPING, GamepadOptions, shipped_mappings
 from hiwalk.deploy.loop import DeployLoop
 from hiwalk.deploy.safety import SafetyConfig
 from hiwalk.deploy.session import DEFAULT_POLICY, EXIT_CODES, Session, SessionError, SessionOptions
@@ -61,9 +62,8 @@ def run_session(options: SessionOptions) -> int:
               f"{' (mock, lockstep)' if options.lockstep else ' (mock, real time)' if options.mock else ''};"
               f" policy {options.policy} (network sha256 {session.policy.metadata.network_sha256});"
               f" run folder {session.folder}")
-        if isinstance(session.commands, KeyboardCommand):
-            log.info("keys: " + ", ".join(f"{'space' if k == ' ' else k} {what}"
-                                       for k, what in KeyboardCommand.KEYS.items()))
+        if (controls := session.commands.controls()) is not None:
+            log.info(controls)
         code = session.run()
         message = _ending_message(loop)
     except SessionError as exc:
@@ -209,7 +209,13 @@ def parser() -> argparse.ArgumentParser:
                         "imu.source)")
     p.add_argument("--command", default="0,0,0",
                    help="velocity command: vx,vy,wz (m/s, m/s, rad/s), a script (.yaml/.csv rows of time, "
-                        "vx, vy, wz; time from the start of walking), or 'keyboard'")
+                        "vx, vy, wz; time from the start of walking), 'keyboard' or 'gamepad'")
+    p.add_argument("--gamepad", metavar="DEVICE",
+                   help="with --command gamepad: the pad's evdev node (/dev/input/eventN; default: the first "
+                        "gamepad found), or a recorded stream to replay (a run's events.jsonl)")
+    p.add_argument("--gamepad-mapping", metavar="NAME|FILE", default=DEFAULT_MAPPING,
+                   help=f"with --command gamepad: {', '.join(shipped_mappings())} or a mapping file "
+                        f"(default {DEFAULT_MAPPING}; docs/deploy.md)")
     p.add_argument("--mock", action="store_true", help="run the MuJoCo mock robot in this process")
     p.add_argument("--lockstep", action="store_true", help="with --mock: simulated time, as fast as possible")
     p.add_argument("--one-to-many", action="store_true", help="one MIT frame per six motors (fewer frames)")
@@ -247,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # argparse has printed the usage line
         return EXIT_CODES["usage"] if exc.code else 0
     configure_logging(args.log_level)
-    keyboard = args.command == "keyboard"
+    keyboard = args.command in OPERATOR_SOURCES  # an operator at the keys or the pad takes the manual steps
     defaults = SessionOptions()
     try:
         safety = replace(defaults.safety, max_tilt_rad=args.max_tilt)
@@ -256,7 +262,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CODES["usage"]
     options = SessionOptions(
         policy=args.policy, robot=args.robot, can=args.can, interface=args.interface, imu=args.imu,
-        command=args.command, mock=args.mock, lockstep=args.lockstep, one_to_many=args.one_to_many,
+        command=args.command, gamepad=GamepadOptions(args.gamepad, args.gamepad_mapping), mock=args.mock,
+        lockstep=args.lockstep, one_to_many=args.one_to_many,
         passive_time=_schedule_time(args.passive_time, defaults.passive_time, keyboard),
         stand_time=_schedule_time(args.stand_time, defaults.stand_time, keyboard),
         rest_time=_schedule_time(args.rest_time, defaults.rest_time, keyboard),

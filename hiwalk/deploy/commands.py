@@ -1,7 +1,10 @@
-"""Where the velocity command (vx, vy in m/s, wz in rad/s, base frame) comes from: fixed, script, keyboard.
+"""Where the velocity command (vx, vy in m/s, wz in rad/s, base frame) comes from: fixed, script, keyboard,
+gamepad (gamepad_reader.py).
 
-A source is asked once per control cycle with the time since walking started; the keyboard source also carries
-the operator's state requests (ramp, walk, stand, end), and a script may end the session at a time of its own.
+A source is asked once per control cycle for the operator's state requests (the keyboard's and the gamepad's:
+ramp, walk, stand, end, e-stop) and, while walking, for the command at the time since walking started; a script
+may end the session at a time of its own. An operator source is attached to the loop once it is built: it may
+read the loop's command bounds, record in its run folder and show a live status line (console.py).
 """
 
 from __future__ import annotations
@@ -14,13 +17,18 @@ import termios
 import tty
 from abc import ABC, abstractmethod
 from pathlib import Path
-from typing import Annotated, ClassVar
+from typing import TYPE_CHECKING, Annotated, ClassVar
 
 import numpy as np
 from pydantic import Field, TypeAdapter, ValidationError, model_validator
 
-from hiwalk.deploy.state_machine import Event
+from hiwalk.deploy.console import OperatorRequest, StatusLine
+from hiwalk.deploy.gamepad import GamepadOptions
+from hiwalk.deploy.state_machine import Event, StateMachine
 from hiwalk.schema import Finite, Record, read_yaml, validated
+
+if TYPE_CHECKING:
+    from hiwalk.deploy.loop import DeployLoop
 
 SCRIPT_COLUMNS = ("time", "vx", "vy", "wz")
 
@@ -34,9 +42,17 @@ class CommandSource(ABC):
     def command(self, walk_time_s: float) -> np.ndarray:
         """(3,) vx, vy, wz for `walk_time_s` seconds after the policy started."""
 
-    def operator_events(self) -> list[Event]:
-        """State requests the operator made since the last call."""
+    def operator_requests(self, machine: StateMachine, now: float) -> list[OperatorRequest]:
+        """State requests the operator made since the last call, for the session `machine` runs, at `now`
+        (session clock); called once per cycle, before command()."""
         return []
+
+    def attach(self, loop: DeployLoop) -> None:  # noqa: B027 (only operator sources use the loop)
+        """The session's loop is built (not yet begun): its bounds, run log and state are there to use."""
+
+    def controls(self) -> str | None:
+        """What the operator's keys or buttons do, in one line (None: no operator)."""
+        return None
 
     def finished(self, walk_time_s: float) -> bool:
         """The source has nothing more to say at `walk_time_s`: the session ends (comes to rest)."""
@@ -186,6 +202,7 @@ class KeyboardCommand(CommandSource):
         tty.setcbreak(self._fd)
         self._command = np.zeros(3)
         self._events: list[Event] = []
+        self._status: StatusLine | None = None
 
     def _read_keys(self) -> None:
         while select.select([self._fd], [], [], 0.0)[0]:
@@ -202,19 +219,36 @@ class KeyboardCommand(CommandSource):
         self._read_keys()
         return self._command.copy()
 
-    def operator_events(self) -> list[Event]:
+    def operator_requests(self, machine: StateMachine, now: float) -> list[OperatorRequest]:
         self._read_keys()
         events, self._events = self._events, []
-        return events
+        return [OperatorRequest(event, "operator key") for event in events]
+
+    def attach(self, loop: DeployLoop) -> None:
+        self._status = StatusLine(loop, lambda: (self._command.copy(), []))
+        self._status.start()
+
+    def controls(self) -> str:
+        return "keys: " + ", ".join(f"{'space' if k == ' ' else k} {what}" for k, what in self.KEYS.items())
 
     def close(self) -> None:
+        if self._status is not None:
+            self._status.stop()
         termios.tcsetattr(self._fd, termios.TCSADRAIN, self._saved)
 
 
-def command_source(spec: str) -> CommandSource:
-    """`--command`: "keyboard", a script file (.yaml, .yml, .csv) or "vx,vy,wz"."""
+OPERATOR_SOURCES = ("keyboard", "gamepad")  # --command values an operator drives: the schedule waits for them
+
+
+def command_source(spec: str, gamepad: GamepadOptions | None = None) -> CommandSource:
+    """`--command`: "keyboard", "gamepad" (with `gamepad`'s device and mapping), a script file (.yaml, .yml,
+    .csv) or "vx,vy,wz"."""
     if spec == "keyboard":
         return KeyboardCommand()
+    if spec == "gamepad":
+        from hiwalk.deploy.gamepad_reader import GamepadCommand
+
+        return GamepadCommand.open(gamepad or GamepadOptions())
     if Path(spec).suffix.lower() in (".yaml", ".yml", ".csv"):
         return ScriptedCommand.from_file(spec)
     return FixedCommand.parse(spec)

@@ -388,8 +388,8 @@ class DeployLoop:
         self._take(transition, now)
 
     def _take_requests(self, now: float) -> None:
-        for event in self.commands.operator_events():
-            self._pending.append((event, "operator key", EndReason.FINISHED))
+        for request in self.commands.operator_requests(self.machine, now):
+            self._pending.append((request.event, request.cause, request.end_reason))
         elapsed = now - self.started_at
         # Once ending (by the operator, or a signal) the duration or the script's end must not count as a
         # second END: that releases the robot.

@@ -18,6 +18,7 @@ import numpy as np
 
 from hiwalk.deploy.clock import ControlClock, LockstepClock, RealTimeClock
 from hiwalk.deploy.commands import CommandError, CommandSource, command_source
+from hiwalk.deploy.gamepad import GamepadOptions
 from hiwalk.deploy.loop import MODES, STATES, TRIP_CAUSES, DeployLoop, LoopConfig, PolicyDriver, cycle_fields
 from hiwalk.deploy.safety import SafeBus, SafetyConfig, SafetyLayer
 from hiwalk.deploy.state_machine import EndReason, Schedule
@@ -68,6 +69,7 @@ class SessionOptions:
     interface: str | None = None  # None: virtual with the mock, else socketcan
     imu: str | None = None  # None: the mock's CAN frames with the mock or on UDP, else robot.yaml's
     command: str = "0,0,0"
+    gamepad: GamepadOptions = field(default_factory=GamepadOptions)  # with command "gamepad"
     mock: bool = False
     lockstep: bool = False
     one_to_many: bool = False
@@ -158,7 +160,7 @@ class Session:
         gc.freeze()
         self._heap_frozen = True
         try:
-            self.commands = command_source(options.command)
+            self.commands = command_source(options.command, options.gamepad)
         except CommandError as exc:
             raise SessionError("usage", str(exc)) from None
         try:
@@ -218,6 +220,7 @@ class Session:
         driver = PolicyDriver(robot, self.policy, self.spec)
         self.loop = DeployLoop(robot, driver, SafeBus(self.bus), self.imu, self.safety, self.clock,
                                self.commands, self.log, schedule, options.loop)
+        self.commands.attach(self.loop)
 
     def connect(self) -> None:
         """Every motor answers, none reports a fault or a temperature over the limit, the IMU delivers;
