@@ -35,7 +35,10 @@ def test_the_wheel_holds_every_module_and_every_shipped_file(wheel):
     modules = {f"hiwalk/{path.relative_to(REPO / 'hiwalk').as_posix()}" for path in (REPO / "hiwalk").rglob("*.py")}
     data = {f"hiwalk/{path.relative_to(REPO).as_posix()}" for folder in SHIPPED
             for path in (REPO / folder).iterdir() if path.is_file()}
-    assert {"hiwalk/robot_configs/hi/robot.yaml", "hiwalk/policies/hi_lstm.onnx"} <= data
+    data |= {f"hiwalk/{path.relative_to(REPO / 'hiwalk').as_posix()}"
+             for path in (REPO / "hiwalk/deploy/gamepads").glob("*.yaml")}
+    assert {"hiwalk/robot_configs/hi/robot.yaml", "hiwalk/policies/hi_lstm.onnx",
+            "hiwalk/deploy/gamepads/logitech-f710.yaml", "hiwalk/deploy/gamepads/xbox.yaml"} <= data
     assert sorted((modules | data | {"hiwalk/py.typed"}) - held) == []
 
 
@@ -44,8 +47,10 @@ def test_the_installed_package_finds_its_robot_and_policy_inside_itself(wheel, t
     zipfile.ZipFile(wheel).extractall(site)
     result = subprocess.run(
         [sys.executable, "-c", "from hiwalk.deploy.session import DEFAULT_POLICY\n"
+                               "from hiwalk.deploy.gamepad import load_mapping\n"
                                "from hiwalk.robot import load_robot\n"
-                               "print(load_robot().directory, DEFAULT_POLICY, sep='\\n')"],
+                               "print(load_robot().directory, DEFAULT_POLICY, load_mapping('xbox').name, sep='\\n')"],
         capture_output=True, text=True, cwd=tmp_path, env={"PYTHONPATH": str(site)}, timeout=120)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.split() == [str(site / "hiwalk/robot_configs/hi"), str(site / "hiwalk/policies/hi_lstm.onnx")]
+    assert result.stdout.splitlines() == [str(site / "hiwalk/robot_configs/hi"),
+                                          str(site / "hiwalk/policies/hi_lstm.onnx"), "Xbox One / Series (USB, xpad)"]

@@ -15,7 +15,8 @@ from hiwalk.deploy.commands import (
     ScriptedCommand,
     command_source,
 )
-from hiwalk.deploy.state_machine import Event
+from hiwalk.deploy.console import OperatorRequest
+from hiwalk.deploy.state_machine import Event, Schedule, StateMachine
 
 
 def test_fixed_command_parses_three_numbers():
@@ -78,9 +79,11 @@ def test_keyboard_nudges_the_command_and_passes_operator_requests():
             os.write(leader, b"wwdq")
             assert np.allclose(keys.command(0.0), [0.2, -0.1, 0.1])
             os.write(leader, b"g x")
-            assert keys.operator_events() == [Event.WALK, Event.END]
+            machine = StateMachine(Schedule(), 0.0)
+            assert keys.operator_requests(machine, 0.0) == [OperatorRequest(Event.WALK, "operator key"),
+                                                             OperatorRequest(Event.END, "operator key")]
             assert np.allclose(keys.command(0.0), [0, 0, 0])  # space: zero command
-            assert keys.operator_events() == []
+            assert keys.operator_requests(machine, 0.0) == []
         finally:
             keys.close()
 
