@@ -23,6 +23,7 @@ import select
 import threading
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -131,10 +132,11 @@ class EvdevFeed(PadFeed):
     POLL_S = 0.05
     REOPEN_S = 0.5
 
-    def __init__(self, path: str, mapping: Mapping) -> None:
+    def __init__(self, path: str, mapping: Mapping, open_device: Callable[[str], Any] | None = None) -> None:
+        """`open_device`: evdev.InputDevice, or what stands in for it (a test's device, a benchmark's)."""
         from evdev import InputDevice, ecodes
 
-        self.path, self._ecodes, self._open = path, ecodes, InputDevice
+        self.path, self._ecodes, self._open = path, ecodes, open_device or InputDevice
         self._names = {}
         for code in mapping.codes():
             number = ecodes.ecodes.get(code)
@@ -143,7 +145,7 @@ class EvdevFeed(PadFeed):
                                    "BTN_*, KEY_*)")
             self._names[(ecodes.EV_ABS if code.startswith("ABS_") else ecodes.EV_KEY, number)] = code
         try:
-            self._device = InputDevice(path)
+            self._device = self._open(path)
         except PermissionError:
             raise GamepadError(f"--gamepad {path}: permission denied (add this user to the 'input' group, or a "
                                "udev rule for the pad)") from None
