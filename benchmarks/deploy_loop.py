@@ -1,7 +1,7 @@
 """The deploy loop's timing in real time with the MuJoCo mock, over N seconds of walking.
 
     .venv/bin/python benchmarks/deploy_loop.py [--seconds 60] [--policy policies/hi_lstm.onnx] [--one-to-many]
-        [--mock-process] [--no-warm]
+        [--mock-process] [--no-warm] [--gamepad [--pad-rate 250]]
 
 The session is `hiwalk-deploy --mock` (real time): one cycle per 20 ms; the mock simulates each period in the
 loop's thread before the clock sleeps to the period's start, so its physics is measured apart from the loop.
@@ -25,6 +25,12 @@ Figures over the walking cycles:
                 late because the previous one ran over (a mock slower than real time pushes the schedule
                 back instead: the figure says by how much)
 
+With --gamepad the command comes from the pad (`--command gamepad`): the evdev reader's thread over a stand-in
+device whose events a separate process paces (--pad-rate events a second, the sticks moving, the deadman held;
+the kernel's side costs the interpreter nothing), the live status line's thread when stderr is a terminal, and
+per cycle what reading the pad adds to the loop's own work: draining the reader's queue, the gamepad logic,
+recording the events in events.jsonl, and the command.
+
 Then the same policy alone, to tell the code's cost from the machine's: its call back to back (caches hot),
 once per period after the clock's wait (sleep, then spin to the period's start), and the same after a warm-up
 call. On a virtual machine whose caches other tenants share the second is several times the first: what the
@@ -38,6 +44,8 @@ generous --max-tilt if it does.
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import random
 import subprocess
 import sys
@@ -54,7 +62,7 @@ from hiwalk.deploy.loop import STATES, CycleTimes, LoopConfig
 from hiwalk.deploy.safety import SafetyConfig
 from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionOptions
 from hiwalk.deploy.state_machine import State
-from hiwalk.deploy.telemetry import read_cycles
+from hiwalk.deploy.telemetry import read_cycles, read_events
 from hiwalk.policy import OnnxPolicy
 from hiwalk.robot import load_robot
 
@@ -100,6 +108,90 @@ def start_mock_process(first_port: str) -> subprocess.Popen:
     return process
 
 
+PACER = """import os, sys, time
+period = 1.0 / float(sys.argv[1])
+next_at = time.monotonic()
+while True:
+    next_at += period
+    time.sleep(max(0.0, next_at - time.monotonic()))
+    os.write(1, b"x")
+"""
+
+
+class PacedPad:
+    """A stand-in for evdev.InputDevice: a pad whose left stick moves (one ABS_Y event per byte a pacing
+    process writes), the deadman (LB) held; what the evdev reader uses of a device."""
+
+    def __init__(self, path: str, rate_hz: float = 250.0) -> None:
+        from evdev import ecodes
+
+        self.name, self.path, self._ecodes = "paced stand-in pad", path, ecodes
+        self._pacer = subprocess.Popen([sys.executable, "-c", PACER, str(rate_hz)], stdout=subprocess.PIPE)
+        self.fd = self._pacer.stdout.fileno()
+        self._count = 0
+
+    def capabilities(self) -> dict:
+        from hiwalk.deploy.gamepad import load_mapping
+
+        codes = [self._ecodes.ecodes[c] for c in load_mapping().codes()]
+        return {self._ecodes.EV_KEY: [c for c in codes if c >= 0x100],
+                self._ecodes.EV_ABS: [(c, None) for c in codes if c < 0x100]}
+
+    def absinfo(self, code: int):
+        from collections import namedtuple
+
+        info = namedtuple("AbsInfo", "value min max")
+        return info(0, 0, 255) if code in (self._ecodes.ABS_Z, self._ecodes.ABS_RZ) else info(0, -32768, 32767)
+
+    def active_keys(self) -> list[int]:
+        return [self._ecodes.BTN_TL]
+
+    def read(self):
+        from evdev import InputEvent
+
+        events = []
+        for _ in os.read(self.fd, 4096):
+            self._count += 1
+            value = -14000 + int(2000 * math.sin(self._count / 25.0))  # vx about 0.27 m/s, swaying
+            events.append(InputEvent(0, 0, self._ecodes.EV_ABS, self._ecodes.ABS_Y, value))
+        return iter(events)
+
+    def close(self) -> None:
+        self._pacer.kill()
+        self._pacer.wait()
+
+
+def attach_gamepad(session: Session, rate_hz: float) -> list[float]:
+    """The session's command source swapped for the pad (before connecting); the per-cycle times (s) of what
+    reading it adds to the loop's work, filled as the session runs."""
+    from hiwalk.deploy.gamepad import load_mapping
+    from hiwalk.deploy.gamepad_reader import EvdevFeed, GamepadCommand
+
+    mapping = load_mapping()
+    feed = EvdevFeed("stand-in", mapping, open_device=lambda path: PacedPad(path, rate_hz))
+    pad = GamepadCommand(feed, mapping.with_ranges(feed.ranges), "paced stand-in")
+    session.commands.close()
+    session.commands = session.loop.commands = pad
+    pad.attach(session.loop)
+    times: list[float] = []
+    requests, command = pad.operator_requests, pad.command
+
+    def timed_requests(machine, now):
+        started = time.perf_counter()
+        result = requests(machine, now)
+        times.append(time.perf_counter() - started)
+        return result
+
+    def timed_command(walk_time_s):
+        started = time.perf_counter()
+        result = command(walk_time_s)
+        times[-1] += time.perf_counter() - started  # the same cycle's
+        return result
+
+    pad.operator_requests, pad.command = timed_requests, timed_command  # type: ignore[method-assign]
+    return times
+
+
 def row(name: str, values_ms: np.ndarray) -> str:
     if values_ms.size == 0:
         return f"{name:<14}{'-':>10}"
@@ -117,6 +209,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="hiwalk-mock in its own process over python-can's UDP bus: the loop as on the robot")
     parser.add_argument("--no-warm", action="store_true", help="the loop without its warm-up of the policy")
     parser.add_argument("--max-tilt", type=float, default=SafetyConfig.max_tilt_rad)
+    parser.add_argument("--gamepad", action="store_true", help="the command from a (stand-in) pad, timed")
+    parser.add_argument("--pad-rate", type=float, default=250.0, help="with --gamepad: the pad's events a second")
     args = parser.parse_args(argv)
 
     with tempfile.TemporaryDirectory() as scratch:
@@ -138,9 +232,11 @@ def main(argv: list[str] | None = None) -> int:
         )
         session = Session(options)
         mock_time: list[float] = []
+        pad_times: list[float] | None = None
         try:
             session.open()
             session.loop.times = CycleTimes(keep_samples=True)  # cycle by cycle, to pick the walking ones
+            pad_times = attach_gamepad(session, args.pad_rate) if args.gamepad else None
             if session.mock is not None:
                 advance = session.mock.advance
 
@@ -163,6 +259,7 @@ def main(argv: list[str] | None = None) -> int:
                 mock_process.wait()
         loop = session.loop
         cycles = read_cycles(session.folder)
+        pad_recorded = sum(len(e["events"]) for e in read_events(session.folder) if e["kind"] == "pad")
         alone = inference_alone(policy, 1.0 / load_robot().policy_rate_hz)
 
     walking = cycles["state"] == STATES.index(State.WALK)
@@ -196,6 +293,11 @@ def main(argv: list[str] | None = None) -> int:
     behind = "" if args.mock_process else (f"; the mock fell {behind_s:.2f} s behind the wall clock (simulating "
                                            "slower than real time)")
     print(f"deadline misses while walking: {misses}{behind}")
+    if pad_times is not None:
+        pad_ms = np.asarray(pad_times[: len(walking)])[walking[: len(pad_times)]] * 1e3
+        print(f"gamepad at {args.pad_rate:g} events/s ({pad_recorded} recorded in events.jsonl): what reading the pad "
+              f"adds to own work")
+        print(row("  pad", pad_ms))
     print("the policy alone (the machine, not the loop):")
     for name, values in alone.items():
         print(row(f"  {name}", values))

@@ -238,7 +238,8 @@ class GamepadLogic:
         self.mapping = mapping
         self.low, self.high = np.asarray(low, float), np.asarray(high, float)
         self._axes = [getattr(mapping.axes, a) for a in COMMAND_AXES]
-        self._rates = np.array([getattr(mapping.max_rate, a) for a in COMMAND_AXES])
+        self._rates = [getattr(mapping.max_rate, a) for a in COMMAND_AXES]
+        self._limits = [(min(lo, 0.0), max(hi, 0.0)) for lo, hi in zip(self.low, self.high, strict=True)]
         self._by_code: dict[str, list[str]] = {}
         for name, button in mapping.buttons.items():
             self._by_code.setdefault(button.code, []).append(name)
@@ -250,7 +251,7 @@ class GamepadLogic:
         self.armed = False  # chords fire: every button has been reported up since the pad appeared
         self._seen_up: set[str] = set()
         self.heard_at = -math.inf
-        self.command = np.zeros(3)
+        self._command = [0.0, 0.0, 0.0]
         self._updated_at: float | None = None
         self._fired: list[tuple[float, str]] = []  # chords completed since the last update
         self._notes: list[Note] = []
@@ -347,18 +348,30 @@ class GamepadLogic:
 
     def sticks(self) -> np.ndarray:
         """vx, vy, wz the sticks ask for now: dead zone, then scaled into [low, high]."""
-        pushes = np.array([dead_zone(axis.normalised(self.raw[axis.code]), self.mapping.dead_zone)
-                           if axis.code in self.raw else 0.0 for axis in self._axes])
-        return np.where(pushes >= 0, pushes * np.maximum(self.high, 0.0), -pushes * np.minimum(self.low, 0.0))
+        return np.array(self._sticks())
+
+    def _sticks(self) -> list[float]:
+        # Plain floats: three numbers, every cycle, in the loop's time (numpy's per-call cost is larger).
+        wanted = []
+        for axis, (low, high) in zip(self._axes, self._limits, strict=True):
+            raw = self.raw.get(axis.code)
+            push = 0.0 if raw is None else dead_zone(axis.normalised(raw), self.mapping.dead_zone)
+            wanted.append(push * high if push >= 0 else -push * low)
+        return wanted
+
+    @property
+    def command(self) -> np.ndarray:
+        """The velocity command (vx, vy, wz) as of the last update."""
+        return np.array(self._command)
 
     def _slew(self, now: float, walking: bool) -> None:
         dt = 0.0 if self._updated_at is None else max(now - self._updated_at, 0.0)
         self._updated_at = now
         if not walking:
-            self.command = np.zeros(3)
+            self._command = [0.0, 0.0, 0.0]
             return
-        step = self._rates * dt
-        self.command = self.command + np.clip(self.sticks() - self.command, -step, step)
+        self._command = [value + min(max(wanted - value, -rate * dt), rate * dt)
+                         for value, wanted, rate in zip(self._command, self._sticks(), self._rates, strict=True)]
 
 
 def stream_rows(events: Iterable[PadEvent]) -> list[list[float | str]]:

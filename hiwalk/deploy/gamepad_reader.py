@@ -5,7 +5,8 @@ python-evdev reads the kernel's evdev interface directly: the kernel's own event
 descriptor to wait on in a thread of our own, and ioctls that read the whole state of the pad (held keys, axis
 values), which both resynchronise after the kernel drops events (SYN_DROPPED) and tell a pad that is still
 there from one that is gone (a vanished device fails them). No display, no SDL, no ROS; it is what Booster's
-deploy uses. The reader thread is the only one that touches the device: the loop's cycle drains a queue.
+deploy uses. The reader thread is the only one that touches the device: the loop's cycle drains a queue, runs
+the logic and queues the events for PadRecorder, whose thread writes them to events.jsonl.
 
 A recorded stream (`--gamepad FILE.jsonl`: a run's events.jsonl, or a file of the same "pad" records) replays
 on the session clock instead: the same session again on the mock, and the tests' lockstep sessions.
@@ -42,6 +43,7 @@ from hiwalk.deploy.gamepad import (
     stream_rows,
 )
 from hiwalk.deploy.state_machine import StateMachine
+from hiwalk.deploy.telemetry import EVENTS_FILE
 from hiwalk.extras import missing_extra
 
 if TYPE_CHECKING:
@@ -264,6 +266,45 @@ def find_gamepad() -> str:
                        f"sticks and gamepad buttons){hint}; plug one in, or name it: --gamepad /dev/input/eventN")
 
 
+class PadRecorder:
+    """The pad's events into the run's events.jsonl from a thread of its own, every PERIOD_S: the loop's cycle
+    only queues them. It appends through a descriptor of its own, one write per record: O_APPEND keeps each
+    record whole beside the loop's own records (each of those one write too)."""
+
+    PERIOD_S = 0.1
+
+    def __init__(self, folder: Path) -> None:
+        self._fd = os.open(folder / EVENTS_FILE, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        self._batches: collections.deque[tuple[float, list[PadEvent]]] = collections.deque()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="hiwalk-pad-record", daemon=True)
+        self._thread.start()
+
+    def add(self, elapsed: float, events: list[PadEvent]) -> None:
+        """The events one cycle took (at `elapsed` session seconds); recorded soon, in this order."""
+        self._batches.append((elapsed, events))
+
+    def _write(self) -> None:
+        batches = []
+        while self._batches:
+            batches.append(self._batches.popleft())
+        rows = stream_rows(e for _, events in batches for e in events)
+        if rows:
+            record = {"t": round(batches[0][0], 6), "wall": time.time(), "kind": "pad", "events": rows}
+            os.write(self._fd, (json.dumps(record) + "\n").encode())
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.PERIOD_S):
+            self._write()
+
+    def close(self) -> None:
+        """Everything queued written, the descriptor closed."""
+        self._stop.set()
+        self._thread.join()
+        self._write()
+        os.close(self._fd)
+
+
 class GamepadCommand(CommandSource):
     """The operator's pad: its events each cycle into GamepadLogic; every event recorded in events.jsonl."""
 
@@ -272,6 +313,7 @@ class GamepadCommand(CommandSource):
         self.logic: GamepadLogic | None = None
         self._loop: DeployLoop | None = None
         self._status: StatusLine | None = None
+        self._recorder: PadRecorder | None = None
 
     @classmethod
     def open(cls, options: GamepadOptions) -> GamepadCommand:
@@ -291,6 +333,7 @@ class GamepadCommand(CommandSource):
     def attach(self, loop: DeployLoop) -> None:
         self._loop = loop
         self.logic = GamepadLogic(self.mapping, loop.driver.command_low, loop.driver.command_high)
+        self._recorder = PadRecorder(loop.log.folder)
         self._status = StatusLine(loop, self._describe)
         self._status.start()
 
@@ -302,17 +345,15 @@ class GamepadCommand(CommandSource):
         return logic.command.copy(), warnings
 
     def operator_requests(self, machine: StateMachine, now: float) -> list[OperatorRequest]:
-        assert self.logic is not None and self._loop is not None, "attach() the gamepad to the loop first"
+        assert self.logic is not None and self._loop is not None and self._recorder is not None, \
+            "attach() the gamepad to the loop first"
         elapsed = now - self._loop.started_at
         events = self.feed.poll(elapsed)
         self.logic.feed(events)
-        log = self._loop.log
-        rows = stream_rows(events)
-        if rows:
-            log.event(elapsed, "pad", events=rows)
+        self._recorder.add(elapsed, events)
         requests, notes = self.logic.update(elapsed, machine.state, machine.ending is not None)
-        for note in notes:
-            log.event(elapsed, f"pad_{note.kind}", detail=note.detail, state=machine.state)
+        for note in notes:  # rare: a chord, the pad lost or back
+            self._loop.log.event(elapsed, f"pad_{note.kind}", detail=note.detail, state=machine.state)
         return requests
 
     def command(self, walk_time_s: float) -> np.ndarray:
@@ -331,3 +372,5 @@ class GamepadCommand(CommandSource):
         if self._status is not None:
             self._status.stop()
         self.feed.close()
+        if self._recorder is not None:
+            self._recorder.close()
