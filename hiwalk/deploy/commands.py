@@ -15,14 +15,13 @@ import select
 import sys
 import termios
 import tty
-from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, ClassVar
 
 import numpy as np
 from pydantic import Field, TypeAdapter, ValidationError, model_validator
 
-from hiwalk.deploy.console import OperatorRequest, StatusLine
+from hiwalk.deploy.console import CommandError, CommandSource, OperatorRequest, StatusLine
 from hiwalk.deploy.gamepad import GamepadOptions
 from hiwalk.deploy.state_machine import Event, StateMachine
 from hiwalk.schema import Finite, Record, read_yaml, validated
@@ -30,36 +29,8 @@ from hiwalk.schema import Finite, Record, read_yaml, validated
 if TYPE_CHECKING:
     from hiwalk.deploy.loop import DeployLoop
 
+
 SCRIPT_COLUMNS = ("time", "vx", "vy", "wz")
-
-
-class CommandError(ValueError):
-    """A command option or script that cannot be used; the message names the file or option and the field."""
-
-
-class CommandSource(ABC):
-    @abstractmethod
-    def command(self, walk_time_s: float) -> np.ndarray:
-        """(3,) vx, vy, wz for `walk_time_s` seconds after the policy started."""
-
-    def operator_requests(self, machine: StateMachine, now: float) -> list[OperatorRequest]:
-        """State requests the operator made since the last call, for the session `machine` runs, at `now`
-        (session clock); called once per cycle, before command()."""
-        return []
-
-    def attach(self, loop: DeployLoop) -> None:  # noqa: B027 (only operator sources use the loop)
-        """The session's loop is built (not yet begun): its bounds, run log and state are there to use."""
-
-    def controls(self) -> str | None:
-        """What the operator's keys or buttons do, in one line (None: no operator)."""
-        return None
-
-    def finished(self, walk_time_s: float) -> bool:
-        """The source has nothing more to say at `walk_time_s`: the session ends (comes to rest)."""
-        return False
-
-    def close(self) -> None:  # noqa: B027 (most sources hold nothing)
-        """Give back what the source holds (the terminal)."""
 
 
 class FixedCommand(CommandSource):

@@ -1,7 +1,8 @@
-"""The operator's side of a session: the state requests an operator source (keyboard, gamepad) hands the loop,
-and the one-line live status an interactive session shows in the terminal.
+"""The operator's side of a session: the interface every command source implements (`CommandSource`: the
+velocity command, and the state requests an operator source, keyboard or gamepad, hands the loop), and the
+one-line live status an interactive session shows in the terminal.
 
-The loop asks its command source once per cycle for `operator_requests(machine, now)` (commands.CommandSource);
+The loop asks its command source once per cycle for `operator_requests(machine, now)`;
 the status line runs in a thread of its own, a few times a second, and only reads what the loop publishes: it
 costs the loop nothing but the interpreter's switches.
 """
@@ -11,13 +12,14 @@ from __future__ import annotations
 import shutil
 import sys
 import threading
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
-from hiwalk.deploy.state_machine import EndReason, Event, State
+from hiwalk.deploy.state_machine import EndReason, Event, State, StateMachine
 
 if TYPE_CHECKING:
     from hiwalk.deploy.loop import DeployLoop
@@ -33,6 +35,35 @@ class OperatorRequest:
     event: Event
     cause: str
     end_reason: EndReason = EndReason.FINISHED
+
+
+class CommandError(ValueError):
+    """A command option or script that cannot be used; the message names the file or option and the field."""
+
+
+class CommandSource(ABC):
+    @abstractmethod
+    def command(self, walk_time_s: float) -> np.ndarray:
+        """(3,) vx, vy, wz for `walk_time_s` seconds after the policy started."""
+
+    def operator_requests(self, machine: StateMachine, now: float) -> list[OperatorRequest]:
+        """State requests the operator made since the last call, for the session `machine` runs, at `now`
+        (session clock); called once per cycle, before command()."""
+        return []
+
+    def attach(self, loop: DeployLoop) -> None:  # noqa: B027 (only operator sources use the loop)
+        """The session's loop is built (not yet begun): its bounds, run log and state are there to use."""
+
+    def controls(self) -> str | None:
+        """What the operator's keys or buttons do, in one line (None: no operator)."""
+        return None
+
+    def finished(self, walk_time_s: float) -> bool:
+        """The source has nothing more to say at `walk_time_s`: the session ends (comes to rest)."""
+        return False
+
+    def close(self) -> None:  # noqa: B027 (most sources hold nothing)
+        """Give back what the source holds (the terminal)."""
 
 
 def status_text(loop: DeployLoop, command: np.ndarray | None, warnings: list[str]) -> str:

@@ -28,8 +28,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from hiwalk.deploy.commands import CommandError, CommandSource
-from hiwalk.deploy.console import OperatorRequest, StatusLine
+from hiwalk.deploy.console import CommandError, CommandSource, OperatorRequest, StatusLine
 from hiwalk.deploy.gamepad import (
     PAD_ALIVE,
     PAD_BACK,
