@@ -15,6 +15,7 @@ import yaml
 
 from hiwalk.deploy import cli as deploy_cli
 from hiwalk.deploy import plot
+from hiwalk.deploy.gamepad import GAMEPADS
 from hiwalk.deploy.telemetry import CYCLES_DIR, EVENTS_FILE, META_FILE
 from hiwalk.eval import cli as eval_cli
 from hiwalk.eval import play
@@ -135,6 +136,16 @@ CASES: list[tuple[str, Callable, int, str]] = [
         t, "s.csv", "time,vx,vy,wz\n0,nan,0,0\n")))(f, t), 2, "s.csv: row 2"),
     ("script end row not last", lambda f, t: deploy("--command", str(script(
         t, "s.yaml", "- {time: 1}\n- {time: 2, vx: 0, vy: 0, wz: 0}\n")))(f, t), 2, "s.yaml: row 1"),
+    # hiwalk-deploy: the gamepad (no pad, a broken mapping or recorded stream)
+    ("gamepad no device", lambda f, t: deploy("--command", "gamepad", "--gamepad", str(t / "event99"))(f, t), 2,
+     "event99: cannot open it"),
+    ("gamepad mapping unknown", deploy("--command", "gamepad", "--gamepad-mapping", "ps5"), 2,
+     "--gamepad-mapping ps5: neither a shipped mapping"),
+    ("gamepad mapping field", lambda f, t: deploy("--command", "gamepad", "--gamepad-mapping", str(script(
+        t, "pad.yaml", (GAMEPADS / "xbox.yaml").read_text().replace("dead_zone: 0.1", "dead_zone: 2"))))(f, t), 2,
+     "pad.yaml: dead_zone"),
+    ("gamepad stream cut short", lambda f, t: deploy("--command", "gamepad", "--gamepad", str(script(
+        t, "pad.jsonl", '{"t": 0, "kind": "pad", "events": [[0, "BTN_TL", ')))(f, t), 2, "pad.jsonl: line 1"),
     # hiwalk-deploy: files that are refused (3)
     ("deploy policy missing", lambda f, t: (deploy_cli.main, ["--policy", str(t / "none.onnx"), "--mock",
                                                             "--lockstep", "--runs", str(t), *ENDS]), 3, "none.onnx"),

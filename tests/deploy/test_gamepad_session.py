@@ -1,5 +1,5 @@
 """A recorded gamepad stream drives a lockstep mock session with the shipped policy: stand, walk forward, turn,
-side-step, let go of the deadman (a standing stop), e-stop; and `--command gamepad` without a pad or library."""
+side-step, let go of the deadman (a standing stop), e-stop (bad gamepad input: tests/test_bad_input.py)."""
 
 from __future__ import annotations
 
@@ -8,14 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
-from hiwalk.deploy.cli import main
 from hiwalk.deploy.gamepad import GamepadOptions
 from hiwalk.deploy.loop import STATES, LoopConfig
-from hiwalk.deploy.session import DEFAULT_POLICY, EXIT_CODES, Session
+from hiwalk.deploy.session import DEFAULT_POLICY, Session
 from hiwalk.deploy.state_machine import EndReason, State
 from hiwalk.deploy.telemetry import read_cycles, read_events
 
-from .conftest import ROBOT, quick_options
+from .conftest import quick_options
 from .test_ending import tilt
 
 STREAM = Path(__file__).parent.parent / "data" / "gamepad_session.jsonl"
@@ -73,21 +72,3 @@ def test_a_recorded_stream_drives_the_session_through_exactly_the_intended_state
     assert side[0] == 0 and side[1] > 0.15 and side[2] == 0
     assert statuses[7.0].startswith("walk    vx +0.51 vy +0.00 wz +0.00 | work p50 ")
     assert " wz +0.5" in statuses[10.0] and " vy +0.2" in statuses[12.5]
-
-
-def test_a_gamepad_session_without_a_pad_is_one_line(tmp_path, capsys):
-    channels = ",".join(f"nopad-{port}" for port in ROBOT.can.ports)
-    code = main(["--mock", "--lockstep", "--can", channels, "--runs", str(tmp_path), "--command", "gamepad",
-                 "--gamepad", str(tmp_path / "event99")])
-    assert code == EXIT_CODES["usage"]
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert lines[0].startswith(f"hiwalk-deploy: --gamepad {tmp_path / 'event99'}: cannot open it")
-    assert "Traceback" not in "".join(lines)
-
-
-def test_a_missing_mapping_is_one_line(tmp_path, capsys):
-    code = main(["--mock", "--lockstep", "--runs", str(tmp_path), "--command", "gamepad",
-                 "--gamepad-mapping", "ps5"])
-    assert code == EXIT_CODES["usage"]
-    assert capsys.readouterr().err.strip().splitlines()[0] == (
-        "hiwalk-deploy: --gamepad-mapping ps5: neither a shipped mapping (logitech-f710, xbox) nor a file")
