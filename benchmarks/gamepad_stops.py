@@ -7,7 +7,7 @@ One lockstep session per seed and kind through the whole deploy stack (`Session`
 bus, `--command gamepad` replaying a generated pad stream, every step left to the operator): the stand chord,
 the walk chord after 3 s, the left stick pushed for vx 0.6 m/s, then after a walk of 2.5-4.5 s (the seed draws
 it, and with it the gait phase) the deadman is let go (`deadman`) or the pad goes away (`unplug`: PAD_GONE, as
-the reader reports a device that vanished). The mock's seed changes too. Printed per session: the command and
+the reader reports a device that vanished). Printed per session: the command and
 the base's speed (the simulation's own) when the pad let go, how long from then until the policy handed over
 (both feet standing: STOP ends), until the base's speed stayed under 0.1 m/s, the lowest pelvis and largest
 tilt, and the state the session holds 2 s after that. Standing: tilt under 0.3 rad and pelvis over 0.35 m
