@@ -253,7 +253,7 @@ class GamepadLogic:
         self.heard_at = -math.inf
         self._command = [0.0, 0.0, 0.0]
         self._updated_at: float | None = None
-        self._fired: list[tuple[float, str]] = []  # chords completed since the last update
+        self._fired: list[str] = []  # chords completed since the last update
         self._notes: list[Note] = []
 
     # -- events ---------------------------------------------------------------------------------------------------
@@ -270,7 +270,7 @@ class GamepadLogic:
             self._appear(event.time, False)
             self.raw[event.code] = event.value
             for name in self._by_code.get(event.code, ()):
-                self._button(name, self.mapping.buttons[name].pressed(event.value), event.time)
+                self._button(name, self.mapping.buttons[name].pressed(event.value))
 
     def _appear(self, time: float, device_back: bool) -> None:
         if device_back and self.present:
@@ -291,7 +291,7 @@ class GamepadLogic:
             self.armed = False
             self._notes.append(Note("lost", f"{why} at {time:.3f} s"))
 
-    def _button(self, name: str, pressed: bool, time: float) -> None:
+    def _button(self, name: str, pressed: bool) -> None:
         if not pressed:
             self.held.discard(name)
             self._seen_up.add(name)
@@ -304,7 +304,7 @@ class GamepadLogic:
             return
         for chord, buttons in self._chords.items():
             if name in buttons and buttons <= self.held:
-                self._fired.append((time, chord))
+                self._fired.append(chord)
 
     # -- what the operator asks -----------------------------------------------------------------------------------
     def update(self, now: float, state: State, ending: bool) -> tuple[list[OperatorRequest], list[Note]]:
@@ -316,7 +316,7 @@ class GamepadLogic:
         estop = self.mapping.estop
         if estop in self.held and state is not State.DAMP:
             requests.append(OperatorRequest(Event.DAMP, f"gamepad: emergency stop ({estop})", EndReason.INTERRUPT))
-        for _, chord in self._fired:
+        for chord in self._fired:
             request = self._chord_request(chord, state, ending)
             if request is None:
                 self._notes.append(Note("chord_ignored", f"{chord} ({'+'.join(getattr(self.mapping.chords, chord))})"
