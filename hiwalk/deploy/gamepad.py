@@ -326,12 +326,11 @@ class GamepadLogic:
                 requests.append(request)
         self._fired.clear()
         walking = state is State.WALK and self.present and self.mapping.deadman in self.held
-        if requests:
-            pass  # a chord or the e-stop already stops or ends what the pad's state would
-        elif not self.present and state in LOST_ENDS and not (state is State.STOP and ending):
-            requests.append(OperatorRequest(Event.END, f"gamepad lost: {self.lost_because}"))
-        elif state is State.WALK and not walking:
-            requests.append(OperatorRequest(Event.STAND, f"gamepad: deadman {self.mapping.deadman} let go"))
+        if not requests:  # (a chord or the e-stop already stops or ends what the pad's state would)
+            if not self.present and state in LOST_ENDS and not (state is State.STOP and ending):
+                requests.append(OperatorRequest(Event.END, f"gamepad lost: {self.lost_because}"))
+            elif state is State.WALK and not walking:
+                requests.append(OperatorRequest(Event.STAND, f"gamepad: deadman {self.mapping.deadman} let go"))
         self._slew(now, walking)
         notes, self._notes = self._notes, []
         return requests, notes
