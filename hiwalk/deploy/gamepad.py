@@ -19,7 +19,7 @@ scaled into the command limits (low for a negative push, high for a positive one
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from importlib.resources import files
 from pathlib import Path
@@ -237,12 +237,16 @@ class GamepadLogic:
     def __init__(self, mapping: Mapping, low: np.ndarray, high: np.ndarray) -> None:
         self.mapping = mapping
         self.low, self.high = np.asarray(low, float), np.asarray(high, float)
-        self._axes = [getattr(mapping.axes, a) for a in COMMAND_AXES]
+        # Plain numbers, read once: the logic runs every cycle in the loop's time.
+        self._dead_zone = mapping.dead_zone
         self._rates = [getattr(mapping.max_rate, a) for a in COMMAND_AXES]
-        self._limits = [(min(lo, 0.0), max(hi, 0.0)) for lo, hi in zip(self.low, self.high, strict=True)]
-        self._by_code: dict[str, list[str]] = {}
+        self._sticks_map = [(axis.code, axis.normalised, min(float(lo), 0.0), max(float(hi), 0.0))
+                            for axis, lo, hi in zip((getattr(mapping.axes, a) for a in COMMAND_AXES), self.low,
+                                                    self.high, strict=True)]
+        self._by_code: dict[str, list[tuple[str, Callable[[float], bool]]]] = {}
         for name, button in mapping.buttons.items():
-            self._by_code.setdefault(button.code, []).append(name)
+            self._by_code.setdefault(button.code, []).append((name, button.pressed))
+        self._button_count = len(mapping.buttons)
         self._chords = {chord: frozenset(getattr(mapping.chords, chord)) for chord in CHORDS}
         self.raw: dict[str, float] = {}
         self.held: set[str] = set()
@@ -269,8 +273,8 @@ class GamepadLogic:
                 continue
             self._appear(event.time, False)
             self.raw[event.code] = event.value
-            for name in self._by_code.get(event.code, ()):
-                self._button(name, self.mapping.buttons[name].pressed(event.value))
+            for name, pressed in self._by_code.get(event.code, ()):
+                self._button(name, pressed(event.value))
 
     def _appear(self, time: float, device_back: bool) -> None:
         if device_back and self.present:
@@ -295,7 +299,7 @@ class GamepadLogic:
         if not pressed:
             self.held.discard(name)
             self._seen_up.add(name)
-            self.armed = self.armed or (not self.held and len(self._seen_up) == len(self.mapping.buttons))
+            self.armed = self.armed or (not self.held and len(self._seen_up) == self._button_count)
             return
         if name in self.held:
             return
@@ -352,9 +356,9 @@ class GamepadLogic:
     def _sticks(self) -> list[float]:
         # Plain floats: three numbers, every cycle, in the loop's time (numpy's per-call cost is larger).
         wanted = []
-        for axis, (low, high) in zip(self._axes, self._limits, strict=True):
-            raw = self.raw.get(axis.code)
-            push = 0.0 if raw is None else dead_zone(axis.normalised(raw), self.mapping.dead_zone)
+        for code, normalised, low, high in self._sticks_map:
+            raw = self.raw.get(code)
+            push = 0.0 if raw is None else dead_zone(normalised(raw), self._dead_zone)
             wanted.append(push * high if push >= 0 else -push * low)
         return wanted
 
@@ -367,10 +371,12 @@ class GamepadLogic:
         dt = 0.0 if self._updated_at is None else max(now - self._updated_at, 0.0)
         self._updated_at = now
         if not walking:
-            self._command = [0.0, 0.0, 0.0]
+            self._command[:] = (0.0, 0.0, 0.0)
             return
-        self._command = [value + min(max(wanted - value, -rate * dt), rate * dt)
-                         for value, wanted, rate in zip(self._command, self._sticks(), self._rates, strict=True)]
+        command = self._command
+        for axis, wanted in enumerate(self._sticks()):
+            step = self._rates[axis] * dt
+            command[axis] += min(max(wanted - command[axis], -step), step)
 
 
 def stream_rows(events: Iterable[PadEvent]) -> list[list[float | str]]:
