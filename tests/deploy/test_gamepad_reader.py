@@ -128,3 +128,17 @@ def test_a_device_without_the_mappings_codes_is_refused_in_one_line(monkeypatch)
     monkeypatch.setattr(StandInPad, "capabilities", lambda self: {ecodes.EV_KEY: [ecodes.BTN_SOUTH]})
     with pytest.raises(GamepadError, match=r"^--gamepad /dev/input/event7 \(Stand-in F710\): has no ABS_RX, "):
         EvdevFeed("/dev/input/event7", F710, open_device=StandInPad)
+
+
+def test_without_evdev_the_gamepad_is_one_line_naming_the_extra(monkeypatch):
+    from importlib.util import find_spec
+
+    import hiwalk.extras
+    from hiwalk.deploy.console import CommandError
+    from hiwalk.deploy.gamepad import GamepadOptions
+    from hiwalk.deploy.gamepad_reader import GamepadCommand
+
+    monkeypatch.setattr(hiwalk.extras, "find_spec", lambda name: None if name == "evdev" else find_spec(name))
+    with pytest.raises(CommandError, match=r"^--command gamepad needs evdev, not installed here: "
+                                           r"pip install 'hiwalk\[gamepad\]'$"):
+        GamepadCommand.open(GamepadOptions("/dev/input/event3"))
