@@ -248,7 +248,7 @@ def find_gamepad() -> str:
 
     named = sorted(glob.glob(JOYSTICKS))
     if named:
-        return os.path.realpath(named[0])
+        return named[0]  # udev's link, not its target: a pad plugged back in may get another eventN
     for path in sorted(list_devices(writable=False)):
         try:
             with InputDevice(path) as device:
