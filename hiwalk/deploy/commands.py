@@ -29,7 +29,6 @@ from hiwalk.schema import Finite, Record, read_yaml, validated
 if TYPE_CHECKING:
     from hiwalk.deploy.loop import DeployLoop
 
-
 SCRIPT_COLUMNS = ("time", "vx", "vy", "wz")
 
 
