@@ -29,7 +29,9 @@ With --gamepad the command comes from the pad (`--command gamepad`): the evdev r
 device whose events a separate process paces (--pad-rate events a second, the sticks moving, the deadman held;
 the kernel's side costs the interpreter nothing), the live status line's thread when stderr is a terminal, and
 per cycle what reading the pad adds to the loop's own work: draining the reader's queue, the gamepad logic,
-recording the events in events.jsonl, and the command.
+queueing the events for the recorder's thread, and the command; in wall time, and in the loop thread's CPU time,
+which leaves out the preemption a shared machine adds to every figure (the threads' share of the interpreter
+shows in wall time only).
 
 Then the same policy alone, to tell the code's cost from the machine's: its call back to back (caches hot),
 once per period after the clock's wait (sleep, then spin to the period's start), and the same after a warm-up
@@ -161,9 +163,10 @@ class PacedPad:
         self._pacer.wait()
 
 
-def attach_gamepad(session: Session, rate_hz: float) -> list[float]:
-    """The session's command source swapped for the pad (before connecting); the per-cycle times (s) of what
-    reading it adds to the loop's work, filled as the session runs."""
+def attach_gamepad(session: Session, rate_hz: float) -> tuple[list[float], list[float]]:
+    """The session's command source swapped for the pad (before connecting); per cycle, what reading it adds to
+    the loop's work (s), wall time and the loop thread's CPU time (which a busy machine's preemption leaves out),
+    filled as the session runs."""
     from hiwalk.deploy.gamepad import load_mapping
     from hiwalk.deploy.gamepad_reader import EvdevFeed, GamepadCommand
 
@@ -174,22 +177,25 @@ def attach_gamepad(session: Session, rate_hz: float) -> list[float]:
     session.commands = session.loop.commands = pad
     pad.attach(session.loop)
     times: list[float] = []
+    cpu: list[float] = []
     requests, command = pad.operator_requests, pad.command
 
     def timed_requests(machine, now):
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.thread_time()
         result = requests(machine, now)
         times.append(time.perf_counter() - started)
+        cpu.append(time.thread_time() - started_cpu)
         return result
 
     def timed_command(walk_time_s):
-        started = time.perf_counter()
+        started, started_cpu = time.perf_counter(), time.thread_time()
         result = command(walk_time_s)
         times[-1] += time.perf_counter() - started  # the same cycle's
+        cpu[-1] += time.thread_time() - started_cpu
         return result
 
     pad.operator_requests, pad.command = timed_requests, timed_command  # type: ignore[method-assign]
-    return times
+    return times, cpu
 
 
 def row(name: str, values_ms: np.ndarray) -> str:
@@ -232,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         session = Session(options)
         mock_time: list[float] = []
-        pad_times: list[float] | None = None
+        pad_times: tuple[list[float], list[float]] | None = None
         try:
             session.open()
             session.loop.times = CycleTimes(keep_samples=True)  # cycle by cycle, to pick the walking ones
@@ -294,10 +300,10 @@ def main(argv: list[str] | None = None) -> int:
                                            "slower than real time)")
     print(f"deadline misses while walking: {misses}{behind}")
     if pad_times is not None:
-        pad_ms = np.asarray(pad_times[: len(walking)])[walking[: len(pad_times)]] * 1e3
         print(f"gamepad at {args.pad_rate:g} events/s ({pad_recorded} recorded in events.jsonl): what reading the pad "
               f"adds to own work")
-        print(row("  pad", pad_ms))
+        for name, values in zip(("  pad (wall)", "  pad (CPU)"), pad_times, strict=True):
+            print(row(name, np.asarray(values[: len(walking)])[walking[: len(values)]] * 1e3))
     print("the policy alone (the machine, not the loop):")
     for name, values in alone.items():
         print(row(f"  {name}", values))
