@@ -1,7 +1,10 @@
-"""Where the velocity command (vx, vy in m/s, wz in rad/s, base frame) comes from: fixed, script, keyboard.
+"""Where the velocity command (vx, vy in m/s, wz in rad/s, base frame) comes from: fixed, script, keyboard,
+gamepad (gamepad_reader.py).
 
-A source is asked once per control cycle with the time since walking started; the keyboard source also carries
-the operator's state requests (ramp, walk, stand, end), and a script may end the session at a time of its own.
+A source is asked once per control cycle for the operator's state requests (the keyboard's and the gamepad's:
+ramp, walk, stand, end, e-stop) and, while walking, for the command at the time since walking started; a script
+may end the session at a time of its own. An operator source is attached to the loop once it is built: it may
+read the loop's command bounds, record in its run folder and show a live status line (console.py).
 """
 
 from __future__ import annotations
@@ -13,42 +16,21 @@ import select
 import sys
 import termios
 import tty
-from abc import ABC, abstractmethod
 from pathlib import Path
-from typing import Annotated, ClassVar
+from typing import TYPE_CHECKING, Annotated, ClassVar
 
 import numpy as np
 from pydantic import Field, TypeAdapter, ValidationError, model_validator
 
-from hiwalk.deploy.state_machine import EndReason, Event
+from hiwalk.deploy.console import CommandError, CommandSource, OperatorRequest, StatusLine
+from hiwalk.deploy.gamepad import GamepadOptions
+from hiwalk.deploy.state_machine import EndReason, Event, StateMachine
 from hiwalk.schema import Finite, Record, read_yaml, validated
 
+if TYPE_CHECKING:
+    from hiwalk.deploy.loop import DeployLoop
+
 SCRIPT_COLUMNS = ("time", "vx", "vy", "wz")
-
-
-class CommandError(ValueError):
-    """A command option or script that cannot be used; the message names the file or option and the field."""
-
-
-OperatorRequest = tuple[Event, str, EndReason]
-
-
-class CommandSource(ABC):
-    @abstractmethod
-    def command(self, walk_time_s: float) -> np.ndarray:
-        """(3,) vx, vy, wz for `walk_time_s` seconds after the policy started."""
-
-    def operator_events(self) -> list[Event | OperatorRequest]:
-        """State requests the operator made since the last call: an Event (a key), or an event with its cause
-        and the reason it gives the ending (a closed terminal, a signal)."""
-        return []
-
-    def finished(self, walk_time_s: float) -> bool:
-        """The source has nothing more to say at `walk_time_s`: the session ends (comes to rest)."""
-        return False
-
-    def close(self) -> None:  # noqa: B027 (most sources hold nothing)
-        """Give back what the source holds (the terminal)."""
 
 
 class FixedCommand(CommandSource):
@@ -190,8 +172,9 @@ class KeyboardCommand(CommandSource):
         self._saved = termios.tcgetattr(self._fd)
         tty.setcbreak(self._fd)
         self._command = np.zeros(3)
-        self._events: list[Event | OperatorRequest] = []
+        self._requests: list[OperatorRequest] = []
         self._open = True
+        self._status: StatusLine | None = None
 
     def _read_keys(self) -> None:
         while self._open and select.select([self._fd], [], [], 0.0)[0]:
@@ -205,7 +188,7 @@ class KeyboardCommand(CommandSource):
                 # Nobody can steer or stop the robot from here any more: a normal end, as SIGHUP is.
                 self._open = False
                 self._command[:] = 0.0
-                self._events.append((Event.END, f"keyboard: {why}", EndReason.HANGUP))
+                self._requests.append(OperatorRequest(Event.END, f"keyboard: {why}", EndReason.HANGUP))
                 return
             key = data.decode(errors="replace").lower()
             if key in self._NUDGES:
@@ -214,26 +197,43 @@ class KeyboardCommand(CommandSource):
             elif key == " ":
                 self._command[:] = 0.0
             elif key in self._EVENTS:
-                self._events.append(self._EVENTS[key])
+                self._requests.append(OperatorRequest(self._EVENTS[key], "operator key"))
 
     def command(self, walk_time_s: float) -> np.ndarray:
         self._read_keys()
         return self._command.copy()
 
-    def operator_events(self) -> list[Event | OperatorRequest]:
+    def operator_requests(self, machine: StateMachine, now: float) -> list[OperatorRequest]:
         self._read_keys()
-        events, self._events = self._events, []
-        return events
+        requests, self._requests = self._requests, []
+        return requests
+
+    def attach(self, loop: DeployLoop) -> None:
+        self._status = StatusLine(loop, lambda: (self._command.copy(), []))
+        self._status.start()
+
+    def controls(self) -> str:
+        return "keys: " + ", ".join(f"{'space' if k == ' ' else k} {what}" for k, what in self.KEYS.items())
 
     def close(self) -> None:
+        if self._status is not None:
+            self._status.stop()
         with contextlib.suppress(termios.error):  # the terminal is gone: nothing to restore
             termios.tcsetattr(self._fd, termios.TCSADRAIN, self._saved)
 
 
-def command_source(spec: str) -> CommandSource:
-    """`--command`: "keyboard", a script file (.yaml, .yml, .csv) or "vx,vy,wz"."""
+OPERATOR_SOURCES = ("keyboard", "gamepad")  # --command values an operator drives: the schedule waits for them
+
+
+def command_source(spec: str, gamepad: GamepadOptions | None = None) -> CommandSource:
+    """`--command`: "keyboard", "gamepad" (with `gamepad`'s device and mapping), a script file (.yaml, .yml,
+    .csv) or "vx,vy,wz"."""
     if spec == "keyboard":
         return KeyboardCommand()
+    if spec == "gamepad":
+        from hiwalk.deploy.gamepad_reader import GamepadCommand
+
+        return GamepadCommand.open(gamepad or GamepadOptions())
     if Path(spec).suffix.lower() in (".yaml", ".yml", ".csv"):
         return ScriptedCommand.from_file(spec)
     return FixedCommand.parse(spec)

@@ -31,7 +31,7 @@ import numpy as np
 
 from hiwalk.deploy.balance import AnkleBalance
 from hiwalk.deploy.clock import ControlClock, Tick
-from hiwalk.deploy.commands import CommandSource
+from hiwalk.deploy.console import CommandSource
 from hiwalk.deploy.safety import FilterReport, SafeBus, SafeCommand, SafetyLayer, Trip, TripCause
 from hiwalk.deploy.state_machine import EndReason, Event, Schedule, State, StateMachine, Transition
 from hiwalk.deploy.telemetry import RunLog
@@ -388,9 +388,8 @@ class DeployLoop:
         self._take(transition, now)
 
     def _take_requests(self, now: float) -> None:
-        for request in self.commands.operator_events():  # a key, or a signal / a closed terminal with its cause
-            self._pending.append(request if isinstance(request, tuple) else (request, "operator key",
-                                                                              EndReason.FINISHED))
+        for request in self.commands.operator_requests(self.machine, now):
+            self._pending.append((request.event, request.cause, request.end_reason))
         elapsed = now - self.started_at
         # Once ending (by the operator, or a signal) the duration or the script's end must not count as a
         # second END: that releases the robot.

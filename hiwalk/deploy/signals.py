@@ -20,10 +20,13 @@ import collections
 import signal
 import time
 from collections.abc import Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from hiwalk.deploy.commands import CommandSource
-from hiwalk.deploy.state_machine import EndReason, Event
+from hiwalk.deploy.console import CommandSource, OperatorRequest
+from hiwalk.deploy.state_machine import EndReason, Event, StateMachine
+
+if TYPE_CHECKING:
+    from hiwalk.deploy.loop import DeployLoop
 
 # A stop signal -> (the name the session's records use, why the session ended). The exit code is 128 + the
 # signal's number, as a shell reports a process the signal killed (session.EXIT_CODES).
@@ -98,16 +101,22 @@ class SignalRequests(CommandSource):
     def finished(self, walk_time_s: float) -> bool:
         return self.inner.finished(walk_time_s)
 
-    def operator_events(self) -> list[Any]:
-        requests: list[Any] = list(self.inner.operator_events())
+    def operator_requests(self, machine: StateMachine, now: float) -> list[OperatorRequest]:
+        requests = self.inner.operator_requests(machine, now)
         for signum in self.latch.take():
             if signum in STOP_SIGNALS:
                 cause, reason = STOP_SIGNALS[signum]
-                requests.append((Event.END, cause, reason))
+                requests.append(OperatorRequest(Event.END, cause, reason))
             else:
                 event, cause = STEP_SIGNALS[signum]
-                requests.append((event, cause, EndReason.FINISHED))
+                requests.append(OperatorRequest(event, cause))
         return requests
+
+    def attach(self, loop: DeployLoop) -> None:
+        self.inner.attach(loop)
+
+    def controls(self) -> str | None:
+        return self.inner.controls()
 
     def close(self) -> None:
         self.inner.close()

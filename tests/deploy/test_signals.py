@@ -139,15 +139,16 @@ def test_a_closed_keyboard_terminal_is_a_normal_end(how):
     keyboard = KeyboardCommand(stream)
     try:
         os.write(controller, b"w")
-        assert keyboard.operator_events() == [] and keyboard.command(0.0)[0] == pytest.approx(0.1)
+        assert keyboard.operator_requests(None, 0.0) == [] and keyboard.command(0.0)[0] == pytest.approx(0.1)
         if how == "hung up":
             os.close(controller)  # reads on the terminal side now fail with EIO
         else:
             os.dup2(os.open(os.devnull, os.O_RDONLY), terminal)  # reads now return end of file
-        [(event, cause, reason)] = keyboard.operator_events()
-        assert event is Event.END and reason is EndReason.HANGUP and cause.startswith("keyboard: ")
+        [request] = keyboard.operator_requests(None, 0.0)
+        assert request.event is Event.END and request.end_reason is EndReason.HANGUP
+        assert request.cause.startswith("keyboard: ")
         assert not keyboard.command(1.0).any()  # nobody steers any more: zero command
-        assert keyboard.operator_events() == []  # one end, not one a cycle (a second END releases the robot)
+        assert keyboard.operator_requests(None, 0.0) == []  # one end, not one a cycle (a second END releases the robot)
     finally:
         keyboard.close()
         stream.close()
