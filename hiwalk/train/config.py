@@ -27,6 +27,7 @@ from pydantic.dataclasses import dataclass as pydantic_dataclass
 from hiwalk.observation import ObservationSpec, ObservationSpecError
 from hiwalk.robot import Robot
 from hiwalk.schema import describe_validation_error
+from hiwalk.terrain.config import TerrainConfig
 from hiwalk.train.rewards_config import RewardsConfig
 from hiwalk.train.sections import ConfigError, Flag, Integer, Name, Number, section
 
@@ -220,6 +221,7 @@ class TrainConfig:
     gait: GaitConfig = Field(default_factory=GaitConfig)
     commands: CommandConfig = Field(default_factory=CommandConfig)
     randomization: RandomizationConfig = Field(default_factory=RandomizationConfig)
+    terrain: TerrainConfig = Field(default_factory=TerrainConfig)
     observation: InstanceOf[ObservationSpec] = Field(default_factory=ObservationSpec)
     rewards: RewardsConfig = Field(default_factory=RewardsConfig)
     algorithm: AlgorithmConfig = Field(default_factory=AlgorithmConfig)

@@ -30,6 +30,7 @@ from hiwalk.train.fused import fused
 from hiwalk.train.gait import GaitReference
 from hiwalk.train.randomization import DomainRandomizer, simulation_model
 from hiwalk.train.rewards import RewardManager, RewardState
+from hiwalk.train.terrain_curriculum import TerrainCurriculum, over_ground
 
 T = TypeVar("T")
 IMU_SENSORS = ("imu_quat", "imu_gyro")
@@ -129,7 +130,9 @@ class HiWalkEnv(VecEnv):
         generator = torch.Generator(device=self.device).manual_seed(seed)
         self._generator = generator
 
-        model = simulation_model(robot, cfg.randomization, timing.physics_timestep)
+        self.terrain = TerrainCurriculum.of(cfg.terrain, self.num_envs, self.device, generator)  # None: flat
+        model = simulation_model(robot, cfg.randomization, timing.physics_timestep,
+                                 self.terrain.map if self.terrain else None)
         self.backend = _make_backend(cfg, model, self.device)
         self._index = _ModelIndex(model, robot, self.device)
         self.gait = GaitReference(cfg.gait, robot, self.device)
@@ -208,6 +211,8 @@ class HiWalkEnv(VecEnv):
         rewards = self.rewards.compute(state)
         self._feet_air_time = state.feet_air_time * ~state.foot_contact
         self._last_base_vel, self._last_joint_vel = snapshot.base_world_vel, state.joint_vel
+        if self.terrain is not None:
+            self.terrain.advance(state.base_quat, state.command[:, :2], self.policy_dt)
 
         fallen = (state.base_height < self.cfg.env.fall_height) | self.backend.unstable()
         fallen |= torch.acos(torch.clamp(-state.projected_gravity[:, 2], -1.0, 1.0)) > self.cfg.env.fall_tilt
@@ -225,11 +230,13 @@ class HiWalkEnv(VecEnv):
         return self._observations, rewards, dones.long(), extras
 
     def curriculum_state(self) -> dict[str, torch.Tensor]:
-        """The per-environment curriculum a checkpoint keeps (`CurriculumEnv`)."""
-        return self.randomizer.curriculum_state()
+        """The per-environment curricula a checkpoint keeps (`CurriculumEnv`): push levels, terrain levels."""
+        return {**self.randomizer.curriculum_state(), **(self.terrain.state() if self.terrain else {})}
 
     def load_curriculum_state(self, state: dict[str, torch.Tensor]) -> None:
         self.randomizer.load_curriculum_state(state)
+        if self.terrain is not None and "terrain_level" in state:  # else: the levels start afresh
+            self.terrain.load_state(state)
 
     # ----------------------------------------------------------------- internals
 
@@ -241,8 +248,13 @@ class HiWalkEnv(VecEnv):
             self.randomizer.update_push_level(env_ids, fallen[env_ids])
             reach = float(self.randomizer.push_level.mean()) * self.cfg.randomization.push_lin_vel
             log["/env/push_lin_vel_reach"] = reach
+            if self.terrain is not None:
+                self.terrain.update(env_ids, self.backend.read("qpos")[env_ids, 0:2])
+                log["/env/terrain_level"] = self.terrain.mean_level()
         self.randomizer.randomize(env_ids)
         qpos, qvel = self.randomizer.initial_state(env_ids)
+        if self.terrain is not None:
+            qpos[:, 0:3] += self.terrain.spawn(env_ids).double()
         held = (self._default_model - self.randomizer.encoder_bias[env_ids])[:, self._index.actuator_joint]
         self.backend.reset(env_ids, qpos, qvel, held)
         self.commands.resample(env_ids)
@@ -288,16 +300,17 @@ class HiWalkEnv(VecEnv):
         ref, stance = self.gait.reference(gait_phase, standing)
         gravity = torch.zeros_like(base_pos)
         gravity[:, 2] = -1.0
+        base_height, foot_pos = over_ground(self.terrain, base_pos, sites[:, :2])
         state = RewardState(
             dt=self.policy_dt, command=command,
             base_lin_vel=_rotate_inverse(base_quat, base_vel), base_ang_vel=base_ang_vel,
-            projected_gravity=_rotate_inverse(base_quat, gravity), base_height=base_pos[:, 2],
+            projected_gravity=_rotate_inverse(base_quat, gravity), base_height=base_height,
             base_lin_acc=(base_vel - last_base_vel) / self.policy_dt, base_quat=base_quat,
             joint_pos=joint_pos, joint_vel=joint_vel,
             joint_acc=(joint_vel - last_joint_vel) / self.policy_dt, default_joint_pos=self._default,
             ref_joint_pos=ref, joint_torque=joint_torque, **self._limits,
             actions=actions, last_actions=last_actions, last_last_actions=last_last_actions,
-            foot_pos=sites[:, :2], foot_vel=site_vel[:, :2], foot_contact=foot_contact,
+            foot_pos=foot_pos, foot_vel=site_vel[:, :2], foot_contact=foot_contact,
             foot_contact_force=foot_force, feet_air_time=feet_air_time + self.policy_dt,
             first_contact=first_contact, knee_pos=knee_pos, stance_mask=stance,
             gait_phase=gait_phase, body_contact=body_contact, hand_vel=hand_rel,

@@ -17,6 +17,8 @@ import mujoco
 import torch
 
 from hiwalk.robot import Robot
+from hiwalk.terrain.layout import TerrainMap
+from hiwalk.terrain.mjcf import terrain_model_spec
 from hiwalk.train.backend import PhysicsBackend
 from hiwalk.train.config import ConfigError, RandomizationConfig
 
@@ -31,13 +33,17 @@ def foot_geoms(model: mujoco.MjModel, robot: Robot) -> list[int]:
             and (model.geom_contype[g] or model.geom_conaffinity[g])]
 
 
-def simulation_model(robot: Robot, cfg: RandomizationConfig, physics_timestep: float) -> mujoco.MjModel:
-    """hi.xml at `physics_timestep`; when randomising, with torsional friction at the feet and room in each
-    actuator's control history for the longest drawn latency (MuJoCo compiles that buffer's size in)."""
-    if not cfg.enabled:
+def simulation_model(robot: Robot, cfg: RandomizationConfig, physics_timestep: float,
+                     terrain: TerrainMap | None = None) -> mujoco.MjModel:
+    """hi.xml at `physics_timestep`, its floor the terrain's heightfield when there is one; when randomising,
+    with torsional friction at the feet and room in each actuator's control history for the longest drawn
+    latency (MuJoCo compiles that buffer's size in)."""
+    if not cfg.enabled and terrain is None:
         model = mujoco.MjModel.from_xml_path(str(robot.mjcf_path))
+    elif not cfg.enabled:
+        model = terrain_model_spec(str(robot.mjcf_path), terrain).compile()
     else:
-        spec = mujoco.MjSpec.from_file(str(robot.mjcf_path))
+        spec = terrain_model_spec(str(robot.mjcf_path), terrain)
         samples = cfg.action_latency_physics_steps[1] + 1 if cfg.action_latency_physics_steps[1] else 0
         for actuator in spec.actuators:
             actuator.nsample = samples
