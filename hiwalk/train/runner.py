@@ -320,7 +320,15 @@ class HiWalkRunner(OnPolicyRunner):
                 or not levels.is_floating_point():
             raise CheckpointError(f"{checkpoint}: infos.curriculum.push_level: expected a 1-D tensor of push "
                                   f"levels, got {type(levels).__name__}")
-        self.env.load_curriculum_state({"push_level": levels})
+        state = {"push_level": levels}
+        terrain_levels = curriculum.get("terrain_level")
+        if terrain_levels is not None:  # a checkpoint of a run on terrain
+            if not isinstance(terrain_levels, torch.Tensor) or terrain_levels.ndim != 1 \
+                    or not terrain_levels.numel() or terrain_levels.is_floating_point():
+                raise CheckpointError(f"{checkpoint}: infos.curriculum.terrain_level: expected a 1-D tensor of "
+                                      f"terrain levels, got {type(terrain_levels).__name__}")
+            state["terrain_level"] = terrain_levels
+        self.env.load_curriculum_state(state)
 
     def close(self) -> None:
         self.logger.stop_logging_writer()
