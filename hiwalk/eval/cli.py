@@ -1,7 +1,8 @@
 """hiwalk-eval: score an exported policy in batched simulation, or a deploy run folder, against the floors.
 
     hiwalk-eval POLICY [--episodes N] [--seconds S] [--grid-episodes N] [--grid-seconds S] [--seed K]
-                [--randomization train|off] [--trials random push coordination grid standing] [--output DIR]
+                [--randomization train|off] [--trials random push coordination grid standing terrain]
+                [--terrain SPEC] [--terrain-seconds S] [--output DIR]
     hiwalk-eval --run RUN_FOLDER [--output DIR]
 
 Prints a table (metric, value, floor, pass), the command grid and the push curve, and writes DIR/eval.json and
@@ -35,6 +36,7 @@ from hiwalk.eval.rollout import RANDOMIZATION_LEVELS
 from hiwalk.eval.trials import TRIALS, EvalConfig, evaluate
 from hiwalk.extras import missing_extra
 from hiwalk.robot import DEFAULT_ROBOT_DIR, load_robot
+from hiwalk.terrain.config import SPEC_HELP, terrain_argument
 
 grid_seconds = checked(float, lambda v: math.isfinite(v) and v > GAIT_SETTLE_S,
                        f"a number of seconds > {GAIT_SETTLE_S:g} (the settling time)")
@@ -69,6 +71,11 @@ def parser() -> OneLineParser:
                    help=f"command grid: how long each command is held (default {defaults.grid_s:g})")
     p.add_argument("--trials", nargs="+", choices=TRIALS, default=list(TRIALS), metavar="TRIAL",
                    help=f"the trials to run (default all: {' '.join(TRIALS)})")
+    p.add_argument("--terrain", type=terrain_argument, metavar="SPEC",
+                   help=f"ground of the random, push, coordination, grid and standing trials: {SPEC_HELP} "
+                        "(default flat)")
+    p.add_argument("--terrain-seconds", type=grid_seconds, default=defaults.terrain_s,
+                   help=f"terrain trial: how long each command is held (default {defaults.terrain_s:g})")
     p.add_argument("--output", type=Path, metavar="DIR", help="where eval.json and the plots go")
     p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
     add_verbosity(p)
@@ -93,7 +100,9 @@ def main(argv: list[str] | None = None) -> int:
             cfg = EvalConfig(episodes=args.episodes, episode_s=args.seconds, seed=args.seed,
                              randomization=args.randomization, push_speed=args.push_speed,
                              walk_speed=args.walk_speed, grid_episodes=args.grid_episodes,
-                             grid_s=args.grid_seconds, trials=tuple(t for t in TRIALS if t in args.trials))
+                             grid_s=args.grid_seconds, trials=tuple(t for t in TRIALS if t in args.trials),
+                             terrain=args.terrain if args.terrain is not None and args.terrain.enabled else None,
+                             terrain_s=args.terrain_seconds)
             report = evaluate(args.policy, cfg, load_robot(args.robot))
             output = args.output or args.policy.with_name(f"{args.policy.stem}_eval")
     except USER_ERRORS as exc:

@@ -48,6 +48,7 @@ from hiwalk.eval.viewer import LiveViewer, ViewerError, display_missing
 from hiwalk.extras import missing_extra
 from hiwalk.policy import command_deadband, zero_within_deadband
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, load_robot
+from hiwalk.terrain.config import SPEC_HELP, TerrainConfig, terrain_argument
 
 # Nothing above imports MuJoCo (it picks its GL backend when first imported, and main() chooses one first) or
 # torch (--help and a usage error stay quick).
@@ -161,6 +162,8 @@ def parser() -> OneLineParser:
     shown = p.add_mutually_exclusive_group()
     shown.add_argument("--video", type=Path, help="out.gif or out.mp4")
     shown.add_argument("--viewer", action="store_true", help="watch it walk in MuJoCo's viewer (needs a display)")
+    p.add_argument("--terrain", type=terrain_argument, metavar="SPEC",
+                   help=f"the ground: {SPEC_HELP} (default flat); the robot starts at a tile's centre")
     p.add_argument("--output", type=Path, metavar="DIR", help="where the plots go")
     p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
     add_verbosity(p)
@@ -187,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         robot = load_robot(args.robot)
         with onnx_policy(args.policy, robot) as path:
-            run = play(path, args.commands, args.seconds, robot, watch=args.viewer)
+            run = play(path, args.commands, args.seconds, robot, watch=args.viewer, terrain=args.terrain)
     except (*USER_ERRORS, ViewerError) as exc:
         p.exit(2, f"hiwalk-play: error: {exc}\n")
     report, frames = run.report, []
@@ -211,8 +214,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def play(policy_path: Path, segments: list[Segment], seconds: float | None, robot: Robot,
-         watch: bool = False) -> PlayRun:
-    """Run the sequence on one robot; `watch`: in MuJoCo's viewer, in real time."""
+         watch: bool = False, terrain: TerrainConfig | None = None) -> PlayRun:
+    """Run the sequence on one robot, on `terrain` (None: the plane); `watch`: in MuJoCo's viewer, in real time."""
     policy = load_policy(policy_path, robot, batch_size=1)
     metadata = policy.metadata
     check_ranges(segments, metadata.commands)
@@ -228,7 +231,8 @@ def play(policy_path: Path, segments: list[Segment], seconds: float | None, robo
     randomization, source = randomization_settings("off", metadata, policy_path)
     if notice := fallback_notice(metadata, policy_path, source):
         log.warning(notice)
-    env = make_env(env_config(metadata, 1, duration, randomization, commands=commands), robot, seed=0)
+    ground = terrain.table() if terrain is not None and terrain.enabled else None
+    env = make_env(env_config(metadata, 1, duration, randomization, commands=commands, terrain=ground), robot, seed=0)
 
     viewer = LiveViewer(dt) if watch else None
     if viewer is not None:

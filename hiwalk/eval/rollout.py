@@ -37,8 +37,9 @@ RUN_CONFIG_FILE = "config.yaml"  # a training run's config, beside the policy wh
 # the environment a policy was trained in
 
 def env_config(metadata: PolicyMetadata, num_envs: int, duration_s: float, randomization: dict[str, Any],
-               commands: dict[str, Any] | None = None) -> TrainConfig:
-    """The training environment as the policy's metadata describes it, for `num_envs` robots.
+               commands: dict[str, Any] | None = None, terrain: dict[str, Any] | None = None) -> TrainConfig:
+    """The training environment as the policy's metadata describes it, for `num_envs` robots, on `terrain` (a
+    terrain table; None: hi.xml's plane).
 
     Episodes outlast `duration_s`, so the environment never times out a robot that is still being recorded.
     """
@@ -53,6 +54,7 @@ def env_config(metadata: PolicyMetadata, num_envs: int, duration_s: float, rando
         "commands": {"standing_deadband": command_deadband(metadata).tolist(),
                      **(commands if commands is not None else metadata.commands)},
         "randomization": randomization,
+        **({"terrain": terrain} if terrain is not None else {}),
     }
     try:
         cfg = TrainConfig.from_dict(data)
@@ -127,7 +129,7 @@ class Rollout:
     qpos: np.ndarray | None       # (T, N, nq) when asked for (video)
     vy: np.ndarray | None = None            # (T, N) m/s, base frame (leftward)
     base_xy: np.ndarray | None = None       # (T, N, 2) m, world
-    foot_height: np.ndarray | None = None   # (T, N, 2) m, the sole sites above the floor
+    foot_height: np.ndarray | None = None   # (T, N, 2) m, the sole sites above the ground under them
     foot_xy: np.ndarray | None = None       # (T, N, 2, 2) m, the sole sites in the world
     torque: np.ndarray | None = None        # (T, N, nu) Nm, each actuator
     joint_speed: np.ndarray | None = None   # (T, N, nu) rad/s, each actuator's joint
@@ -169,7 +171,8 @@ class _Probe:
                   "foot_contact": contact_force > self.env.cfg.env.contact_force}
         if self.effort:
             soles = read("site_xpos", self.soles).numpy()
-            values.update(foot_height=soles[..., 2], foot_xy=soles[..., 0:2],
+            ground = 0.0 if self.env.terrain is None else self.env.terrain.map.ground_height(soles[..., 0:2])
+            values.update(foot_height=soles[..., 2] - ground, foot_xy=soles[..., 0:2],
                           torque=read("actuator_force").numpy(), joint_speed=qvel[:, self.actuator_dofs])
         return values
 

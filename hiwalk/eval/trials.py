@@ -10,6 +10,9 @@ Five trials, each one batch of environments run once through one OnnxPolicy:
     grid          a steady command per robot over the trained ranges (each axis alone, forward + turn,
                   forward + sideways), grid_episodes robots per point -> the worst tracking error per axis
     standing      walk, a zero command, walk again           -> stopping, standing still, starting again
+    terrain       walking and standing on bumps, blocks, stairs and slopes (hiwalk.eval.terrain_trials)
+
+`EvalConfig.terrain` puts the first five on a terrain of the tools' specs instead of the plane.
 """
 
 from __future__ import annotations
@@ -45,8 +48,10 @@ from hiwalk.eval.rollout import (
     randomization_settings,
     rollout,
 )
+from hiwalk.eval.terrain_trials import TERRAIN_FLOORS, terrain_trial
 from hiwalk.policy import PolicyMetadata
 from hiwalk.robot import Robot, load_robot
+from hiwalk.terrain.config import TerrainConfig
 from hiwalk.train.config import GaitConfig
 from hiwalk.train.sections import Integer, Number, section
 
@@ -54,7 +59,7 @@ if TYPE_CHECKING:
     from hiwalk.train.env import HiWalkEnv
 
 log = logging.getLogger(__name__)
-TRIALS = ("random", "push", "coordination", "grid", "standing")
+TRIALS = ("random", "push", "coordination", "grid", "standing", "terrain")
 PUSH_AT_S = 3.0                      # the push comes at a random gait phase in the cycle after this
 PUSH_WINDOW_S = 3.0
 PUSH_CURVE = (0.5, 0.75, 1.0, 1.25, 1.5)   # m/s
@@ -82,6 +87,7 @@ FLOORS: dict[str, tuple[float | None, float | None]] = {
     "stand_drift_speed": (None, 0.05),          # m/s of the base while standing
     "stand_arm_swing_deg": (None, 5.0),         # the arms at rest: shoulder pitch P98 - P2
     "start_s": (None, STOP_WITHIN_S),           # s from a new command to half its speed
+    **TERRAIN_FLOORS,
 }
 
 
@@ -98,6 +104,8 @@ class EvalConfig:
     grid_episodes: Integer | None = Field(None, ge=1, description="robots per grid point; None: episodes // 5")
     grid_s: Number = Field(10.0, gt=GAIT_SETTLE_S, description="s each grid command is held, scored after settling")
     trials: tuple[Literal[TRIALS], ...] = Field(TRIALS, min_length=1, description="the trials to run")
+    terrain: TerrainConfig | None = Field(None, description="ground of the first five trials; None: the plane")
+    terrain_s: Number = Field(10.0, gt=GAIT_SETTLE_S, description="s, each command of the terrain trial")
 
     @property
     def robots_per_grid_point(self) -> int:
@@ -193,9 +201,12 @@ class _Trials:
 
     def run(self, robots: int, seconds: float, seed_offset: int, commands: dict[str, Any] | None = None,
             command: Callable[[HiWalkEnv], Callable[[int, np.ndarray], None]] | None = None,
-            effort: bool = False) -> tuple[HiWalkEnv, Rollout]:
-        """`robots` robots for `seconds`; `command(env)` makes the trial's `before_step`."""
-        cfg = env_config(self.metadata, robots, seconds, self.randomization, commands)
+            effort: bool = False, terrain: dict[str, Any] | None = None) -> tuple[HiWalkEnv, Rollout]:
+        """`robots` robots for `seconds` on `terrain` (default: the config's); `command(env)` makes the trial's
+        `before_step`."""
+        if terrain is None and self.cfg.terrain is not None:
+            terrain = self.cfg.terrain.table()
+        cfg = env_config(self.metadata, robots, seconds, self.randomization, commands, terrain)
         env = make_env(cfg, self.robot, self.cfg.seed + seed_offset)
         policy = load_policy(self.policy_path, self.robot, robots)
         before_step = command(env) if command is not None else None
@@ -319,7 +330,7 @@ def evaluate(policy_path: Path, cfg: EvalConfig, robot: Robot | None = None) -> 
     trials = _Trials(policy_path, metadata, robot, cfg, randomization, traces)
     runs = {"random": ("random_commands", trials.random_commands), "push": ("push", trials.push),
             "coordination": ("coordination", trials.coordination), "grid": ("grid", trials.grid),
-            "standing": ("standing", trials.standing)}
+            "standing": ("standing", trials.standing), "terrain": ("terrain", lambda: terrain_trial(trials))}
     metrics: dict[str, float] = {}
     details: dict[str, Any] = {
         "robot": robot.name, "description_hash": robot.description_hash, "policy_arch": metadata.arch,

@@ -13,6 +13,8 @@ blocks up to 6 cm), `flat`, or a YAML file holding a terrain table (this section
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import math
 from pathlib import Path
 from typing import Annotated, Any
@@ -66,7 +68,7 @@ class TerrainConfig:
 
     enabled: Flag = Field(False, description="false: hi.xml's flat plane, no curriculum")
     tile_size: Number = Field(4.0, gt=0, description="m, side of a square tile")
-    horizontal_scale: Number = Field(0.05, gt=0, description="m between heightfield samples")
+    horizontal_scale: Number = Field(0.1, gt=0, description="m between heightfield samples (legged_gym's 0.1)")
     levels: Integer = Field(10, ge=1, description="difficulty levels (rows of tiles)")
     columns: Integer = Field(10, ge=1, description="tiles per level, shared among the types by proportion")
     border: Number = Field(2.0, ge=0, description="m of flat ground around the grid")
@@ -93,6 +95,10 @@ class TerrainConfig:
         for name, share in self.proportions.items():
             if share > 0 and name != "flat" and name not in self.sizes:
                 raise ValueError(f"sizes.{name}: missing (the type has a share)")
+
+    def table(self) -> dict[str, Any]:
+        """The settings as plain values, as the training config's `terrain` section holds them."""
+        return dataclasses.asdict(self)
 
     def size_of(self, name: str, level: int) -> float:
         """The size of a tile of type `name` on `level`: linear in the level between the type's sizes."""
@@ -131,9 +137,10 @@ def fixed_terrain(kind: str, size: float, **settings: Any) -> TerrainConfig:
     """One terrain of the spec kinds at one size: one level of tiles FIXED_TILE_SIZE m wide, robots starting
     at the tiles' centres."""
     types, _, _ = SPEC_KINDS[kind]
-    table: dict[str, Any] = dict(enabled=True, tile_size=FIXED_TILE_SIZE, levels=1, columns=len(types), border=4.0,
-                                 proportions=dict.fromkeys(types, 1.0), sizes={t: (size, size) for t in types},
-                                 start_levels=1, spawn_radius=(0.0, 0.0))
+    # 0.05 m samples: a stair's riser is a ramp one sample wide, steeper than training's 0.1 m
+    table: dict[str, Any] = dict(enabled=True, tile_size=FIXED_TILE_SIZE, horizontal_scale=0.05, levels=1,
+                                 columns=len(types), border=4.0, proportions=dict.fromkeys(types, 1.0),
+                                 sizes={t: (size, size) for t in types}, start_levels=1, spawn_radius=(0.0, 0.0))
     return TerrainConfig(**{**table, **settings})
 
 
@@ -156,6 +163,14 @@ def parse_terrain(text: str) -> TerrainConfig:
     if not path.is_file():
         raise TerrainSpecError(f"expected {SPEC_HELP}, got {text!r}")
     return load_terrain_file(path)
+
+
+def terrain_argument(text: str) -> TerrainConfig:
+    """The argparse type of the tools' `--terrain`: a refused value is `argument --terrain: expected ...`."""
+    try:
+        return parse_terrain(text)
+    except TerrainSpecError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def load_terrain_file(path: Path) -> TerrainConfig:
