@@ -38,6 +38,7 @@ from hiwalk.deploy.state_machine import EndReason, Event, Schedule, State
 from hiwalk.deploy.telemetry import DEFAULT_RUNS_DIR
 from hiwalk.hal.bus import INTERFACES
 from hiwalk.robot import DEFAULT_ROBOT_DIR
+from hiwalk.terrain.config import SPEC_HELP, terrain_argument
 
 log = logging.getLogger("hiwalk.deploy.cli")  # by name: the module also runs as __main__
 MAX_TILT_LIMIT_RAD = 1.0  # 57 degrees: a trip later than this brakes a robot already on its way to the floor
@@ -212,6 +213,7 @@ def parser() -> argparse.ArgumentParser:
                         "vx, vy, wz; time from the start of walking), or 'keyboard'")
     p.add_argument("--mock", action="store_true", help="run the MuJoCo mock robot in this process")
     p.add_argument("--lockstep", action="store_true", help="with --mock: simulated time, as fast as possible")
+    p.add_argument("--terrain", type=terrain_argument, metavar="SPEC", help=f"with --mock: its ground, {SPEC_HELP}")
     p.add_argument("--one-to-many", action="store_true", help="one MIT frame per six motors (fewer frames)")
     p.add_argument("--duration", type=positive_seconds,
                    help="end the session after this many seconds: come to rest (zero command, sit down, "
@@ -262,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         rest_time=_schedule_time(args.rest_time, defaults.rest_time, keyboard),
         runs=args.runs, policy_digest=args.policy_digest, safety=safety,
         loop=replace(defaults.loop, duration_s=args.duration),
-        accept_unidentified_motors=args.accept_unidentified_motors,
+        accept_unidentified_motors=args.accept_unidentified_motors, mock_terrain=args.terrain,
     )
     return run_session(options)
 

@@ -42,6 +42,7 @@ from hiwalk.shipped import POLICIES
 if TYPE_CHECKING:  # the mock loads MuJoCo: imported with --mock only, never on the robot
     from hiwalk.mock.firmware import FirmwareIdentity
     from hiwalk.mock.robot import MockFaults, MockRobot
+    from hiwalk.terrain.config import TerrainConfig
 
 DEFAULT_POLICY = POLICIES / "hi_lstm.onnx"
 # How a session ended -> the process's exit status; the session records both in meta.json, the CLI exits with it.
@@ -81,6 +82,7 @@ class SessionOptions:
     mock_faults: MockFaults | None = None  # None: none injected
     mock_initial: str = "standing"
     mock_identities: dict[str, FirmwareIdentity] = field(default_factory=dict)  # joint -> what its motor reports
+    mock_terrain: TerrainConfig | None = None  # --terrain: the mock's ground; None: hi.xml's plane
     seed: int = 0
     accept_unidentified_motors: bool = False  # motors whose firmware reports no version or model may move
 
@@ -187,7 +189,9 @@ class Session:
 
             self.mock = MockRobot(robot, interface=self.interface, channels=self.channels,
                                   faults=options.mock_faults, seed=options.seed, initial=options.mock_initial,
-                                  identities=options.mock_identities)
+                                  identities=options.mock_identities, terrain=options.mock_terrain)
+        if options.mock_terrain is not None and self.mock is None:
+            raise SessionError("usage", "--terrain needs --mock (it is the simulated robot's ground)")
         if options.lockstep:
             if self.mock is None:
                 raise SessionError("usage", "--lockstep needs --mock (it steps the simulated robot)")

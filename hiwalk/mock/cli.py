@@ -15,6 +15,7 @@ from hiwalk.hal.bus import INTERFACES, expand_channels, socketcan_missing
 from hiwalk.hal.errors import HalError
 from hiwalk.mock.poses import INITIAL_POSES
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
+from hiwalk.terrain.config import SPEC_HELP, terrain_argument
 
 log = logging.getLogger("hiwalk.mock.cli")  # by name: the module also runs as __main__
 MIN_PHYSICS_DT_S = 1e-4  # finer steps only slow the simulation down
@@ -35,6 +36,7 @@ def parser() -> OneLineParser:
     p.add_argument("--initial", default="standing", choices=INITIAL_POSES)
     p.add_argument("--imu-rate", type=checked(float, lambda v: math.isfinite(v) and v > 0, "a rate in Hz > 0"),
                    default=500.0, help="IMU frames per second (at most one per physics step)")
+    p.add_argument("--terrain", type=terrain_argument, metavar="SPEC", help=f"the ground: {SPEC_HELP} (default flat)")
     p.add_argument("--seconds", type=positive_seconds, default=None, help="stop after this long (default: Ctrl-C)")
     add_verbosity(p)
     return p
@@ -72,7 +74,8 @@ def main(argv: list[str] | None = None) -> int:
             if missing:
                 raise HalError(missing)
         mock = MockRobot(robot, interface=args.interface, channels=expand_channels(robot, args.can),
-                         physics_dt=args.physics_dt, initial=args.initial, imu_rate_hz=args.imu_rate)
+                         physics_dt=args.physics_dt, initial=args.initial, imu_rate_hz=args.imu_rate,
+                         terrain=args.terrain)
         mock.open()
     except (HalError, ValueError) as error:
         log.error(f"hiwalk-mock: {error}")

@@ -70,6 +70,9 @@ from hiwalk.hal.transmission import Transmission
 from hiwalk.mock.firmware import FirmwareIdentity, MotorFirmware
 from hiwalk.mock.poses import HANGING_HEIGHT, INITIAL_POSES
 from hiwalk.robot import Robot
+from hiwalk.terrain.config import TerrainConfig
+from hiwalk.terrain.layout import build_terrain
+from hiwalk.terrain.mjcf import terrain_model_spec
 
 _MAX_DELAYED_REPLIES = 4096
 _MAX_LAG_S = 0.1  # run_realtime gives up catching up beyond this and lets the simulation fall behind
@@ -122,9 +125,11 @@ class MockRobot:
         imu_gyro_noise: float = 0.0,
         imu_accel_noise: float = 0.0,
         identities: Mapping[str, FirmwareIdentity] | None = None,
+        terrain: TerrainConfig | None = None,
     ) -> None:
         """`identities`: joint name -> what that motor's firmware reports (the others: robot.yaml's model and
-        the oldest firmware robot.yaml's table accepts, in the current layouts)."""
+        the oldest firmware robot.yaml's table accepts, in the current layouts). `terrain`: the ground (None or
+        disabled: hi.xml's plane); the robot stands at its tile (0, 0)'s centre, the origin, at z = 0."""
         if initial not in INITIAL_POSES:
             raise ValueError(f"MockRobot initial={initial!r}: expected one of {', '.join(INITIAL_POSES)}")
         if not physics_dt > 0:
@@ -141,6 +146,7 @@ class MockRobot:
         self.stats = MockStats()
         self.table = firmware_table(robot.can.firmware)
         self.transmission = Transmission(robot)
+        self.terrain = terrain if terrain is not None and terrain.enabled else None
         self.model = self._build_model(initial)
         self.data = mujoco.MjData(self.model)
         self._joint_qpos = np.array([self.model.joint(j.name).qposadr[0] for j in robot.joints])
@@ -186,7 +192,7 @@ class MockRobot:
 
     # ----------------------------------------------------------------------------------------------------
     def _build_model(self, initial: str) -> mujoco.MjModel:
-        spec = mujoco.MjSpec.from_file(str(self.robot.mjcf_path))
+        spec = terrain_model_spec(str(self.robot.mjcf_path), self.terrain and build_terrain(self.terrain))
         if initial == "hanging":
             base = spec.body(self.robot.links.base)
             spec.delete(base.first_joint())
