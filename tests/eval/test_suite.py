@@ -30,6 +30,7 @@ from hiwalk.eval.rollout import (
     randomization_settings,
     rollout,
 )
+from hiwalk.eval.terrain_trials import TERRAIN_FLOORS
 from hiwalk.eval.trials import FLOORS, EvalConfig, evaluate
 from hiwalk.policy import PolicyMismatchError
 from hiwalk.train.config import GaitConfig
@@ -40,13 +41,13 @@ SIM_FLOORS = {"fall_rate", "vx_tracking_error", "yaw_rate_tracking_error", "push
               "arm_leg_correlation_left", "arm_leg_correlation_right", "swing_amplitude_deg_left",
               "swing_amplitude_deg_right", "gait_symmetry_index", "grid_vx_error", "grid_vy_error",
               "grid_yaw_rate_error", "stop_s", "stand_double_support", "stand_drift_speed", "stand_arm_swing_deg",
-              "start_s"}
+              "start_s", *TERRAIN_FLOORS}
 REPORTED = {"foot_clearance_m", "foot_slip_m_s", "peak_torque_ratio", "peak_joint_speed_ratio", "mechanical_power_w",
             "cost_of_transport", "grid_fall_rate"}   # without floors
 SIM_METRICS = SIM_FLOORS | REPORTED
 RUN_METRICS = {"fall_rate", "yaw_rate_tracking_error", "arm_leg_correlation_left", "arm_leg_correlation_right",
                "swing_amplitude_deg_left", "swing_amplitude_deg_right", "hip_swing_symmetry_index"}
-TINY = EvalConfig(episodes=4, episode_s=3.0, grid_episodes=1, grid_s=2.5)
+TINY = EvalConfig(episodes=4, episode_s=3.0, grid_episodes=1, grid_s=2.5, terrain_s=2.5)
 
 
 @pytest.fixture(scope="module")
