@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 from pathlib import Path
 from typing import Annotated, Any
@@ -97,8 +98,8 @@ class TerrainConfig:
                 raise ValueError(f"sizes.{name}: missing (the type has a share)")
 
     def table(self) -> dict[str, Any]:
-        """The settings as plain values, as the training config's `terrain` section holds them."""
-        return dataclasses.asdict(self)
+        """The settings as plain values (lists, not tuples), as the training config's `terrain` section holds them."""
+        return json.loads(json.dumps(dataclasses.asdict(self)))
 
     def size_of(self, name: str, level: int) -> float:
         """The size of a tile of type `name` on `level`: linear in the level between the type's sizes."""

@@ -381,7 +381,10 @@ def load_config(run_dir: Path) -> TrainConfig:
     if not path.is_file():
         raise ConfigError(f"{path}: no such file (not a hiwalk run directory?)")
     data = read_yaml(path, ConfigError)
-    missing = _missing_settings(data, TrainConfig().to_dict())
+    whole = TrainConfig().to_dict()
+    if isinstance(data, dict) and "terrain" not in data:
+        del whole["terrain"]  # a run from before the terrain section trained on the plane: its default, off
+    missing = _missing_settings(data, whole)
     if missing:
         raise ConfigError(f"{path}: {missing}: missing (the file is cut short or not written by hiwalk-train; "
                           "it is left as it is)")

@@ -6,14 +6,16 @@ import math
 
 import mujoco
 import numpy as np
+import pytest
 import torch
+import yaml
 
 from hiwalk.robot import load_robot
 from hiwalk.terrain.config import TerrainConfig
 from hiwalk.terrain.layout import build_terrain
-from hiwalk.train.config import apply_overrides, preset
+from hiwalk.train.config import ConfigError, apply_overrides, preset
 from hiwalk.train.env import HiWalkEnv
-from hiwalk.train.runner import train
+from hiwalk.train.runner import load_config, train
 from hiwalk.train.terrain_curriculum import TerrainCurriculum
 
 ROBOT = load_robot()
@@ -127,3 +129,17 @@ def test_a_short_training_on_terrain_moves_levels_and_a_resume_keeps_them(tmp_pa
     torch.testing.assert_close(saved, levels)
     resumed = train(cfg, ROBOT, run_dir, lambda cfg, robot, seed: HiWalkEnv(cfg, robot, seed=seed), resume=True)
     torch.testing.assert_close(resumed.env.terrain.levels, levels)
+
+
+def test_a_run_from_before_the_terrain_resumes_on_the_plane_and_a_cut_terrain_section_is_refused(tmp_path):
+    data = preset("default").to_dict()
+    del data["terrain"]
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
+    assert load_config(tmp_path).terrain == TerrainConfig()   # off
+    data["terrain"] = {"enabled": True}
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"config.yaml: terrain.tile_size: missing"):
+        load_config(tmp_path)
+    data["terrain"] = TerrainConfig(enabled=True, levels=3).table()   # what a v7 run's config.yaml holds
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
+    assert load_config(tmp_path).terrain.levels == 3
