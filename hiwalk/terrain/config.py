@@ -72,7 +72,7 @@ class TerrainConfig:
     horizontal_scale: Number = Field(0.1, gt=0, description="m between heightfield samples (legged_gym's 0.1)")
     levels: Integer = Field(10, ge=1, description="difficulty levels (rows of tiles)")
     columns: Integer = Field(10, ge=1, description="tiles per level, shared among the types by proportion")
-    border: Number = Field(2.0, ge=0, description="m of flat ground around the grid")
+    border: Number = Field(4.0, ge=0, description="m of flat ground around the grid")
     proportions: Proportions = Field(default_factory=lambda: dict(DEFAULT_PROPORTIONS),
                                      description="share of the columns of each terrain type")
     sizes: Sizes = Field(default_factory=lambda: dict(DEFAULT_SIZES), description=(
