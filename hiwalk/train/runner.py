@@ -321,7 +321,15 @@ class HiWalkRunner(OnPolicyRunner):
                 or not levels.is_floating_point():
             raise CheckpointError(f"{checkpoint}: infos.curriculum.push_level: expected a 1-D tensor of push "
                                   f"levels, got {type(levels).__name__}")
-        self.env.load_curriculum_state({"push_level": levels})
+        state = {"push_level": levels}
+        terrain_levels = curriculum.get("terrain_level")
+        if terrain_levels is not None:  # a checkpoint of a run on terrain
+            if not isinstance(terrain_levels, torch.Tensor) or terrain_levels.ndim != 1 \
+                    or not terrain_levels.numel() or terrain_levels.is_floating_point():
+                raise CheckpointError(f"{checkpoint}: infos.curriculum.terrain_level: expected a 1-D tensor of "
+                                      f"terrain levels, got {type(terrain_levels).__name__}")
+            state["terrain_level"] = terrain_levels
+        self.env.load_curriculum_state(state)
 
     def close(self) -> None:
         self.logger.stop_logging_writer()
@@ -374,7 +382,10 @@ def load_config(run_dir: Path) -> TrainConfig:
     if not path.is_file():
         raise ConfigError(f"{path}: no such file (not a hiwalk run directory?)")
     data = read_yaml(path, ConfigError)
-    missing = _missing_settings(data, TrainConfig().to_dict())
+    whole = TrainConfig().to_dict()
+    if isinstance(data, dict) and "terrain" not in data:
+        del whole["terrain"]  # a run from before the terrain section trained on the plane: its default, off
+    missing = _missing_settings(data, whole)
     if missing:
         raise ConfigError(f"{path}: {missing}: missing (the file is cut short or not written by hiwalk-train; "
                           "it is left as it is)")
