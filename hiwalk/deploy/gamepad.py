@@ -263,18 +263,19 @@ class GamepadLogic:
     # -- events ---------------------------------------------------------------------------------------------------
     def feed(self, events: Iterable[PadEvent]) -> None:
         """Take the pad's events, in order."""
-        for event in events:
-            self.heard_at = max(self.heard_at, event.time)
-            if event.code == PAD_GONE:
-                self._lose(event.time, "the device went away")
+        for time, code, value in events:
+            if time > self.heard_at:
+                self.heard_at = time
+            if code == PAD_GONE:
+                self._lose(time, "the device went away")
                 continue
-            if event.code in (PAD_BACK, PAD_ALIVE):
-                self._appear(event.time, event.code == PAD_BACK)
+            if code == PAD_BACK or not self.present:
+                self._appear(time, code == PAD_BACK)
+            if code in (PAD_BACK, PAD_ALIVE):
                 continue
-            self._appear(event.time, False)
-            self.raw[event.code] = event.value
-            for name, pressed in self._by_code.get(event.code, ()):
-                self._button(name, pressed(event.value))
+            self.raw[code] = value
+            for name, pressed in self._by_code.get(code, ()):
+                self._button(name, pressed(value))
 
     def _appear(self, time: float, device_back: bool) -> None:
         if device_back and self.present:
