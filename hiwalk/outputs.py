@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 RUNS_DIR = Path("runs")
+DEPLOY_RUNS_DIR = RUNS_DIR / "deploy"  # hiwalk-deploy makes one folder a session here
 RUN_CONFIG_FILE = "config.yaml"  # hiwalk-train writes it first into every run folder
 
 

@@ -128,7 +128,7 @@ print(session.robot.name, session.policy.metadata.arch)
 def test_every_console_script_prints_its_help_without_the_heavy_libraries():
     scripts = {ep.name: ep.value for ep in distribution("hiwalk").entry_points if ep.group == "console_scripts"}
     assert "hiwalk-deploy" in scripts
-    result = run_without((*HEAVY, "matplotlib"), f"""
+    result = run_without((*HEAVY, "matplotlib", "pinocchio", "onnxruntime", "onnx", "can"), f"""
 import contextlib, importlib, io, json
 codes = {{}}
 for name, target in {scripts!r}.items():

@@ -27,27 +27,32 @@ import sys
 import traceback
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging, in_range, positive_seconds
-from hiwalk.deploy.commands import OPERATOR_SOURCES
-from hiwalk.deploy.gamepad import DEFAULT_MAPPING, GamepadOptions, shipped_mappings
-from hiwalk.deploy.loop import DeployLoop
-from hiwalk.deploy.safety import SafetyConfig
-from hiwalk.deploy.session import DEFAULT_POLICY, EXIT_CODES, Session, SessionError, SessionOptions
-from hiwalk.deploy.signals import END_CODES, SignalInterrupt, SignalLatch, SignalRequests
-from hiwalk.deploy.state_machine import Event, Schedule, State
-from hiwalk.deploy.telemetry import DEFAULT_RUNS_DIR
-from hiwalk.hal.bus import INTERFACES
-from hiwalk.robot import DEFAULT_ROBOT_DIR
-from hiwalk.terrain.config import SPEC_HELP, terrain_argument
+from hiwalk.deploy.command_names import DEFAULT_MAPPING, OPERATOR_SOURCES, shipped_mappings
+from hiwalk.deploy.safety_config import SAFE_RANGES, SafetyConfig
+from hiwalk.deploy.state_machine import Event, ExitCode, Schedule, State
+from hiwalk.hal.interfaces import INTERFACES
+from hiwalk.outputs import DEPLOY_RUNS_DIR
+from hiwalk.shipped import DEFAULT_POLICY, DEFAULT_ROBOT_DIR
+from hiwalk.terrain.option import SPEC_HELP, terrain_option
+
+# The session (Pinocchio, onnxruntime, python-can, pydantic) loads in the functions that run one, after the
+# arguments: --help and a usage error take a fraction of a second, on the robot's small board too.
+if TYPE_CHECKING:
+    from hiwalk.deploy.loop import DeployLoop
+    from hiwalk.deploy.session import Session, SessionOptions
 
 log = logging.getLogger("hiwalk.deploy.cli")  # by name: the module also runs as __main__
-MAX_TILT_LIMIT_RAD = 1.0  # 57 degrees: a trip later than this brakes a robot already on its way to the floor
 MOCK_BEHIND_NOTICE_S = 0.1  # below this the mock kept real time, near enough
 
 
 def run_session(options: SessionOptions) -> int:
     """The whole command: refuse, or connect and run; always ends with the motors braked once reached."""
+    from hiwalk.deploy.session import EXIT_CODES, Session, SessionError
+    from hiwalk.deploy.signals import END_CODES, SignalInterrupt, SignalLatch, SignalRequests
+
     session: Session | None = None
     code, message = "error", None
     signals = SignalLatch()  # from the first moment: a signal is latched, read between steps (signals.py)
@@ -178,7 +183,7 @@ def parser() -> argparse.ArgumentParser:
                         f"(default {DEFAULT_MAPPING}; docs/deploy.md)")
     p.add_argument("--mock", action="store_true", help="run the MuJoCo mock robot in this process")
     p.add_argument("--lockstep", action="store_true", help="with --mock: simulated time, as fast as possible")
-    p.add_argument("--terrain", type=terrain_argument, metavar="SPEC", help=f"with --mock: its ground, {SPEC_HELP}")
+    p.add_argument("--terrain", type=terrain_option, metavar="SPEC", help=f"with --mock: its ground, {SPEC_HELP}")
     p.add_argument("--one-to-many", action="store_true", help="one MIT frame per six motors (fewer frames)")
     p.add_argument("--duration", type=positive_seconds,
                    help="end the session after this many seconds: come to rest (zero command, sit down, "
@@ -193,13 +198,15 @@ def parser() -> argparse.ArgumentParser:
                    help="at the end, hold the rest pose this long before the motors brake (a braked robot "
                         "falls: support it first); 'manual': until key x, a second Ctrl-C or SIGTERM "
                         f"(default {Schedule.rest_s:g}; keyboard: manual)")
-    p.add_argument("--max-tilt", type=in_range(0.0, MAX_TILT_LIMIT_RAD, "radians"), default=SafetyConfig.max_tilt_rad,
-                   help=f"tilt trip (rad, at most {MAX_TILT_LIMIT_RAD:g}: tilted further the robot is falling "
+    lowest_tilt, highest_tilt = SAFE_RANGES["max_tilt_rad"]
+    p.add_argument("--max-tilt", type=in_range(lowest_tilt, highest_tilt, "radians", low_open=False),
+                   default=SafetyConfig.max_tilt_rad,
+                   help=f"tilt trip (rad, {lowest_tilt:g} to {highest_tilt:g}: tilted further the robot is falling "
                         f"whatever is done; default {SafetyConfig.max_tilt_rad:g})")
     p.add_argument("--policy-digest", type=_sha256, metavar="SHA256",
                    help="refuse any policy whose network sha256 is not this one (robot.yaml policy_digests "
                         "pins the allowed ones for the robot)")
-    p.add_argument("--runs", type=Path, default=DEFAULT_RUNS_DIR, help="where run folders go")
+    p.add_argument("--runs", type=Path, default=DEPLOY_RUNS_DIR, help="where run folders go")
     p.add_argument("--accept-unidentified-motors", action="store_true",
                    help="let motors move whose firmware answers state requests but reports no firmware version "
                         "or model (recorded in the run folder); a wrong model or firmware is refused regardless")
@@ -219,15 +226,18 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser().parse_args(argv)
     except SystemExit as exc:  # argparse has printed the usage line
-        return EXIT_CODES["usage"] if exc.code else 0
+        return ExitCode.USAGE if exc.code else 0
     configure_logging(args.log_level)
+    from hiwalk.deploy.gamepad import GamepadOptions
+    from hiwalk.deploy.session import SessionOptions
+
     keyboard = args.command in OPERATOR_SOURCES  # an operator at the keys or the pad takes the manual steps
     defaults = SessionOptions()
     try:
         safety = replace(defaults.safety, max_tilt_rad=args.max_tilt)
     except ValueError as exc:
         log.error(f"hiwalk-deploy: --max-tilt: {exc}")
-        return EXIT_CODES["usage"]
+        return ExitCode.USAGE
     options = SessionOptions(
         policy=args.policy, robot=args.robot, can=args.can, interface=args.interface, imu=args.imu,
         command=args.command, gamepad=GamepadOptions(args.gamepad, args.gamepad_mapping), mock=args.mock,

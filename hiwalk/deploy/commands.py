@@ -222,7 +222,6 @@ class KeyboardCommand(CommandSource):
             termios.tcsetattr(self._fd, termios.TCSADRAIN, self._saved)
 
 
-OPERATOR_SOURCES = ("keyboard", "gamepad")  # --command values an operator drives: the schedule waits for them
 
 
 def command_source(spec: str, gamepad: GamepadOptions | None = None) -> CommandSource:

@@ -21,13 +21,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from importlib.resources import files
 from pathlib import Path
 from typing import Annotated, NamedTuple
 
 import numpy as np
 from pydantic import Field, Strict, model_validator
 
+from hiwalk.deploy.command_names import DEFAULT_MAPPING, GAMEPADS, shipped_mappings
 from hiwalk.deploy.console import OperatorRequest
 from hiwalk.deploy.state_machine import EndReason, Event, State
 from hiwalk.schema import Name, Pair, Positive, Record, invalid, read_yaml, validated
@@ -47,8 +47,6 @@ LOST_ENDS = (State.PASSIVE, State.RAMP, State.STAND, State.WALK, State.STOP)
 # Device events the pad's reader adds to the kernel's: the pad answered (not recorded: it says nothing), the
 # device went away, the device is there (again).
 PAD_ALIVE, PAD_GONE, PAD_BACK = "PAD_ALIVE", "PAD_GONE", "PAD_BACK"
-GAMEPADS = files("hiwalk.deploy") / "gamepads"
-DEFAULT_MAPPING = "logitech-f710"
 
 
 class GamepadError(ValueError):
@@ -187,11 +185,6 @@ class Mapping(Record):
         buttons = {n: b.model_copy(update={"range": ranges[b.axis]}) if b.axis in ranges else b
                    for n, b in self.buttons.items()}
         return self.model_copy(update={"axes": Axes(**axes), "buttons": buttons})
-
-
-def shipped_mappings() -> list[str]:
-    """The names of the mapping files shipped with hiwalk."""
-    return sorted(p.name.removesuffix(".yaml") for p in GAMEPADS.iterdir() if p.name.endswith(".yaml"))
 
 
 def load_mapping(spec: str | Path = DEFAULT_MAPPING) -> Mapping:

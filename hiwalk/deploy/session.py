@@ -26,19 +26,20 @@ from hiwalk.deploy.safety import SafeBus, SafetyConfig, SafetyLayer
 from hiwalk.deploy.state_machine import ExitCode, Schedule
 from hiwalk.deploy.telemetry import (
     CAN_LOG_FILE,
-    DEFAULT_RUNS_DIR,
     CanTrafficLog,
     RunLog,
     new_run_folder,
     write_meta,
 )
 from hiwalk.extras import missing_extra
-from hiwalk.hal.bus import REPLY_WINDOW_S, UDP_REPLY_TIMEOUT_S, MotorBus, check_interface, expand_channels
+from hiwalk.hal.bus import REPLY_WINDOW_S, UDP_REPLY_TIMEOUT_S, MotorBus, expand_channels
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
+from hiwalk.hal.interfaces import check_interface
 from hiwalk.hal.protocol import Fault
 from hiwalk.model_check import check_models
 from hiwalk.observation import ObservationSpec
+from hiwalk.outputs import DEPLOY_RUNS_DIR
 from hiwalk.policy import OnnxPolicy, PolicyFileError, PolicyMismatchError, check_deployable
 from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, read_robot
 from hiwalk.shipped import DEFAULT_POLICY
@@ -77,7 +78,7 @@ class SessionOptions:
     passive_time: float | None = Schedule.passive_s
     stand_time: float | None = Schedule.stand_s
     rest_time: float | None = Schedule.rest_s
-    runs: Path = DEFAULT_RUNS_DIR
+    runs: Path = DEPLOY_RUNS_DIR
     policy_digest: str | None = None  # --policy-digest: the network sha256 this session may run
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)

@@ -35,11 +35,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hiwalk.hal.protocol import ProtocolError, parse_id
+from hiwalk.outputs import DEPLOY_RUNS_DIR
 
 if TYPE_CHECKING:
     import can
 
-DEFAULT_RUNS_DIR = Path("runs") / "deploy"
 CYCLES_DIR = "cycles"
 EVENTS_FILE = "events.jsonl"
 META_FILE = "meta.json"
@@ -67,7 +67,7 @@ class CutRecordError(RunFolderError):
     """A record that ends before its end: what a crash leaves as a file's last."""
 
 
-def new_run_folder(root: str | Path = DEFAULT_RUNS_DIR) -> Path:
+def new_run_folder(root: str | Path = DEPLOY_RUNS_DIR) -> Path:
     """A fresh folder named by the local start time (a suffix keeps two runs in one second apart)."""
     root = Path(root)
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")

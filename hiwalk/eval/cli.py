@@ -29,16 +29,16 @@ from hiwalk.cli_args import (
     positive_int,
     positive_seconds,
 )
-from hiwalk.deploy.telemetry import read_run, run_notes
-from hiwalk.eval.errors import USER_ERRORS
+from hiwalk.eval.config import RANDOMIZATION_LEVELS, TRIALS, EvalConfig
+from hiwalk.eval.errors import user_errors
 from hiwalk.eval.metrics import GAIT_SETTLE_S
-from hiwalk.eval.report import evaluate_run, format_grid, format_push_curve, format_table, write_plots, write_report
-from hiwalk.eval.rollout import RANDOMIZATION_LEVELS
-from hiwalk.eval.trials import TRIALS, EvalConfig, evaluate
 from hiwalk.extras import missing_extra
 from hiwalk.outputs import default_output
-from hiwalk.robot import DEFAULT_ROBOT_DIR, load_robot
-from hiwalk.terrain.config import SPEC_HELP, terrain_argument
+from hiwalk.shipped import DEFAULT_ROBOT_DIR
+from hiwalk.terrain.option import SPEC_HELP, terrain_option
+
+# The settings' schema (pydantic) is all --help loads: the run reader, the policy, the simulation and the plots
+# load in main(), after the arguments.
 
 grid_seconds = checked(float, lambda v: math.isfinite(v) and v > GAIT_SETTLE_S,
                        f"a number of seconds > {GAIT_SETTLE_S:g} (the settling time)")
@@ -73,7 +73,7 @@ def parser() -> OneLineParser:
                    help=f"command grid: how long each command is held (default {defaults.grid_s:g})")
     p.add_argument("--trials", nargs="+", choices=TRIALS, default=list(TRIALS), metavar="TRIAL",
                    help=f"the trials to run (default all: {' '.join(TRIALS)})")
-    p.add_argument("--terrain", type=terrain_argument, metavar="SPEC",
+    p.add_argument("--terrain", type=terrain_option, metavar="SPEC",
                    help=f"ground of the random, push, coordination, grid and standing trials: {SPEC_HELP} "
                         "(default flat)")
     p.add_argument("--terrain-seconds", type=grid_seconds, default=defaults.terrain_s,
@@ -93,6 +93,16 @@ def main(argv: list[str] | None = None) -> int:
         p.error("give either POLICY (an .onnx file) or --run RUN_FOLDER")
     if args.policy is not None and (missing := missing_extra("train")):  # a run folder needs numpy only
         p.exit(2, f"hiwalk-eval: error: {missing}\n")
+    from hiwalk.deploy.telemetry import read_run, run_notes
+    from hiwalk.eval.report import (
+        evaluate_run,
+        format_grid,
+        format_push_curve,
+        format_table,
+        write_plots,
+        write_report,
+    )
+
     try:
         if args.run is not None:
             meta, cycles, _ = read_run(args.run)  # every file whole, each cycle field as wide as meta.json says
@@ -107,9 +117,12 @@ def main(argv: list[str] | None = None) -> int:
                              grid_s=args.grid_seconds, trials=tuple(t for t in TRIALS if t in args.trials),
                              terrain=args.terrain if args.terrain is not None and args.terrain.enabled else None,
                              terrain_s=args.terrain_seconds)
+            from hiwalk.eval.trials import evaluate
+            from hiwalk.robot import load_robot
+
             report = evaluate(args.policy, cfg, load_robot(args.robot))
             output = args.output or default_output(args.policy, "eval")
-    except USER_ERRORS as exc:
+    except user_errors() as exc:
         p.exit(2, f"hiwalk-eval: error: {exc}\n")
     try:
         written = [write_report(report, output), *write_plots(report, output)]

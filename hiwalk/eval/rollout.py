@@ -29,7 +29,6 @@ from hiwalk.train.config import ConfigError, GaitConfig, TrainConfig
 if TYPE_CHECKING:
     from hiwalk.train.env import HiWalkEnv
 
-RANDOMIZATION_LEVELS = ("train", "off")
 RUN_CONFIG_FILE = "config.yaml"  # a training run's config, beside the policy when it was exported there
 
 

@@ -23,12 +23,12 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from pydantic import Field
 
 from hiwalk.eval.command_space import effort_metrics, grid_points, grid_tracking, standing_metrics
+from hiwalk.eval.config import TRIALS, EvalConfig
 from hiwalk.eval.errors import EvalError
 from hiwalk.eval.metrics import (
     GAIT_SETTLE_S,
@@ -38,7 +38,6 @@ from hiwalk.eval.metrics import (
     tracking_metrics,
 )
 from hiwalk.eval.rollout import (
-    RANDOMIZATION_LEVELS,
     Rollout,
     env_config,
     fallback_notice,
@@ -51,15 +50,12 @@ from hiwalk.eval.rollout import (
 from hiwalk.eval.terrain_trials import TERRAIN_FLOORS, terrain_trial
 from hiwalk.policy import PolicyMetadata
 from hiwalk.robot import Robot, load_robot
-from hiwalk.terrain.config import TerrainConfig
 from hiwalk.train.config import GaitConfig
-from hiwalk.train.sections import Integer, Number, section
 
 if TYPE_CHECKING:
     from hiwalk.train.env import HiWalkEnv
 
 log = logging.getLogger(__name__)
-TRIALS = ("random", "push", "coordination", "grid", "standing", "terrain")
 PUSH_AT_S = 3.0                      # the push comes at a random gait phase in the cycle after this
 PUSH_WINDOW_S = 3.0
 PUSH_CURVE = (0.5, 0.75, 1.0, 1.25, 1.5)   # m/s
@@ -89,27 +85,6 @@ FLOORS: dict[str, tuple[float | None, float | None]] = {
     "start_s": (None, STOP_WITHIN_S),           # s from a new command to half its speed
     **TERRAIN_FLOORS,
 }
-
-
-@section("eval", EvalError)
-class EvalConfig:
-    """What hiwalk-eval runs: how many robots, for how long, on which seed and physics, and which trials."""
-
-    episodes: Integer = Field(100, ge=1, description="robots per trial (the push trial: per push speed)")
-    episode_s: Number = Field(20.0, gt=0, description="s, the random-command and coordination trials")
-    seed: Integer = Field(1000, ge=0, description="held-out seeds: training uses 0..")
-    randomization: Literal[RANDOMIZATION_LEVELS] = Field("train", description="training ranges, or the nominal model")
-    push_speed: Number = Field(1.0, ge=0, description="m/s, the push that push_survival scores")
-    walk_speed: Number = Field(0.4, description="m/s, the push, coordination and standing trials")
-    grid_episodes: Integer | None = Field(None, ge=1, description="robots per grid point; None: episodes // 5")
-    grid_s: Number = Field(10.0, gt=GAIT_SETTLE_S, description="s each grid command is held, scored after settling")
-    trials: tuple[Literal[TRIALS], ...] = Field(TRIALS, min_length=1, description="the trials to run")
-    terrain: TerrainConfig | None = Field(None, description="ground of the first five trials; None: the plane")
-    terrain_s: Number = Field(10.0, gt=GAIT_SETTLE_S, description="s, each command of the terrain trial")
-
-    @property
-    def robots_per_grid_point(self) -> int:
-        return self.grid_episodes if self.grid_episodes is not None else max(1, self.episodes // 5)
 
 
 @dataclass

@@ -44,6 +44,7 @@ from hiwalk.hal.errors import HalError
 from hiwalk.hal.identify import Identification
 from hiwalk.hal.imu import CanImu
 from hiwalk.hal.imu_frames import IMU_FRAME_ID
+from hiwalk.hal.interfaces import check_interface
 from hiwalk.hal.protocol import (
     CommandTimeout,
     DataType,
@@ -72,7 +73,6 @@ from hiwalk.hal.protocol import (
 from hiwalk.hal.transmission import Transmission
 from hiwalk.robot import Robot
 
-INTERFACES = ("socketcan", "virtual", "udp_multicast")
 UDP_GROUP = "239.74.163.2"  # python-can's IPv4 default group; each robot port is a UDP port in it
 UDP_PORTS = range(1024, 65536)
 # python-can's UDP bus costs about 30 us a frame in each process, its own frames looped back included: a cycle's
@@ -101,12 +101,6 @@ def socketcan_missing(where: str) -> str | None:
             return (f"{where}: this machine has no SocketCAN support (AF_CAN sockets fail); "
                     "run against the simulated robot instead: hiwalk-deploy --mock")
     return None
-
-
-def check_interface(interface: str) -> None:
-    """HalError unless `interface` is one of INTERFACES, the python-can interfaces the bus opens."""
-    if interface not in INTERFACES:
-        raise HalError(f"CAN interface {interface!r}: expected one of {', '.join(INTERFACES)}")
 
 
 def open_can_channel(interface: str, channel: str, *, fd: bool) -> can.BusABC:

@@ -8,14 +8,17 @@ import math
 import signal
 import sys
 import threading
+from typing import TYPE_CHECKING
 
 from hiwalk.cli_args import OneLineParser, add_verbosity, checked, configure_logging, positive_seconds
 from hiwalk.extras import missing_extra
-from hiwalk.hal.bus import INTERFACES, expand_channels, socketcan_missing
-from hiwalk.hal.errors import HalError
+from hiwalk.hal.interfaces import INTERFACES
 from hiwalk.mock.poses import INITIAL_POSES
-from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
-from hiwalk.terrain.config import SPEC_HELP, terrain_argument
+from hiwalk.shipped import DEFAULT_ROBOT_DIR
+from hiwalk.terrain.option import SPEC_HELP, terrain_option
+
+if TYPE_CHECKING:
+    from hiwalk.robot import Robot
 
 log = logging.getLogger("hiwalk.mock.cli")  # by name: the module also runs as __main__
 MIN_PHYSICS_DT_S = 1e-4  # finer steps only slow the simulation down
@@ -36,7 +39,7 @@ def parser() -> OneLineParser:
     p.add_argument("--initial", default="standing", choices=INITIAL_POSES)
     p.add_argument("--imu-rate", type=checked(float, lambda v: math.isfinite(v) and v > 0, "a rate in Hz > 0"),
                    default=500.0, help="IMU frames per second (at most one per physics step)")
-    p.add_argument("--terrain", type=terrain_argument, metavar="SPEC", help=f"the ground: {SPEC_HELP} (default flat)")
+    p.add_argument("--terrain", type=terrain_option, metavar="SPEC", help=f"the ground: {SPEC_HELP} (default flat)")
     p.add_argument("--seconds", type=positive_seconds, default=None, help="stop after this long (default: Ctrl-C)")
     add_verbosity(p)
     return p
@@ -60,13 +63,18 @@ def main(argv: list[str] | None = None) -> int:
     if missing := missing_extra("mock"):
         log.error(f"hiwalk-mock: {missing}")
         return 2
+    # the robot description, python-can and MuJoCo load here, after the arguments
+    from hiwalk.hal.bus import expand_channels, socketcan_missing
+    from hiwalk.hal.errors import HalError
+    from hiwalk.mock.robot import MockRobot
+    from hiwalk.robot import RobotConfigError, load_robot
+
     try:
         robot = load_robot(args.robot)
     except RobotConfigError as error:
         log.error(f"hiwalk-mock: {error}")
         return 2
     check_timing(p, args, robot)
-    from hiwalk.mock.robot import MockRobot  # MuJoCo loads here, after the arguments
 
     try:
         if args.interface == "socketcan":

@@ -23,6 +23,7 @@ from typing import Annotated, Any
 import yaml
 from pydantic import AfterValidator, Field
 
+from hiwalk.terrain import SPEC_HELP
 from hiwalk.terrain.terms import TERRAIN_TABLE
 from hiwalk.train.sections import ConfigError, Flag, Integer, Number, section
 
@@ -130,9 +131,6 @@ SPEC_KINDS: dict[str, tuple[tuple[str, ...], str, float]] = {
     "steps": (("stairs_up", "stairs_down"), "m", 0.3), "blocks": (("blocks",), "m", 0.3),
 }
 FIXED_TILE_SIZE = 8.0   # m: 4 m from the centre to the edge, 10 s at 0.4 m/s
-SPEC_HELP = ("flat, rough:H (bumps up to H m), slope:DEG (pyramids up and down), steps:H (stairs up and down, "
-             "H m), blocks:H (0.4 m blocks up to H m), or a YAML file with a terrain table")
-
 
 def fixed_terrain(kind: str, size: float, **settings: Any) -> TerrainConfig:
     """One terrain of the spec kinds at one size: one level of tiles FIXED_TILE_SIZE m wide, robots starting

@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from hiwalk.eval import play, video
+from hiwalk.eval import play, playback, video
 from hiwalk.eval.rollout import make_env
 from hiwalk.policy_file import RUNNING_CLOCK_FORMAT
 from hiwalk.train import cli as train_cli
@@ -29,7 +29,7 @@ GAIT_METRICS = ("arm_leg_correlation_left", "arm_leg_correlation_right", "swing_
 def test_a_command_sequence_parses_into_timed_segments():
     segments = play.parse_commands("0.4,0,0@5; 0,0,-0.5@2.5;")
     assert segments == [play.Segment((0.4, 0.0, 0.0), 5.0), play.Segment((0.0, 0.0, -0.5), 2.5)]
-    schedule = play.command_schedule(segments, steps=400, dt=0.02)
+    schedule = playback.command_schedule(segments, steps=400, dt=0.02)
     assert np.allclose(schedule[:250], [0.4, 0.0, 0.0])
     assert np.allclose(schedule[250:], [0.0, 0.0, -0.5])  # from 5 s on, and holding after the sequence ends
 
@@ -43,7 +43,7 @@ def test_a_bad_command_sequence_is_refused(text):
 def test_the_robot_gets_the_sequence_and_the_gait_is_scored(policy_path, tmp_path, capsys):  # noqa: F811
     # vy 0.05 is within the deadband the policy was trained with (0.1 m/s): it gets 0, as the deploy sends
     segments = play.parse_commands("0.3,0.05,0@1.5;0,0,0.4@1")
-    run = play.play(policy_path, segments, None, ROBOT)
+    run = playback.play(policy_path, segments, None, ROBOT)
     report = run.report
     assert run.video_qpos.shape[0] == 63  # 2.5 s at 25 fps (every second policy step), no fall
     assert run.track.command.shape == (63, 3) and np.allclose(run.track.command[-1], [0, 0, 0.4])
@@ -72,10 +72,10 @@ def test_a_zero_command_is_a_standing_one_for_the_gait_clock(policy_path, tmp_pa
             del record["gait"]["standing_clock"]
 
     built = []
-    monkeypatch.setattr(play, "make_env", lambda *args, **kwargs: built.append(make_env(*args, **kwargs))
+    monkeypatch.setattr(playback, "make_env", lambda *args, **kwargs: built.append(make_env(*args, **kwargs))
                         or built[-1])
     policy = doctored_policy(policy_path, tmp_path / "p.onnx", trained_with)
-    run = play.play(policy, play.parse_commands("0.3,0,0@0.3;0,0,0@0.4"), None, ROBOT)  # 0.6 + 0.8 cycles
+    run = playback.play(policy, play.parse_commands("0.3,0,0@0.3;0,0,0@0.4"), None, ROBOT)  # 0.6 + 0.8 cycles
     env = built[0]
     assert run.report.metrics["fall_rate"] == 0.0 and bool(env.commands.standing[0])
     assert env.cfg.gait.standing_clock == standing_clock
@@ -142,7 +142,7 @@ def test_the_viewer_is_shown_every_step_in_real_time(policy_path, monkeypatch): 
 
     windows = []
     monkeypatch.setattr(mujoco.viewer, "launch_passive", lambda *a, **k: windows.append(Window(*a, **k)) or windows[-1])
-    run = play.play(policy_path, play.parse_commands("0.3,0,0@0.5"), None, ROBOT, watch=True)
+    run = playback.play(policy_path, play.parse_commands("0.3,0,0@0.5"), None, ROBOT, watch=True)
     (window,) = windows
     assert len(window.shown) == 25 and window.closed
     assert window.cam.trackbodyid == window.m.body(ROBOT.links.base).id
@@ -154,7 +154,7 @@ def test_the_viewer_is_shown_every_step_in_real_time(policy_path, monkeypatch): 
 def test_the_viewer_without_a_display_is_one_line(policy_path, monkeypatch, capsys):  # noqa: F811
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(play, "play", lambda *a, **k: pytest.fail("ran the policy although nothing can show it"))
+    monkeypatch.setattr(playback, "play", lambda *a, **k: pytest.fail("ran the policy although nothing can show it"))
     with pytest.raises(SystemExit) as exit_info:
         play.main([str(policy_path), "--viewer"])
     assert exit_info.value.code == 2
