@@ -28,11 +28,9 @@ Cycle accounting: a motor that has not answered the current request fresh when t
 from __future__ import annotations
 
 import errno
-import math
 import re
 import socket
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -43,6 +41,7 @@ from hiwalk.hal.errors import HalError
 from hiwalk.hal.identify import Identification
 from hiwalk.hal.imu import CanImu
 from hiwalk.hal.imu_frames import IMU_FRAME_ID
+from hiwalk.hal.motor_readings import JointState, MotorReadings
 from hiwalk.hal.protocol import (
     CommandTimeout,
     DataType,
@@ -68,6 +67,7 @@ from hiwalk.hal.protocol import (
     frame_kind,
     parse_id,
 )
+from hiwalk.hal.reply_matcher import Answer, ReplyMatcher
 from hiwalk.hal.transmission import Transmission
 from hiwalk.robot import Robot
 
@@ -85,10 +85,6 @@ _ENABLE_ACTIONS = {Mode.STOP: ManyAction.STOP, Mode.BRAKE: ManyAction.BRAKE}
 COMMAND_QUERY = Query.STATE  # what commands ask back: not the state request's layout, so the two are told apart
 # A motor answers within about 1 ms on the robot and the mock; a reply later than this answers an older request.
 REPLY_WINDOW_S = 0.004
-PLAUSIBLE_MARGIN_RAD = 0.2  # a joint can pass its robot.yaml limit a little (compliance, stops); not this far
-PLAUSIBLE_TEMPERATURE_C = (-40.0, 150.0)  # outside this a motor's thermometer reads garbage
-_REQUEST_HISTORY = 8  # requests a reply can be matched to: 4 cycles back, far beyond any fresh reply
-_TIME_EPS = 1e-9
 
 
 def socketcan_missing(where: str) -> str | None:
@@ -191,25 +187,6 @@ class JointCommand:
 
 
 @dataclass
-class JointState:
-    """The latest reply of every motor in joint space; per-motor fields are indexed like the joints."""
-
-    position: np.ndarray  # rad; nan until the motor (both motors for an ankle joint) answered
-    velocity: np.ndarray  # rad/s
-    torque: np.ndarray  # Nm
-    temperature: np.ndarray  # °C of motor i; nan if never read (the query does not carry it)
-    fault: np.ndarray  # fault byte of motor i
-    age_s: np.ndarray  # seconds since the request motor i's last good reading answered; inf if never
-    mode: list[Mode | None]
-    stamp: float  # clock() when the state was assembled
-    # The longest motor i has gone without a command lately: since the last one went out, or between it and
-    # the one before, whichever is longer (nan before the first: the motors' watchdog starts with it). Whether
-    # a command arrived shows in the replies: a motor whose watchdog fired reports a fault.
-    command_gap_s: np.ndarray | None = None
-    bad_readings: np.ndarray | None = None  # implausible replies of motor i in a row since its last good one
-
-
-@dataclass
 class BusStats:
     sent: int = 0  # frames written
     received: int = 0  # state replies decoded
@@ -222,15 +199,6 @@ class BusStats:
     bus_off: int = 0  # error frames with the bus-off flag
     decode_errors: int = 0  # frames no decoder accepted
     send_errors: int = 0  # frames python-can could not queue (TX buffer or a reader's queue full)
-
-
-@dataclass(frozen=True)
-class _Request:
-    seq: int
-    query: Query  # the reply layout it asks for
-    sent_at: float  # bus clock
-    window_s: float  # a reply later than this after sent_at is late
-    command: bool
 
 
 @dataclass(frozen=True)
@@ -304,27 +272,11 @@ class MotorBus:
         self._index = {(j.motor.port, j.motor.id): i for i, j in enumerate(robot.joints)}
         self._on_port = {port: [i for i, p in enumerate(self._ports) if p == port]
                          for port in robot.can.ports}
-        n = len(robot.joints)
-        self._position = np.full(n, np.nan)
-        self._velocity = np.full(n, np.nan)
-        self._torque = np.full(n, np.nan)
-        self._temperature = np.full(n, np.nan)
-        self._fault = np.zeros(n, dtype=int)
-        self._mode: list[Mode | None] = [None] * n
-        self._replied_at = np.full(n, -np.inf)  # the request the last good reading answered
-        self._commanded_at = np.full(n, np.nan)  # the last command sent to each motor
-        self._last_gap = np.full(n, np.nan)  # between that command and the one before
-        self._answered = np.full(n, -1)  # seq of the last request each motor answered
-        self._bad = np.zeros(n, dtype=int)
-        self._awaiting = np.zeros(n, dtype=bool)
+        self._readings = MotorReadings(robot, self.transmission)
+        self._matcher = ReplyMatcher(len(robot.joints))
+        self._awaiting = np.zeros(len(robot.joints), dtype=bool)
         self._identification: Identification | None = None  # set while probe() listens
-        self._requests: deque[_Request] = deque(maxlen=_REQUEST_HISTORY)
         self._last_command: JointCommand | None = None
-        self._seq = 0
-        # Which joints a missing motor makes unknown: a nan motor must not spread through the linkage's zeros.
-        self._depends = np.abs(self.transmission.motor_to_joint_matrix) > 0
-        self._position_range = self._motor_position_range()
-        self._velocity_limit = np.array([j.motor.model.velocity_limit for j in robot.joints])
 
     # ----------------------------------------------------------------------------------------------------
     def open(self) -> None:
@@ -384,10 +336,8 @@ class MotorBus:
     def _begin_request(self, query: Query, window_s: float, command: bool) -> None:
         now = self._clock()
         if command:
-            self._last_gap = now - self._commanded_at
-            self._commanded_at[:] = now
-        self._seq += 1
-        self._requests.append(_Request(self._seq, query, now, window_s, command))
+            self._readings.commanded(now)
+        self._matcher.begin(query, now, window_s, command)
 
     def receive(self, timeout_s: float) -> JointState:
         """Replies until every motor has answered or timeout_s passed; 0 only drains (never blocks)."""
@@ -400,28 +350,7 @@ class MotorBus:
 
     def state(self) -> JointState:
         """The latest state without reading the bus."""
-        t = self.transmission
-        known = ~np.isnan(self._position)
-        unknown_joint = self._depends @ ~known > 0
-
-        def to_joint(values: np.ndarray, mapping: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
-            result = mapping(np.where(known, values, 0.0))
-            result[unknown_joint] = np.nan
-            return result
-
-        now = self._clock()
-        return JointState(
-            position=to_joint(self._position, t.motor_to_joint_position),
-            velocity=to_joint(self._velocity, t.motor_to_joint_velocity),
-            torque=to_joint(self._torque, t.motor_to_joint_torque),
-            temperature=self._temperature.copy(),
-            fault=self._fault.copy(),
-            age_s=now - self._replied_at,
-            mode=list(self._mode),
-            stamp=now,
-            command_gap_s=np.fmax(now - self._commanded_at, self._last_gap),
-            bad_readings=self._bad.copy(),
-        )
+        return self._readings.joint_state(self._clock())
 
     def probe(self, timeout_s: float = 0.1, *, accept_unidentified: bool = False) -> dict[str, MotorInfo]:
         """Ask every motor for its firmware and hardware version, model and state; HalError, one line naming
@@ -430,13 +359,14 @@ class MotorBus:
         protocol, so that one running it is named for what it is."""
         identification = Identification(self.robot, self.table)
         self._drain()
-        before = self._replied_at.copy()
+        readings = self._readings
+        before = readings.replied_at.copy()
         self._begin_request(self.query, timeout_s, command=False)
         reports = identification.reports
         n = len(reports)
 
         def answered(i: int) -> bool:
-            reports[i].answered_state = bool(self._replied_at[i] > before[i])
+            reports[i].answered_state = bool(readings.replied_at[i] > before[i])
             return reports[i].complete
 
         self._identification = identification
@@ -461,7 +391,8 @@ class MotorBus:
         return {report.joint: MotorInfo(
             report.joint, report.port, report.motor_id, None if report.model is None else str(report.model),
             report.versions.get(VersionItem.FIRMWARE), report.versions.get(VersionItem.HARDWARE),
-            self._mode[i], int(self._fault[i]), describe_fault(int(self._fault[i])), float(self._temperature[i]),
+            readings.mode[i], int(readings.fault[i]), describe_fault(int(readings.fault[i])),
+            float(readings.temperature[i]),
         ) for i, report in enumerate(reports)}
 
     def set_command_timeout(self, ms: int) -> None:
@@ -604,62 +535,18 @@ class MotorBus:
     def _wall_stamp(self, timestamp: float) -> float:
         return self._clock() - (time.time() - timestamp)
 
-    def _match(self, query: Query, arrival: float) -> tuple[_Request | None, _Request | None]:
-        """The latest request of this layout sent before `arrival`, and the request after it (None: none)."""
-        after = None
-        for request in reversed(self._requests):
-            if request.query is query and request.sent_at <= arrival + _TIME_EPS:
-                return request, after
-            after = request
-        return None, None
-
     def _on_state(self, port: str, reply: MotorState, arrival: float) -> None:
         i = self._index[port, reply.motor_id]
         self.stats.received += 1
-        request, after = self._match(reply.query, arrival)
-        if request is None or request.seq < self._answered[i]:
-            self.stats.late += 1  # older than any request kept, or out of order: not this cycle's state
-            return
-        if request.seq == self._answered[i]:
-            self.stats.duplicates += 1
-            return
-        self._answered[i] = request.seq
-        if (arrival - request.sent_at > request.window_s + _TIME_EPS
-                or (after is not None and arrival >= after.sent_at - _TIME_EPS)):
+        answer, request = self._matcher.answer(i, reply.query, arrival)
+        if answer is Answer.LATE:
             self.stats.late += 1
             return
-        if request is self._requests[-1]:
-            self._awaiting[i] = False
-        if not self._plausible(i, reply):
-            self.stats.implausible += 1
-            self._bad[i] += 1
+        if answer is Answer.DUPLICATE:
+            self.stats.duplicates += 1
             return
-        self._bad[i] = 0
-        if reply.position is not None:
-            self._position[i], self._velocity[i] = reply.position, reply.velocity
-            self._torque[i] = reply.torque
-        if reply.temperature is not None:
-            self._temperature[i] = reply.temperature
-        if reply.mode is not None:
-            self._mode[i] = reply.mode
-        self._fault[i] = reply.fault
-        self._replied_at[i] = request.sent_at
-
-    def _plausible(self, i: int, reply: MotorState) -> bool:
-        if reply.position is not None:
-            low, high = self._position_range[i]
-            if not (low <= reply.position <= high and abs(reply.velocity) <= self._velocity_limit[i]
-                    and math.isfinite(reply.torque)):
-                return False
-        cold, hot = PLAUSIBLE_TEMPERATURE_C
-        return reply.temperature is None or cold <= reply.temperature <= hot
-
-    def _motor_position_range(self) -> np.ndarray:
-        """(n, 2): each motor's shaft range over the joints' robot.yaml ranges widened by the margin; the
-        transmission is linear, so the extremes sit at the corners of the joint box."""
-        limits = np.array([j.position_limits for j in self.robot.joints])
-        low, high = limits[:, 0] - PLAUSIBLE_MARGIN_RAD, limits[:, 1] + PLAUSIBLE_MARGIN_RAD
-        matrix = self.transmission.joint_to_motor_matrix
-        ends = np.stack([matrix * low, matrix * high])
-        offset = self.transmission.zero_offset
-        return np.stack([ends.min(axis=0).sum(axis=1) + offset, ends.max(axis=0).sum(axis=1) + offset], axis=1)
+        assert request is not None
+        if self._matcher.is_latest(request):
+            self._awaiting[i] = False
+        if not self._readings.record(i, reply, request.sent_at):
+            self.stats.implausible += 1
