@@ -35,7 +35,8 @@ from hiwalk.deploy.commands import CommandSource
 from hiwalk.deploy.safety import FilterReport, SafeBus, SafeCommand, SafetyLayer, Trip, TripCause
 from hiwalk.deploy.state_machine import EndReason, Event, Schedule, State, StateMachine, Transition
 from hiwalk.deploy.telemetry import RunLog
-from hiwalk.hal.bus import COMMAND_MODES, JointState
+from hiwalk.hal.bus import JointState
+from hiwalk.hal.command_frames import COMMAND_MODES
 from hiwalk.hal.imu import ImuSource
 from hiwalk.hal.imu_frames import ImuSample
 from hiwalk.hal.protocol import Mode

@@ -31,12 +31,13 @@ import errno
 import re
 import socket
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import can
 import numpy as np
 
+from hiwalk.hal.command_frames import CommandFrames, JointCommand
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.identify import Identification
 from hiwalk.hal.imu import CanImu
@@ -46,9 +47,7 @@ from hiwalk.hal.protocol import (
     CommandTimeout,
     DataType,
     FrameKind,
-    ManyAction,
     Mode,
-    MotorCommand,
     MotorState,
     ProtocolError,
     Query,
@@ -58,9 +57,6 @@ from hiwalk.hal.protocol import (
     VersionQuery,
     decode_reply,
     describe_fault,
-    encode_command,
-    encode_enable_many,
-    encode_mit_many,
     encode_older_version_query,
     encode_system_command,
     firmware_table,
@@ -77,11 +73,9 @@ UDP_PORTS = range(1024, 65536)
 # python-can's UDP bus costs about 30 us a frame in each process, its own frames looped back included: a cycle's
 # replies from hiwalk-mock take 3-7 ms to arrive where CAN's take about 1.
 UDP_REPLY_TIMEOUT_S = 0.012
-COMMAND_MODES = (Mode.STOP, Mode.BRAKE, Mode.MIT)  # what the bus sends; telemetry records a mode by its index
 CAN_ERR_BUSOFF = 0x40  # linux/can/error.h: the error class bit SocketCAN sets when a controller goes bus-off
 VIRTUAL_RX_QUEUE = 1024  # frames a virtual channel buffers per reader: several cycles of 23 replies + IMU
 _POLL_SLICE_S = 0.0002  # wait per port while several ports still owe replies
-_ENABLE_ACTIONS = {Mode.STOP: ManyAction.STOP, Mode.BRAKE: ManyAction.BRAKE}
 COMMAND_QUERY = Query.STATE  # what commands ask back: not the state request's layout, so the two are told apart
 # A motor answers within about 1 ms on the robot and the mock; a reply later than this answers an older request.
 REPLY_WINDOW_S = 0.004
@@ -138,6 +132,28 @@ def _udp_port(channel: str) -> int:
     return int(channel)
 
 
+class CanChannels:
+    """One python-can bus per robot port, opened and closed together (the motor bus's and the mock's)."""
+
+    def __init__(self, interface: str, channels: Mapping[str, str], ports: Sequence[str], *, fd: bool) -> None:
+        self.interface, self.channels, self.ports, self.fd = interface, channels, ports, fd
+        self.buses: dict[str, can.BusABC] = {}
+
+    def open(self) -> None:
+        """Every port's channel; none stays open when one fails."""
+        try:
+            for port in self.ports:
+                self.buses[port] = open_can_channel(self.interface, self.channels[port], fd=self.fd)
+        except Exception:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        for bus in self.buses.values():
+            bus.shutdown()
+        self.buses.clear()
+
+
 def parse_channels(robot: Robot, text: str) -> dict[str, str]:
     """`--can` text to {port: channel}: one channel per port in robot.yaml order, or port=channel pairs."""
     ports = robot.can.ports
@@ -167,23 +183,6 @@ def expand_channels(robot: Robot, text: str) -> dict[str, str]:
         stem, first = single.group(1), int(single.group(2))
         text = ",".join(f"{stem}{first + i}" for i in range(len(ports)))
     return parse_channels(robot, text)
-
-
-@dataclass
-class JointCommand:
-    """One command for every motor, in joint space and model order; BRAKE and STOP ignore the arrays."""
-
-    mode: Mode
-    position: np.ndarray
-    velocity: np.ndarray
-    torque: np.ndarray
-    kp: np.ndarray
-    kd: np.ndarray
-
-    @classmethod
-    def idle(cls, mode: Mode, n: int) -> JointCommand:
-        """A BRAKE or STOP command for n motors."""
-        return cls(mode, *(np.zeros(n) for _ in range(5)))
 
 
 @dataclass
@@ -265,13 +264,15 @@ class MotorBus:
         self._wait = wait
         self._stamp = stamp or self._wall_stamp
         self._reply_dtype = DataType.INT16 if dtype is DataType.ONE_TO_MANY_INT16 else dtype
-        self._buses: dict[str, can.BusABC] = {}
+        self._channels = CanChannels(interface, channels, robot.can.ports, fd=robot.can.fd)
+        self._buses = self._channels.buses
         self._fd = robot.can.fd
         self._ports = [j.motor.port for j in robot.joints]
         self._ids = [j.motor.id for j in robot.joints]
         self._index = {(j.motor.port, j.motor.id): i for i, j in enumerate(robot.joints)}
         self._on_port = {port: [i for i, p in enumerate(self._ports) if p == port]
                          for port in robot.can.ports}
+        self._frames = CommandFrames(robot, self.transmission, self.table, dtype, one_to_many=one_to_many)
         self._readings = MotorReadings(robot, self.transmission)
         self._matcher = ReplyMatcher(len(robot.joints))
         self._awaiting = np.zeros(len(robot.joints), dtype=bool)
@@ -280,17 +281,10 @@ class MotorBus:
 
     # ----------------------------------------------------------------------------------------------------
     def open(self) -> None:
-        try:
-            for port in self.robot.can.ports:
-                self._buses[port] = open_can_channel(self.interface, self.channels[port], fd=self._fd)
-        except HalError:
-            self.close()
-            raise
+        self._channels.open()
 
     def close(self) -> None:
-        for bus in self._buses.values():
-            bus.shutdown()
-        self._buses.clear()
+        self._channels.close()
 
     def __enter__(self) -> MotorBus:
         self.open()
@@ -302,7 +296,7 @@ class MotorBus:
     # ----------------------------------------------------------------------------------------------------
     def send(self, command: JointCommand) -> None:
         """One command to every motor on every port; never blocks (a full TX buffer counts a send error)."""
-        self._start_cycle(self._encode(command, COMMAND_QUERY), COMMAND_QUERY, self.reply_window_s, command=True)
+        self._start_cycle(self._frames.encode(command, COMMAND_QUERY), COMMAND_QUERY, self.reply_window_s, command=True)
         self._last_command = command
 
     def repeat_command(self) -> None:
@@ -313,7 +307,7 @@ class MotorBus:
         if self._last_command is None:
             self.request_state()
             return
-        self._start_cycle(self._encode(self._last_command, self.query), self.query, self.reply_window_s,
+        self._start_cycle(self._frames.encode(self._last_command, self.query), self.query, self.reply_window_s,
                           command=True)
 
     def request_state(self) -> None:
@@ -407,46 +401,6 @@ class MotorBus:
             self._transmit(port, arbitration_id, data)
 
     # ----------------------------------------------------------------------------------------------------
-    def _encode(self, command: JointCommand, query: Query) -> list[tuple[str, int, bytes]]:
-        if command.mode not in COMMAND_MODES:
-            raise ValueError(f"JointCommand.mode must be MIT, BRAKE or STOP, got {command.mode!r}")
-        frames: list[tuple[str, int, bytes]] = []
-        table, dtype = self.table, self.dtype
-        if command.mode is not Mode.MIT:
-            for port, indices in self._on_port.items():
-                ids = [self._ids[i] for i in indices]
-                if self.one_to_many:
-                    action = _ENABLE_ACTIONS[command.mode]
-                    frames.append((port, *encode_enable_many(action, ids, table=table, query=query)))
-                else:
-                    idle = MotorCommand(command.mode)
-                    frames += [(port, *encode_command(motor_id, idle, table=table, dtype=dtype, query=query))
-                               for motor_id in ids]
-            return frames
-        n = len(self.robot.joints)
-        arrays = [np.asarray(getattr(command, name), dtype=float)
-                  for name in ("position", "velocity", "torque", "kp", "kd")]
-        for name, values in zip(("position", "velocity", "torque", "kp", "kd"), arrays, strict=True):
-            if values.shape != (n,) or not np.isfinite(values).all():
-                raise ValueError(f"JointCommand.{name}: expected {n} finite values in model order, "
-                                 f"got {values}")
-        t = self.transmission
-        kp, kd = t.joint_to_motor_gains(arrays[3], arrays[4])
-        motor = np.stack([t.joint_to_motor_position(arrays[0]), t.joint_to_motor_velocity(arrays[1]),
-                          t.joint_to_motor_torque(arrays[2]), kp, kd], axis=1).tolist()
-        try:
-            for port, indices in self._on_port.items():
-                commands = {self._ids[i]: MotorCommand(Mode.MIT, *motor[i]) for i in indices}
-                if self.one_to_many:
-                    many = encode_mit_many(commands, table=table, query=query)
-                    frames += [(port, *frame) for frame in many]
-                else:
-                    frames += [(port, *encode_command(motor_id, mit, table=table, dtype=dtype, query=query))
-                               for motor_id, mit in commands.items()]
-        except ProtocolError as error:
-            raise ValueError(f"JointCommand does not encode: {error}") from None
-        return frames
-
     def _transmit(self, port: str, arbitration_id: int, data: bytes) -> None:
         bus = self._bus(port)
         message = can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=True, is_fd=self._fd,

@@ -28,7 +28,7 @@ import can
 import mujoco
 import numpy as np
 
-from hiwalk.hal.bus import open_can_channel
+from hiwalk.hal.bus import CanChannels
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu_frames import IMU_FRAME_ID, ImuSample, encode_imu_frame
 from hiwalk.hal.protocol import (
@@ -159,7 +159,8 @@ class MockRobot:
         self.identities = self._identities(identities or {})
         self._older = np.array([identity.older_protocol for identity in self.identities])
         self._rng = np.random.default_rng(seed)
-        self._buses: dict[str, can.BusABC] = {}
+        self._channels = CanChannels(self.interface, self.channels, robot.can.ports, fd=robot.can.fd)
+        self._buses = self._channels.buses
         # (due, order, port, id, data): a heap, as delayed replies and replays come due out of order
         self._delayed: list[tuple[float, int, str, int, bytes]] = []
         self._order = itertools.count()
@@ -233,18 +234,10 @@ class MockRobot:
         return self.data.ctrl[self._actuators].copy()
 
     def open(self) -> None:
-        fd = self.robot.can.fd
-        try:
-            for port in self.robot.can.ports:
-                self._buses[port] = open_can_channel(self.interface, self.channels[port], fd=fd)
-        except Exception:
-            self.close()
-            raise
+        self._channels.open()
 
     def close(self) -> None:
-        for bus in self._buses.values():
-            bus.shutdown()
-        self._buses.clear()
+        self._channels.close()
 
     def __enter__(self) -> MockRobot:
         self.open()
