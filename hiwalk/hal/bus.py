@@ -63,7 +63,7 @@ from hiwalk.hal.protocol import (
     frame_kind,
     parse_id,
 )
-from hiwalk.hal.reply_matcher import Answer, ReplyMatcher
+from hiwalk.hal.reply_matcher import ReplyMatcher
 from hiwalk.hal.transmission import Transmission
 from hiwalk.robot import Robot
 
@@ -492,15 +492,10 @@ class MotorBus:
     def _on_state(self, port: str, reply: MotorState, arrival: float) -> None:
         i = self._index[port, reply.motor_id]
         self.stats.received += 1
-        answer, request = self._matcher.answer(i, reply.query, arrival)
-        if answer is Answer.LATE:
-            self.stats.late += 1
+        request = self._matcher.fresh(i, reply.query, arrival, self.stats)
+        if request is None:
             return
-        if answer is Answer.DUPLICATE:
-            self.stats.duplicates += 1
-            return
-        assert request is not None
-        if self._matcher.is_latest(request):
+        if request is self._matcher.latest:
             self._awaiting[i] = False
         if not self._readings.record(i, reply, request.sent_at):
             self.stats.implausible += 1

@@ -66,15 +66,22 @@ class MotorReadings:
     def record(self, i: int, reply: MotorState, requested_at: float) -> bool:
         """Motor i's fresh reply to the request sent at `requested_at`: kept if plausible (False: it is not, and
         the last good reading stays)."""
-        if not self._plausible(i, reply):
+        position, temperature = reply.position, reply.temperature
+        if position is not None:
+            low, high = self._position_range[i]
+            if not (low <= position <= high and abs(reply.velocity) <= self._velocity_limit[i]
+                    and math.isfinite(reply.torque)):
+                self.bad[i] += 1
+                return False
+        if temperature is not None and not PLAUSIBLE_TEMPERATURE_C[0] <= temperature <= PLAUSIBLE_TEMPERATURE_C[1]:
             self.bad[i] += 1
             return False
         self.bad[i] = 0
-        if reply.position is not None:
-            self.position[i], self.velocity[i] = reply.position, reply.velocity
+        if position is not None:
+            self.position[i], self.velocity[i] = position, reply.velocity
             self.torque[i] = reply.torque
-        if reply.temperature is not None:
-            self.temperature[i] = reply.temperature
+        if temperature is not None:
+            self.temperature[i] = temperature
         if reply.mode is not None:
             self.mode[i] = reply.mode
         self.fault[i] = reply.fault
@@ -103,15 +110,6 @@ class MotorReadings:
             command_gap_s=np.fmax(now - self.commanded_at, self.last_gap),
             bad_readings=self.bad.copy(),
         )
-
-    def _plausible(self, i: int, reply: MotorState) -> bool:
-        if reply.position is not None:
-            low, high = self._position_range[i]
-            if not (low <= reply.position <= high and abs(reply.velocity) <= self._velocity_limit[i]
-                    and math.isfinite(reply.torque)):
-                return False
-        cold, hot = PLAUSIBLE_TEMPERATURE_C
-        return reply.temperature is None or cold <= reply.temperature <= hot
 
     def _motor_position_range(self) -> np.ndarray:
         """(n, 2): each motor's shaft range over the joints' robot.yaml ranges widened by the margin; the

@@ -3,9 +3,9 @@ numbers, so a reply is matched by its layout and its arrival time on the bus clo
 
 from __future__ import annotations
 
-import enum
 from collections import deque
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -24,10 +24,9 @@ class Request:
     command: bool
 
 
-class Answer(enum.Enum):
-    FRESH = "fresh"  # the motor's first answer to its request, within the window and before the next request
-    LATE = "late"  # after its request's window or the next request, or to an older request than one answered
-    DUPLICATE = "duplicate"  # a second answer to one request (a replay)
+class ReplyCounts(Protocol):
+    late: int  # replies after their request's window or the next request, or to an older request
+    duplicates: int  # second answers to one request (a replay)
 
 
 class ReplyMatcher:
@@ -37,26 +36,29 @@ class ReplyMatcher:
         self._requests: deque[Request] = deque(maxlen=_REQUEST_HISTORY)
         self._answered = np.full(motors, -1)  # seq of the last request each motor answered
         self._seq = 0
+        self.latest: Request | None = None  # the last request sent
 
     def begin(self, query: Query, now: float, window_s: float, command: bool) -> None:
         self._seq += 1
-        self._requests.append(Request(self._seq, query, now, window_s, command))
+        self.latest = Request(self._seq, query, now, window_s, command)
+        self._requests.append(self.latest)
 
-    def is_latest(self, request: Request) -> bool:
-        return request is self._requests[-1]
-
-    def answer(self, motor: int, query: Query, arrival: float) -> tuple[Answer, Request | None]:
-        """What motor `motor`'s reply of layout `query`, arrived at `arrival`, answers."""
+    def fresh(self, motor: int, query: Query, arrival: float, counts: ReplyCounts) -> Request | None:
+        """The request motor `motor`'s reply of layout `query`, arrived at `arrival`, answers fresh: its first
+        answer to it, within its window and before the next request; None (counted late or a duplicate) else."""
         request, after = self._match(query, arrival)
         if request is None or request.seq < self._answered[motor]:
-            return Answer.LATE, None  # older than any request kept, or out of order: not this cycle's state
+            counts.late += 1  # older than any request kept, or out of order: not this cycle's state
+            return None
         if request.seq == self._answered[motor]:
-            return Answer.DUPLICATE, request
+            counts.duplicates += 1
+            return None
         self._answered[motor] = request.seq
         if (arrival - request.sent_at > request.window_s + _TIME_EPS
                 or (after is not None and arrival >= after.sent_at - _TIME_EPS)):
-            return Answer.LATE, request
-        return Answer.FRESH, request
+            counts.late += 1
+            return None
+        return request
 
     def _match(self, query: Query, arrival: float) -> tuple[Request | None, Request | None]:
         """The latest request of this layout sent before `arrival`, and the request after it (None: none)."""
