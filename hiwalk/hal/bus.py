@@ -28,30 +28,28 @@ Cycle accounting: a motor that has not answered the current request fresh when t
 from __future__ import annotations
 
 import errno
-import math
 import re
 import socket
 import time
-from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import can
 import numpy as np
 
 from hiwalk.hal.bus_guard import LISTEN_BEFORE_CLAIM_S, ForeignCommands
+from hiwalk.hal.command_frames import CommandFrames, JointCommand
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.identify import Identification
 from hiwalk.hal.imu import CanImu
 from hiwalk.hal.imu_frames import IMU_FRAME_ID
 from hiwalk.hal.interfaces import check_interface
+from hiwalk.hal.motor_readings import JointState, MotorReadings
 from hiwalk.hal.protocol import (
     CommandTimeout,
     DataType,
     FrameKind,
-    ManyAction,
     Mode,
-    MotorCommand,
     MotorState,
     ProtocolError,
     Query,
@@ -61,15 +59,13 @@ from hiwalk.hal.protocol import (
     VersionQuery,
     decode_reply,
     describe_fault,
-    encode_command,
-    encode_enable_many,
-    encode_mit_many,
     encode_older_version_query,
     encode_system_command,
     firmware_table,
     frame_kind,
     parse_id,
 )
+from hiwalk.hal.reply_matcher import ReplyMatcher
 from hiwalk.hal.transmission import Transmission
 from hiwalk.robot import Robot
 
@@ -78,18 +74,12 @@ UDP_PORTS = range(1024, 65536)
 # python-can's UDP bus costs about 30 us a frame in each process, its own frames looped back included: a cycle's
 # replies from hiwalk-mock take 3-7 ms to arrive where CAN's take about 1.
 UDP_REPLY_TIMEOUT_S = 0.012
-COMMAND_MODES = (Mode.STOP, Mode.BRAKE, Mode.MIT)  # what the bus sends; telemetry records a mode by its index
 CAN_ERR_BUSOFF = 0x40  # linux/can/error.h: the error class bit SocketCAN sets when a controller goes bus-off
 VIRTUAL_RX_QUEUE = 1024  # frames a virtual channel buffers per reader: several cycles of 23 replies + IMU
 _POLL_SLICE_S = 0.0002  # wait per port while several ports still owe replies
-_ENABLE_ACTIONS = {Mode.STOP: ManyAction.STOP, Mode.BRAKE: ManyAction.BRAKE}
 COMMAND_QUERY = Query.STATE  # what commands ask back: not the state request's layout, so the two are told apart
 # A motor answers within about 1 ms on the robot and the mock; a reply later than this answers an older request.
 REPLY_WINDOW_S = 0.004
-PLAUSIBLE_MARGIN_RAD = 0.2  # a joint can pass its robot.yaml limit a little (compliance, stops); not this far
-PLAUSIBLE_TEMPERATURE_C = (-40.0, 150.0)  # outside this a motor's thermometer reads garbage
-_REQUEST_HISTORY = 8  # requests a reply can be matched to: 4 cycles back, far beyond any fresh reply
-_TIME_EPS = 1e-9
 
 
 def socketcan_missing(where: str) -> str | None:
@@ -137,6 +127,28 @@ def _udp_port(channel: str) -> int:
     return int(channel)
 
 
+class CanChannels:
+    """One python-can bus per robot port, opened and closed together (the motor bus's and the mock's)."""
+
+    def __init__(self, interface: str, channels: Mapping[str, str], ports: Sequence[str], *, fd: bool) -> None:
+        self.interface, self.channels, self.ports, self.fd = interface, channels, ports, fd
+        self.buses: dict[str, can.BusABC] = {}
+
+    def open(self) -> None:
+        """Every port's channel; none stays open when one fails."""
+        try:
+            for port in self.ports:
+                self.buses[port] = open_can_channel(self.interface, self.channels[port], fd=self.fd)
+        except Exception:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        for bus in self.buses.values():
+            bus.shutdown()
+        self.buses.clear()
+
+
 def parse_channels(robot: Robot, text: str) -> dict[str, str]:
     """`--can` text to {port: channel}: one channel per port in robot.yaml order, or port=channel pairs."""
     ports = robot.can.ports
@@ -169,43 +181,6 @@ def expand_channels(robot: Robot, text: str) -> dict[str, str]:
 
 
 @dataclass
-class JointCommand:
-    """One command for every motor, in joint space and model order; BRAKE and STOP ignore the arrays."""
-
-    mode: Mode
-    position: np.ndarray
-    velocity: np.ndarray
-    torque: np.ndarray
-    kp: np.ndarray
-    kd: np.ndarray
-
-    @classmethod
-    def idle(cls, mode: Mode, n: int) -> JointCommand:
-        """A BRAKE or STOP command for n motors."""
-        return cls(mode, *(np.zeros(n) for _ in range(5)))
-
-
-@dataclass
-class JointState:
-    """The latest reply of every motor in joint space; per-motor fields are indexed like the joints."""
-
-    position: np.ndarray  # rad; nan until the motor (both motors for an ankle joint) answered
-    velocity: np.ndarray  # rad/s
-    torque: np.ndarray  # Nm
-    temperature: np.ndarray  # °C of motor i; nan if never read (the query does not carry it)
-    fault: np.ndarray  # fault byte of motor i
-    age_s: np.ndarray  # seconds since the request motor i's last good reading answered; inf if never
-    mode: list[Mode | None]
-    stamp: float  # clock() when the state was assembled
-    # The longest motor i has gone without a command lately: since the last one went out, or between it and
-    # the one before, whichever is longer (nan before the first: the motors' watchdog starts with it). Whether
-    # a command arrived shows in the replies: a motor whose watchdog fired reports a fault.
-    command_gap_s: np.ndarray | None = None
-    bad_readings: np.ndarray | None = None  # implausible replies of motor i in a row since its last good one
-    foreign_commands: str | None = None  # another controller's command frames heard so far (bus_guard.py)
-
-
-@dataclass
 class BusStats:
     sent: int = 0  # frames written
     received: int = 0  # state replies decoded
@@ -218,15 +193,6 @@ class BusStats:
     bus_off: int = 0  # error frames with the bus-off flag
     decode_errors: int = 0  # frames no decoder accepted
     send_errors: int = 0  # frames python-can could not queue (TX buffer or a reader's queue full)
-
-
-@dataclass(frozen=True)
-class _Request:
-    seq: int
-    query: Query  # the reply layout it asks for
-    sent_at: float  # bus clock
-    window_s: float  # a reply later than this after sent_at is late
-    command: bool
 
 
 @dataclass(frozen=True)
@@ -295,48 +261,27 @@ class MotorBus:
         self._wait = wait
         self._stamp = stamp or self._wall_stamp
         self._reply_dtype = DataType.INT16 if dtype is DataType.ONE_TO_MANY_INT16 else dtype
-        self._buses: dict[str, can.BusABC] = {}
+        self._channels = CanChannels(interface, channels, robot.can.ports, fd=robot.can.fd)
+        self._buses = self._channels.buses
         self._fd = robot.can.fd
         self._ports = [j.motor.port for j in robot.joints]
         self._ids = [j.motor.id for j in robot.joints]
         self._index = {(j.motor.port, j.motor.id): i for i, j in enumerate(robot.joints)}
         self._on_port = {port: [i for i, p in enumerate(self._ports) if p == port]
                          for port in robot.can.ports}
-        n = len(robot.joints)
-        self._position = np.full(n, np.nan)
-        self._velocity = np.full(n, np.nan)
-        self._torque = np.full(n, np.nan)
-        self._temperature = np.full(n, np.nan)
-        self._fault = np.zeros(n, dtype=int)
-        self._mode: list[Mode | None] = [None] * n
-        self._replied_at = np.full(n, -np.inf)  # the request the last good reading answered
-        self._commanded_at = np.full(n, np.nan)  # the last command sent to each motor
-        self._last_gap = np.full(n, np.nan)  # between that command and the one before
-        self._answered = np.full(n, -1)  # seq of the last request each motor answered
-        self._bad = np.zeros(n, dtype=int)
-        self._awaiting = np.zeros(n, dtype=bool)
+        self._frames = CommandFrames(robot, self.transmission, self.table, dtype, one_to_many=one_to_many)
+        self._readings = MotorReadings(robot, self.transmission)
+        self._matcher = ReplyMatcher(len(robot.joints))
+        self._awaiting = np.zeros(len(robot.joints), dtype=bool)
         self._identification: Identification | None = None  # set while probe() listens
-        self._requests: deque[_Request] = deque(maxlen=_REQUEST_HISTORY)
         self._last_command: JointCommand | None = None
-        self._seq = 0
-        # Which joints a missing motor makes unknown: a nan motor must not spread through the linkage's zeros.
-        self._depends = np.abs(self.transmission.motor_to_joint_matrix) > 0
-        self._position_range = self._motor_position_range()
-        self._velocity_limit = np.array([j.motor.model.velocity_limit for j in robot.joints])
 
     # ----------------------------------------------------------------------------------------------------
     def open(self) -> None:
-        try:
-            for port in self.robot.can.ports:
-                self._buses[port] = open_can_channel(self.interface, self.channels[port], fd=self._fd)
-        except HalError:
-            self.close()
-            raise
+        self._channels.open()
 
     def close(self) -> None:
-        for bus in self._buses.values():
-            bus.shutdown()
-        self._buses.clear()
+        self._channels.close()
 
     def __enter__(self) -> MotorBus:
         self.open()
@@ -348,7 +293,7 @@ class MotorBus:
     # ----------------------------------------------------------------------------------------------------
     def send(self, command: JointCommand) -> None:
         """One command to every motor on every port; never blocks (a full TX buffer counts a send error)."""
-        self._start_cycle(self._encode(command, COMMAND_QUERY), COMMAND_QUERY, self.reply_window_s, command=True)
+        self._start_cycle(self._frames.encode(command, COMMAND_QUERY), COMMAND_QUERY, self.reply_window_s, command=True)
         self._last_command = command
 
     def repeat_command(self) -> None:
@@ -359,7 +304,7 @@ class MotorBus:
         if self._last_command is None:
             self.request_state()
             return
-        self._start_cycle(self._encode(self._last_command, self.query), self.query, self.reply_window_s,
+        self._start_cycle(self._frames.encode(self._last_command, self.query), self.query, self.reply_window_s,
                           command=True)
 
     def request_state(self) -> None:
@@ -382,10 +327,8 @@ class MotorBus:
     def _begin_request(self, query: Query, window_s: float, command: bool) -> None:
         now = self._clock()
         if command:
-            self._last_gap = now - self._commanded_at
-            self._commanded_at[:] = now
-        self._seq += 1
-        self._requests.append(_Request(self._seq, query, now, window_s, command))
+            self._readings.commanded(now)
+        self._matcher.begin(query, now, window_s, command)
 
     def receive(self, timeout_s: float) -> JointState:
         """Replies until every motor has answered or timeout_s passed; 0 only drains (never blocks)."""
@@ -398,29 +341,9 @@ class MotorBus:
 
     def state(self) -> JointState:
         """The latest state without reading the bus."""
-        t = self.transmission
-        known = ~np.isnan(self._position)
-        unknown_joint = self._depends @ ~known > 0
-
-        def to_joint(values: np.ndarray, mapping: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
-            result = mapping(np.where(known, values, 0.0))
-            result[unknown_joint] = np.nan
-            return result
-
-        now = self._clock()
-        return JointState(
-            position=to_joint(self._position, t.motor_to_joint_position),
-            velocity=to_joint(self._velocity, t.motor_to_joint_velocity),
-            torque=to_joint(self._torque, t.motor_to_joint_torque),
-            temperature=self._temperature.copy(),
-            fault=self._fault.copy(),
-            age_s=now - self._replied_at,
-            mode=list(self._mode),
-            stamp=now,
-            command_gap_s=np.fmax(now - self._commanded_at, self._last_gap),
-            bad_readings=self._bad.copy(),
-            foreign_commands=self.foreign.describe(self.channels) if self.foreign.frames else None,
-        )
+        state = self._readings.joint_state(self._clock())
+        state.foreign_commands = self.foreign.describe(self.channels) if self.foreign.frames else None
+        return state
 
     def probe(self, timeout_s: float = 0.1, *, accept_unidentified: bool = False) -> dict[str, MotorInfo]:
         """Ask every motor for its firmware and hardware version, model and state; HalError, one line naming
@@ -429,13 +352,14 @@ class MotorBus:
         protocol, so that one running it is named for what it is."""
         identification = Identification(self.robot, self.table)
         self._listen_before_claiming()
-        before = self._replied_at.copy()
+        readings = self._readings
+        before = readings.replied_at.copy()
         self._begin_request(self.query, timeout_s, command=False)
         reports = identification.reports
         n = len(reports)
 
         def answered(i: int) -> bool:
-            reports[i].answered_state = bool(self._replied_at[i] > before[i])
+            reports[i].answered_state = bool(readings.replied_at[i] > before[i])
             return reports[i].complete
 
         self._identification = identification
@@ -460,7 +384,8 @@ class MotorBus:
         return {report.joint: MotorInfo(
             report.joint, report.port, report.motor_id, None if report.model is None else str(report.model),
             report.versions.get(VersionItem.FIRMWARE), report.versions.get(VersionItem.HARDWARE),
-            self._mode[i], int(self._fault[i]), describe_fault(int(self._fault[i])), float(self._temperature[i]),
+            readings.mode[i], int(readings.fault[i]), describe_fault(int(readings.fault[i])),
+            float(readings.temperature[i]),
         ) for i, report in enumerate(reports)}
 
     def _listen_before_claiming(self) -> None:
@@ -483,46 +408,6 @@ class MotorBus:
             self._transmit(port, arbitration_id, data)
 
     # ----------------------------------------------------------------------------------------------------
-    def _encode(self, command: JointCommand, query: Query) -> list[tuple[str, int, bytes]]:
-        if command.mode not in COMMAND_MODES:
-            raise ValueError(f"JointCommand.mode must be MIT, BRAKE or STOP, got {command.mode!r}")
-        frames: list[tuple[str, int, bytes]] = []
-        table, dtype = self.table, self.dtype
-        if command.mode is not Mode.MIT:
-            for port, indices in self._on_port.items():
-                ids = [self._ids[i] for i in indices]
-                if self.one_to_many:
-                    action = _ENABLE_ACTIONS[command.mode]
-                    frames.append((port, *encode_enable_many(action, ids, table=table, query=query)))
-                else:
-                    idle = MotorCommand(command.mode)
-                    frames += [(port, *encode_command(motor_id, idle, table=table, dtype=dtype, query=query))
-                               for motor_id in ids]
-            return frames
-        n = len(self.robot.joints)
-        arrays = [np.asarray(getattr(command, name), dtype=float)
-                  for name in ("position", "velocity", "torque", "kp", "kd")]
-        for name, values in zip(("position", "velocity", "torque", "kp", "kd"), arrays, strict=True):
-            if values.shape != (n,) or not np.isfinite(values).all():
-                raise ValueError(f"JointCommand.{name}: expected {n} finite values in model order, "
-                                 f"got {values}")
-        t = self.transmission
-        kp, kd = t.joint_to_motor_gains(arrays[3], arrays[4])
-        motor = np.stack([t.joint_to_motor_position(arrays[0]), t.joint_to_motor_velocity(arrays[1]),
-                          t.joint_to_motor_torque(arrays[2]), kp, kd], axis=1).tolist()
-        try:
-            for port, indices in self._on_port.items():
-                commands = {self._ids[i]: MotorCommand(Mode.MIT, *motor[i]) for i in indices}
-                if self.one_to_many:
-                    many = encode_mit_many(commands, table=table, query=query)
-                    frames += [(port, *frame) for frame in many]
-                else:
-                    frames += [(port, *encode_command(motor_id, mit, table=table, dtype=dtype, query=query))
-                               for motor_id, mit in commands.items()]
-        except ProtocolError as error:
-            raise ValueError(f"JointCommand does not encode: {error}") from None
-        return frames
-
     def _transmit(self, port: str, arbitration_id: int, data: bytes) -> None:
         bus = self._bus(port)
         message = can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=True, is_fd=self._fd,
@@ -614,62 +499,13 @@ class MotorBus:
     def _wall_stamp(self, timestamp: float) -> float:
         return self._clock() - (time.time() - timestamp)
 
-    def _match(self, query: Query, arrival: float) -> tuple[_Request | None, _Request | None]:
-        """The latest request of this layout sent before `arrival`, and the request after it (None: none)."""
-        after = None
-        for request in reversed(self._requests):
-            if request.query is query and request.sent_at <= arrival + _TIME_EPS:
-                return request, after
-            after = request
-        return None, None
-
     def _on_state(self, port: str, reply: MotorState, arrival: float) -> None:
         i = self._index[port, reply.motor_id]
         self.stats.received += 1
-        request, after = self._match(reply.query, arrival)
-        if request is None or request.seq < self._answered[i]:
-            self.stats.late += 1  # older than any request kept, or out of order: not this cycle's state
+        request = self._matcher.fresh(i, reply.query, arrival, self.stats)
+        if request is None:
             return
-        if request.seq == self._answered[i]:
-            self.stats.duplicates += 1
-            return
-        self._answered[i] = request.seq
-        if (arrival - request.sent_at > request.window_s + _TIME_EPS
-                or (after is not None and arrival >= after.sent_at - _TIME_EPS)):
-            self.stats.late += 1
-            return
-        if request is self._requests[-1]:
+        if request is self._matcher.latest:
             self._awaiting[i] = False
-        if not self._plausible(i, reply):
+        if not self._readings.record(i, reply, request.sent_at):
             self.stats.implausible += 1
-            self._bad[i] += 1
-            return
-        self._bad[i] = 0
-        if reply.position is not None:
-            self._position[i], self._velocity[i] = reply.position, reply.velocity
-            self._torque[i] = reply.torque
-        if reply.temperature is not None:
-            self._temperature[i] = reply.temperature
-        if reply.mode is not None:
-            self._mode[i] = reply.mode
-        self._fault[i] = reply.fault
-        self._replied_at[i] = request.sent_at
-
-    def _plausible(self, i: int, reply: MotorState) -> bool:
-        if reply.position is not None:
-            low, high = self._position_range[i]
-            if not (low <= reply.position <= high and abs(reply.velocity) <= self._velocity_limit[i]
-                    and math.isfinite(reply.torque)):
-                return False
-        cold, hot = PLAUSIBLE_TEMPERATURE_C
-        return reply.temperature is None or cold <= reply.temperature <= hot
-
-    def _motor_position_range(self) -> np.ndarray:
-        """(n, 2): each motor's shaft range over the joints' robot.yaml ranges widened by the margin; the
-        transmission is linear, so the extremes sit at the corners of the joint box."""
-        limits = np.array([j.position_limits for j in self.robot.joints])
-        low, high = limits[:, 0] - PLAUSIBLE_MARGIN_RAD, limits[:, 1] + PLAUSIBLE_MARGIN_RAD
-        matrix = self.transmission.joint_to_motor_matrix
-        ends = np.stack([matrix * low, matrix * high])
-        offset = self.transmission.zero_offset
-        return np.stack([ends.min(axis=0).sum(axis=1) + offset, ends.max(axis=0).sum(axis=1) + offset], axis=1)
