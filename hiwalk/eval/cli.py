@@ -29,16 +29,15 @@ from hiwalk.cli_args import (
     positive_int,
     positive_seconds,
 )
-from hiwalk.eval.config import RANDOMIZATION_LEVELS, TRIALS, EvalConfig
 from hiwalk.eval.errors import user_errors
-from hiwalk.eval.metrics import GAIT_SETTLE_S
+from hiwalk.eval.settings import DEFAULTS, GAIT_SETTLE_S, RANDOMIZATION_LEVELS, TRIALS
 from hiwalk.extras import missing_extra
 from hiwalk.outputs import default_output
 from hiwalk.shipped import DEFAULT_ROBOT_DIR
 from hiwalk.terrain.option import SPEC_HELP, terrain_option
 
-# The settings' schema (pydantic) is all --help loads: the run reader, the policy, the simulation and the plots
-# load in main(), after the arguments.
+# The settings' schema (pydantic), the run reader, the policy, the simulation and the plots load in main(),
+# after the arguments.
 
 grid_seconds = checked(float, lambda v: math.isfinite(v) and v > GAIT_SETTLE_S,
                        f"a number of seconds > {GAIT_SETTLE_S:g} (the settling time)")
@@ -52,7 +51,7 @@ def parser() -> OneLineParser:
                       epilog="\n".join(__doc__.split("\n")[1:]))
     p.add_argument("policy", nargs="?", type=Path, help="an exported ONNX policy")
     p.add_argument("--run", type=Path, metavar="RUN_FOLDER", help="score a deploy run folder instead")
-    defaults = EvalConfig()
+    defaults = DEFAULTS
     p.add_argument("--episodes", type=positive_int, default=defaults.episodes,
                    help=f"robots per trial, run as one batch (default {defaults.episodes})")
     p.add_argument("--seconds", type=positive_seconds, default=defaults.episode_s,
@@ -111,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
                 log.warning(f"hiwalk-eval: {args.run}: {note}")
             output = args.output or args.run / "eval"
         else:
+            from hiwalk.eval.config import EvalConfig
+
             cfg = EvalConfig(episodes=args.episodes, episode_s=args.seconds, seed=args.seed,
                              randomization=args.randomization, push_speed=args.push_speed,
                              walk_speed=args.walk_speed, grid_episodes=args.grid_episodes,

@@ -8,29 +8,30 @@ from typing import Literal
 from pydantic import Field
 
 from hiwalk.eval.errors import EvalError
-from hiwalk.eval.metrics import GAIT_SETTLE_S
+from hiwalk.eval.settings import DEFAULTS, GAIT_SETTLE_S, RANDOMIZATION_LEVELS, TRIALS
 from hiwalk.terrain.config import TerrainConfig
 from hiwalk.train.sections import Integer, Number, section
 
-TRIALS = ("random", "push", "coordination", "grid", "standing", "terrain")
-RANDOMIZATION_LEVELS = ("train", "off")
+__all__ = ["RANDOMIZATION_LEVELS", "TRIALS", "EvalConfig"]
 
 
 @section("eval", EvalError)
 class EvalConfig:
     """What hiwalk-eval runs: how many robots, for how long, on which seed and physics, and which trials."""
 
-    episodes: Integer = Field(100, ge=1, description="robots per trial (the push trial: per push speed)")
-    episode_s: Number = Field(20.0, gt=0, description="s, the random-command and coordination trials")
-    seed: Integer = Field(1000, ge=0, description="held-out seeds: training uses 0..")
-    randomization: Literal[RANDOMIZATION_LEVELS] = Field("train", description="training ranges, or the nominal model")
-    push_speed: Number = Field(1.0, ge=0, description="m/s, the push that push_survival scores")
-    walk_speed: Number = Field(0.4, description="m/s, the push, coordination and standing trials")
+    episodes: Integer = Field(DEFAULTS.episodes, ge=1, description="robots per trial (the push trial: per push speed)")
+    episode_s: Number = Field(DEFAULTS.episode_s, gt=0, description="s, the random-command and coordination trials")
+    seed: Integer = Field(DEFAULTS.seed, ge=0, description="held-out seeds: training uses 0..")
+    randomization: Literal[RANDOMIZATION_LEVELS] = Field(DEFAULTS.randomization,
+                                                         description="training ranges, or the nominal model")
+    push_speed: Number = Field(DEFAULTS.push_speed, ge=0, description="m/s, the push that push_survival scores")
+    walk_speed: Number = Field(DEFAULTS.walk_speed, description="m/s, the push, coordination and standing trials")
     grid_episodes: Integer | None = Field(None, ge=1, description="robots per grid point; None: episodes // 5")
-    grid_s: Number = Field(10.0, gt=GAIT_SETTLE_S, description="s each grid command is held, scored after settling")
+    grid_s: Number = Field(DEFAULTS.grid_s, gt=GAIT_SETTLE_S,
+                           description="s each grid command is held, scored after settling")
     trials: tuple[Literal[TRIALS], ...] = Field(TRIALS, min_length=1, description="the trials to run")
     terrain: TerrainConfig | None = Field(None, description="ground of the first five trials; None: the plane")
-    terrain_s: Number = Field(10.0, gt=GAIT_SETTLE_S, description="s, each command of the terrain trial")
+    terrain_s: Number = Field(DEFAULTS.terrain_s, gt=GAIT_SETTLE_S, description="s, each command of the terrain trial")
 
     @property
     def robots_per_grid_point(self) -> int:

@@ -17,7 +17,6 @@ if TYPE_CHECKING:
     from hiwalk.eval.rollout import Rollout
 
 TRACKING_SETTLE_S = 1.0   # tracking is scored this long after the start and after each command change
-GAIT_SETTLE_S = 2.0       # the gait is scored this long after walking starts
 
 
 def fall_rate(fell: np.ndarray) -> float:

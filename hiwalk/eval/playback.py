@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hiwalk.eval.errors import EvalError
-from hiwalk.eval.metrics import GAIT_SETTLE_S, gait_metrics_over, tracking_metrics
+from hiwalk.eval.metrics import gait_metrics_over, tracking_metrics
 from hiwalk.eval.rollout import (
     env_config,
     fallback_notice,
@@ -25,6 +25,7 @@ from hiwalk.eval.rollout import (
     rollout,
 )
 from hiwalk.eval.segments import Segment
+from hiwalk.eval.settings import GAIT_SETTLE_S
 from hiwalk.eval.trials import EvalReport, Traces, tracking_traces
 from hiwalk.eval.video import VIDEO_FPS, Track
 from hiwalk.eval.viewer import LiveViewer

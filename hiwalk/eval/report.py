@@ -21,7 +21,6 @@ from hiwalk.deploy.telemetry import read_cycles, read_events, read_meta
 from hiwalk.eval.errors import EvalError
 from hiwalk.eval.metrics import (
     GAIT_METRICS,
-    GAIT_SETTLE_S,
     cycle_mean,
     gait_metrics,
     mean_tracking_error,
@@ -29,6 +28,7 @@ from hiwalk.eval.metrics import (
     steps_since_change,
     tracking_mask,
 )
+from hiwalk.eval.settings import GAIT_SETTLE_S
 from hiwalk.eval.trials import FLOORS, EvalReport, Traces
 from hiwalk.plotting import pyplot
 from hiwalk.train.config import GaitConfig

@@ -31,7 +31,6 @@ from hiwalk.eval.command_space import effort_metrics, grid_points, grid_tracking
 from hiwalk.eval.config import TRIALS, EvalConfig
 from hiwalk.eval.errors import EvalError
 from hiwalk.eval.metrics import (
-    GAIT_SETTLE_S,
     fall_rate,
     gait_metrics_over,
     steps_of,
@@ -47,6 +46,7 @@ from hiwalk.eval.rollout import (
     randomization_settings,
     rollout,
 )
+from hiwalk.eval.settings import GAIT_SETTLE_S
 from hiwalk.eval.terrain_trials import TERRAIN_FLOORS, terrain_trial
 from hiwalk.policy import PolicyMetadata
 from hiwalk.robot import Robot, load_robot

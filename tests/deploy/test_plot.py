@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from hiwalk.deploy.loop import LoopConfig
-from hiwalk.deploy.plot import main, plot_run
+from hiwalk.deploy.plot import main
+from hiwalk.deploy.run_plots import plot_run
 from hiwalk.deploy.telemetry import CYCLES_DIR, read_cycles
 
 

@@ -16,7 +16,7 @@ import pytest
 
 from hiwalk.deploy.cli import main
 from hiwalk.deploy.loop import STATES, TRIP_CAUSES, LoopConfig
-from hiwalk.deploy.plot import plot_run
+from hiwalk.deploy.run_plots import plot_run
 from hiwalk.deploy.safety import SafetyConfig, TripCause
 from hiwalk.deploy.session import EXIT_CODES, Session, SessionError
 from hiwalk.deploy.state_machine import EndReason, Event, State
