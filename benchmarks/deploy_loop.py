@@ -1,7 +1,7 @@
 """The deploy loop's timing in real time with the MuJoCo mock, over N seconds of walking.
 
     .venv/bin/python benchmarks/deploy_loop.py [--seconds 60] [--policy policies/hi_lstm.onnx] [--one-to-many]
-        [--mock-process] [--no-warm]
+        [--mock-process] [--no-warm] [--realtime-priority 0..98] [--cpu N]
 
 The session is `hiwalk-deploy --mock` (real time): one cycle per 20 ms; the mock simulates each period in the
 loop's thread before the clock sleeps to the period's start, so its physics is measured apart from the loop.
@@ -117,6 +117,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="hiwalk-mock in its own process over python-can's UDP bus: the loop as on the robot")
     parser.add_argument("--no-warm", action="store_true", help="the loop without its warm-up of the policy")
     parser.add_argument("--max-tilt", type=float, default=SafetyConfig.max_tilt_rad)
+    parser.add_argument("--realtime-priority", type=int, default=None,
+                        help="SCHED_FIFO priority (default robot.yaml's; 0: the default scheduler)")
+    parser.add_argument("--cpu", type=int, default=None, help="pin the loop to this core")
     args = parser.parse_args(argv)
 
     with tempfile.TemporaryDirectory() as scratch:
@@ -135,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
             runs=Path(scratch) / "runs", safety=replace(SafetyConfig(), max_tilt_rad=args.max_tilt),
             loop=LoopConfig(ramp_min_s=ramp_s, duration_s=0.02 + ramp_s + stand_s + args.seconds,
                             warm_policy=not args.no_warm),
+            realtime_priority=args.realtime_priority, cpu=args.cpu,
         )
         session = Session(options)
         mock_time: list[float] = []
@@ -156,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
             ending = session.run()
             wall = time.monotonic() - started
             behind_s = session.timing().get("mock_behind_s", 0.0)  # the in-process mock's only
+            realtime = session.realtime.line() if session.realtime is not None else "real time: not asked"
         finally:
             session.close("finished", None)
             if mock_process is not None:
@@ -181,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"deploy loop, real time with {where}: {walking.sum()} walking cycles "
           f"({walked_s:.1f} s) of {len(walking)}, session {wall:.1f} s wall, ended: {ending} ({cause})")
     print(f"policy {policy.name}, bus {'one-to-many' if args.one_to_many else 'one frame per motor'}, "
-          f"warm-up {'off' if args.no_warm else 'on'}")
+          f"warm-up {'off' if args.no_warm else 'on'}; {realtime}")
     print(f"{'ms':<14}{'p50':>10}{'p99':>10}{'max':>10}")
     print(row("own work", ms["work"]))
     print(row("response", ms["response"]))

@@ -17,7 +17,7 @@ ROBOT_SIDE = (
     "hiwalk.hal.bus", "hiwalk.hal.imu", "hiwalk.hal.protocol", "hiwalk.hal.transmission", "hiwalk.hal.yesense",
     "hiwalk.deploy.cli", "hiwalk.deploy.session", "hiwalk.deploy.loop", "hiwalk.deploy.safety",
     "hiwalk.deploy.telemetry", "hiwalk.deploy.commands", "hiwalk.deploy.clock", "hiwalk.deploy.state_machine",
-    "hiwalk.deploy.plot",
+    "hiwalk.deploy.plot", "hiwalk.deploy.signals", "hiwalk.deploy.realtime", "hiwalk.hal.bus_guard",
 )
 
 

@@ -10,6 +10,7 @@ import sys
 import threading
 
 from hiwalk.cli_args import OneLineParser, add_verbosity, checked, configure_logging, positive_seconds
+from hiwalk.deploy.realtime import RealtimeRequest, acquire, release
 from hiwalk.extras import missing_extra
 from hiwalk.hal.bus import INTERFACES, expand_channels, socketcan_missing
 from hiwalk.hal.errors import HalError
@@ -36,6 +37,10 @@ def parser() -> OneLineParser:
     p.add_argument("--imu-rate", type=checked(float, lambda v: math.isfinite(v) and v > 0, "a rate in Hz > 0"),
                    default=500.0, help="IMU frames per second (at most one per physics step)")
     p.add_argument("--seconds", type=positive_seconds, default=None, help="stop after this long (default: Ctrl-C)")
+    p.add_argument("--realtime-priority", type=int, choices=range(99), metavar="0..98",
+                   help="SCHED_FIFO priority of the simulation, with its memory locked (default robot.yaml "
+                        "control.realtime_priority; 0: the default scheduler): a mock behind the wall clock "
+                        "starves the deploy beside it")
     add_verbosity(p)
     return p
 
@@ -84,6 +89,10 @@ def main(argv: list[str] | None = None) -> int:
     timer = threading.Timer(args.seconds, stop.set) if args.seconds is not None else None
     if timer is not None:
         timer.start()
+    # Before the host speaks: locking the memory of a loaded MuJoCo takes longer than a probe waits.
+    priority = robot.realtime_priority if args.realtime_priority is None else args.realtime_priority
+    grant = acquire(RealtimeRequest(priority=priority))
+    log.info(f"hiwalk-mock: {grant.line()}")
     wiring = ", ".join(f"{port}={channel}" for port, channel in mock.channels.items())
     log.info(f"hiwalk-mock: {robot.name} ({args.initial}) answering on {args.interface} {wiring}; Ctrl-C stops")
     try:
@@ -92,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
             log.info(f"hiwalk-mock: a host spoke; simulating from {mock.sim_time:.2f} s")
             mock.run_realtime(stop)
     finally:
+        release(grant)
         mock.close()
         if timer is not None:
             timer.cancel()
