@@ -20,6 +20,8 @@ import shutil
 import signal
 import statistics
 import subprocess
+import threading
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -116,12 +118,11 @@ def _signal_case(signum: int, state: State) -> WorldCase:
 
 def _fill(folder: Path) -> None:
     """Write filler until the file system says ENOSPC."""
-    with (folder / "filler").open("wb") as filler:
+    with (folder / "filler").open("wb", buffering=0) as filler:  # unbuffered: closing it writes nothing
         for size in (1 << 20, 1 << 12, 1):
             with contextlib.suppress(OSError):
                 while True:
                     filler.write(b"\0" * size)
-                    filler.flush()
 
 
 @contextlib.contextmanager
@@ -189,12 +190,26 @@ def _second_controller_case(mid_session: bool) -> WorldCase:
             if loop.machine.state is State.DAMP and not damp_at:
                 damp_at.append(loop.cycle_index)
 
+        stop = threading.Event()
+
+        def controller() -> None:  # already there before the start: a frame every 10 ms, as the Hi's loop sends
+            while not stop.wait(0.01):
+                intruder.send(frame)
+
+        sender = threading.Thread(target=controller, daemon=True)
         try:
             if not mid_session:
-                intruder.send(frame)  # already there before the start
-            with _each_cycle(hook):
-                code = run_session(options)
+                sender.start()
+                time.sleep(0.1)
+                with _each_cycle(lambda loop: None):
+                    code = run_session(options)
+            else:
+                with _each_cycle(hook):
+                    code = run_session(options)
         finally:
+            stop.set()
+            if sender.is_alive():
+                sender.join()
             intruder.shutdown()
         if not mid_session:
             meta = _run_meta(runs)
