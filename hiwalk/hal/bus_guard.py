@@ -19,8 +19,9 @@ from dataclasses import dataclass, field
 from hiwalk.hal.protocol import ProtocolError, parse_id
 
 _ECHOES = 256  # frames a port sends before their echoes are back: a few cycles of 23 motors
-# Longer than two periods of any controller's cycle at 50 Hz or faster (the Hi's own loop sends every 10 ms).
-LISTEN_BEFORE_CLAIM_S = 0.05
+# Longer than one period of any controller at 50 Hz or faster (the Hi's own loop sends every 10 ms: 3 frames a
+# motor in this time); short, because a robot standing at zero torque sags meanwhile.
+LISTEN_BEFORE_CLAIM_S = 0.03
 
 
 @dataclass

@@ -34,7 +34,9 @@ ACCEPTED = {
 @pytest.mark.parametrize(("identities", "override"), ACCEPTED.values(), ids=ACCEPTED.keys())
 def test_the_whole_deploy_runs_on_each_firmware_the_probe_accepts(policy_path, tmp_path, identities, override):
     options = quick_options(policy_path, tmp_path, mock_identities=identities, accept_unidentified_motors=override,
-                            loop=LoopConfig(ramp_min_s=0.6, damp_hold_s=0.06, duration_s=2.5))
+                            # 3 s: the unidentified probe waits out its timeouts and the listen before it (30 ms),
+                            # the standing robot sagging at zero torque meanwhile: a longer ramp
+                            loop=LoopConfig(ramp_min_s=0.6, damp_hold_s=0.06, duration_s=3.0))
     assert run_session(options) == EXIT_CODES["finished"]
     [folder] = tmp_path.iterdir()
     meta, events = read_meta(folder), read_events(folder)
