@@ -32,7 +32,7 @@ from hiwalk.deploy.telemetry import (
     write_meta,
 )
 from hiwalk.extras import missing_extra
-from hiwalk.hal.bus import INTERFACES, REPLY_WINDOW_S, UDP_REPLY_TIMEOUT_S, MotorBus, expand_channels
+from hiwalk.hal.bus import INTERFACES, REPLY_WINDOW_S, UDP_REPLY_TIMEOUT_S, MotorBus, MotorInfo, expand_channels
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
 from hiwalk.hal.protocol import Fault
@@ -288,38 +288,11 @@ class Session:
         self.policy(np.zeros(self.policy.metadata.obs_dim, np.float32))
         self.policy.reset()
         if latched:  # last, so that the motors' watchdog, armed by the STOP, is fed by the loop right after
-            self._clear_timeouts(latched)
-        self._go_real_time()
+            self.infos = clear_latched_timeouts(self, latched)
+        if not self.options.lockstep:  # on the wall clock only: lockstep keeps no time
+            self.realtime = go_real_time(self.robot, self.options, log)
+            self._meta["realtime"] = self.realtime.record()
         self.loop.begin()
-
-    def _clear_timeouts(self, latched: list[str]) -> None:
-        """--clear-timeouts: STOP (zero torque, as PASSIVE commands) acknowledges a latched command timeout;
-        the probe must then find no fault at all."""
-        assert self.loop is not None and self.log is not None and self.bus is not None
-        self.loop.bus.send(self.safety.passive())
-        self.log.event(0.0, "timeouts_cleared", joints=latched)
-        _log.info(f"hiwalk-deploy: --clear-timeouts: STOP sent to acknowledge the latched command timeout of "
-                  f"{', '.join(latched)}")
-        try:
-            self.infos = self.bus.probe(accept_unidentified=self.options.accept_unidentified_motors)
-        except HalError as exc:
-            raise SessionError("hardware", str(exc)) from None
-        faulted = [f"{name}: {info.fault_text}" for name, info in self.infos.items() if info.fault]
-        if faulted:
-            raise SessionError("hardware", f"motor faults after --clear-timeouts: {'; '.join(faulted)}; "
-                                           "power-cycle or reboot the motors before deploying")
-
-    def _go_real_time(self) -> None:
-        """SCHED_FIFO, locked memory, a core (realtime.py): asked for on the wall clock only."""
-        options = self.options
-        if options.lockstep:
-            return
-        priority = self.robot.realtime_priority if options.realtime_priority is None else options.realtime_priority
-        self.realtime = acquire(RealtimeRequest(priority=priority, cpu=options.cpu))
-        _log.info(f"hiwalk-deploy: {self.realtime.line()}")
-        assert self.log is not None
-        self.log.event(0.0, "realtime", **self.realtime.record())
-        self._meta["realtime"] = self.realtime.record()
 
     def run(self) -> str:
         """Cycles until the session ends; the EXIT_CODES key for how it ended."""
@@ -372,13 +345,8 @@ class Session:
             self._heap_frozen = False
 
     def safety_in_force(self) -> dict[str, Any]:
-        """Every safety value this session runs with (robot.yaml's and the safety layer's), each checked against
-        its safe range when it loaded: printed at the start, recorded in meta.json."""
-        robot, balance = self.robot, self.robot.stance_balance
-        return {"policy_rate_hz": robot.policy_rate_hz, "command_timeout_ms": robot.can.command_timeout_ms,
-                "max_motor_age_ms": round(self.safety.max_motor_age_s * 1e3, 3), **asdict(self.options.safety),
-                "command_limits": robot.command_limits,
-                "stance_balance": None if balance is None else balance.model_dump()}
+        """Every safety value this session runs with (printed at the start, recorded in meta.json)."""
+        return safety_in_force(self.robot, self.safety, self.options.safety)
 
     def timing(self) -> dict[str, Any]:
         """The loop's timing summary; with the real-time mock also how far it fell behind the wall clock."""
@@ -387,3 +355,40 @@ class Session:
         if isinstance(self.clock, RealTimeClock) and self.mock is not None:
             summary["mock_behind_s"] = self.clock.stretched_s
         return summary
+
+
+def safety_in_force(robot: Robot, layer: SafetyLayer, config: SafetyConfig) -> dict[str, Any]:
+    """robot.yaml's and the safety layer's values, each checked against its safe range when it loaded."""
+    balance = robot.stance_balance
+    return {"policy_rate_hz": robot.policy_rate_hz, "command_timeout_ms": robot.can.command_timeout_ms,
+            "max_motor_age_ms": round(layer.max_motor_age_s * 1e3, 3), **asdict(config),
+            "command_limits": robot.command_limits,
+            "stance_balance": None if balance is None else balance.model_dump()}
+
+
+def clear_latched_timeouts(session: Session, latched: list[str]) -> dict[str, MotorInfo]:
+    """--clear-timeouts: STOP (zero torque, as PASSIVE commands) acknowledges a latched command timeout; the
+    probe that follows must find no fault at all. Its motor infos."""
+    assert session.loop is not None and session.log is not None and session.bus is not None
+    session.loop.bus.send(session.safety.passive())
+    session.log.event(0.0, "timeouts_cleared", joints=latched)
+    _log.info(f"hiwalk-deploy: --clear-timeouts: STOP sent to acknowledge the latched command timeout of "
+              f"{', '.join(latched)}")
+    try:
+        infos = session.bus.probe(accept_unidentified=session.options.accept_unidentified_motors)
+    except HalError as exc:
+        raise SessionError("hardware", str(exc)) from None
+    faulted = [f"{name}: {info.fault_text}" for name, info in infos.items() if info.fault]
+    if faulted:
+        raise SessionError("hardware", f"motor faults after --clear-timeouts: {'; '.join(faulted)}; "
+                                       "power-cycle or reboot the motors before deploying")
+    return infos
+
+
+def go_real_time(robot: Robot, options: SessionOptions, log: RunLog) -> RealtimeGrant:
+    """SCHED_FIFO, locked memory, a core (realtime.py); one line and an event say what was granted."""
+    priority = robot.realtime_priority if options.realtime_priority is None else options.realtime_priority
+    grant = acquire(RealtimeRequest(priority=priority, cpu=options.cpu))
+    _log.info(f"hiwalk-deploy: {grant.line()}")
+    log.event(0.0, "realtime", **grant.record())
+    return grant
