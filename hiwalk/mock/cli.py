@@ -35,6 +35,9 @@ def parser() -> OneLineParser:
     p.add_argument("--initial", default="standing", choices=INITIAL_POSES)
     p.add_argument("--imu-rate", type=checked(float, lambda v: math.isfinite(v) and v > 0, "a rate in Hz > 0"),
                    default=500.0, help="IMU frames per second (at most one per physics step)")
+    p.add_argument("--actuators", metavar="FILE",
+                   help="the motors' model (YAML: armature, damping, frictionloss, gain scales, delay, torque-speed "
+                        "envelope per motor model or joint; hiwalk-sysid's identified.yaml; default robot.yaml's)")
     p.add_argument("--seconds", type=positive_seconds, default=None, help="stop after this long (default: Ctrl-C)")
     add_verbosity(p)
     return p
@@ -64,7 +67,14 @@ def main(argv: list[str] | None = None) -> int:
         log.error(f"hiwalk-mock: {error}")
         return 2
     check_timing(p, args, robot)
+    from hiwalk.mock.actuators import ActuatorFileError, ActuatorModel
     from hiwalk.mock.robot import MockRobot  # MuJoCo loads here, after the arguments
+
+    try:
+        actuators = ActuatorModel.from_file(args.actuators, robot) if args.actuators else None
+    except ActuatorFileError as error:
+        log.error(f"hiwalk-mock: --actuators {error}")
+        return 2
 
     try:
         if args.interface == "socketcan":
@@ -72,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
             if missing:
                 raise HalError(missing)
         mock = MockRobot(robot, interface=args.interface, channels=expand_channels(robot, args.can),
-                         physics_dt=args.physics_dt, initial=args.initial, imu_rate_hz=args.imu_rate)
+                         physics_dt=args.physics_dt, initial=args.initial, imu_rate_hz=args.imu_rate,
+                         actuators=actuators)
         mock.open()
     except (HalError, ValueError) as error:
         log.error(f"hiwalk-mock: {error}")
@@ -85,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     if timer is not None:
         timer.start()
     wiring = ", ".join(f"{port}={channel}" for port, channel in mock.channels.items())
+    log.info(f"hiwalk-mock: motors: {mock.actuators.describe(robot)}")
     log.info(f"hiwalk-mock: {robot.name} ({args.initial}) answering on {args.interface} {wiring}; Ctrl-C stops")
     try:
         # A robot standing with its motors off falls within a second: it is held until a host speaks.

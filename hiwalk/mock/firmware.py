@@ -73,6 +73,9 @@ class MotorFirmware:
         self.torque = np.zeros(n)  # what the last step applied
         self.temperature = np.full(n, AMBIENT_TEMPERATURE)
         self._law = np.zeros((5, n))  # the coefficients the modes give, laid out like _target
+        # The motor model (hiwalk.mock.actuators): the gains the motor really applies, its speed envelope.
+        self.kp_scale, self.kd_scale = np.ones(n), np.ones(n)
+        self.no_load_speed = np.full(n, math.inf)
         self._watchdog_s = math.inf  # no motor can time out before this
         self._stale = True  # _law and _watchdog_s need recomputing
 
@@ -111,6 +114,13 @@ class MotorFirmware:
     def set_zero(self, i: int, encoder_position: float) -> None:
         self.zero[i] = encoder_position
 
+    def set_motor_model(self, kp_scale: np.ndarray, kd_scale: np.ndarray, no_load_speed: np.ndarray) -> None:
+        """Gain errors (each mode's kp and kd scaled) and the torque-speed envelope: driving along its motion a
+        motor gives at most torque_limit (1 - |v| / no_load_speed), braking it the whole limit (as training)."""
+        self.kp_scale, self.kd_scale = np.asarray(kp_scale, float), np.asarray(kd_scale, float)
+        self.no_load_speed = np.asarray(no_load_speed, float)
+        self._stale = True
+
     def step(self, encoder_position: np.ndarray, velocity: np.ndarray, now: float) -> np.ndarray:
         """The torque every motor applies for the next physics step."""
         if self._stale:
@@ -122,7 +132,13 @@ class MotorFirmware:
                 self._refresh()
         p, v, tff, kp, kd = self._law
         torque = kp * (p - (encoder_position - self.zero)) + kd * (v - velocity) + tff
-        self.torque = np.minimum(np.maximum(torque, -self.torque_limits), self.torque_limits)
+        limit = self.torque_limits
+        if np.isfinite(self.no_load_speed).any():
+            driving = np.minimum(limit, limit * np.maximum(1.0 - np.abs(velocity) / self.no_load_speed, 0.0))
+            self.torque = np.clip(torque, -np.where(velocity < 0, driving, limit),
+                                  np.where(velocity > 0, driving, limit))
+        else:
+            self.torque = np.minimum(np.maximum(torque, -limit), limit)
         return self.torque
 
     def _refresh(self) -> None:
@@ -131,6 +147,8 @@ class MotorFirmware:
         driving = self._mit & ~self.timed_out & (self.injected_fault == 0)
         self._law = np.where(driving, self._target, 0.0)
         self._law[4, braking] = BRAKE_DAMPING
+        self._law[3] *= self.kp_scale
+        self._law[4] *= self.kd_scale
         deadlines = (self.last_command_s + self.timeout_s)[~self.timed_out]
         deadlines = deadlines[~np.isnan(deadlines)]
         # A little early: step() decides with the exact test, as now - last > timeout.

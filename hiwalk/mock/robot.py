@@ -67,6 +67,7 @@ from hiwalk.hal.protocol import (
     parse_id,
 )
 from hiwalk.hal.transmission import Transmission
+from hiwalk.mock.actuators import ActuatorModel, DelayLine
 from hiwalk.mock.firmware import FirmwareIdentity, MotorFirmware
 from hiwalk.mock.poses import HANGING_HEIGHT, INITIAL_POSES
 from hiwalk.robot import Robot
@@ -122,9 +123,11 @@ class MockRobot:
         imu_gyro_noise: float = 0.0,
         imu_accel_noise: float = 0.0,
         identities: Mapping[str, FirmwareIdentity] | None = None,
+        actuators: ActuatorModel | None = None,
     ) -> None:
         """`identities`: joint name -> what that motor's firmware reports (the others: robot.yaml's model and
-        the oldest firmware robot.yaml's table accepts, in the current layouts)."""
+        the oldest firmware robot.yaml's table accepts, in the current layouts); `actuators`: the motor model
+        (hiwalk.mock.actuators; None: robot.yaml's)."""
         if initial not in INITIAL_POSES:
             raise ValueError(f"MockRobot initial={initial!r}: expected one of {', '.join(INITIAL_POSES)}")
         if not physics_dt > 0:
@@ -141,17 +144,21 @@ class MockRobot:
         self.stats = MockStats()
         self.table = firmware_table(robot.can.firmware)
         self.transmission = Transmission(robot)
+        self.actuators = actuators if actuators is not None else ActuatorModel.defaults(robot)
         self.model = self._build_model(initial)
         self.data = mujoco.MjData(self.model)
         self._joint_qpos = np.array([self.model.joint(j.name).qposadr[0] for j in robot.joints])
         self._joint_dof = np.array([self.model.joint(j.name).dofadr[0] for j in robot.joints])
         self._actuators = np.array([self.model.actuator(j.name).id for j in robot.joints])
+        self.actuators.apply_to_model(self.model, self._joint_dof)
         self._reset(initial)
 
         models = [j.motor.model for j in robot.joints]
-        self.firmware = MotorFirmware(np.array([m.torque_limit for m in models]),
-                                      np.array([m.velocity_limit for m in models]),
+        self.firmware = MotorFirmware(self.actuators["torque_limit"], np.array([m.velocity_limit for m in models]),
                                       robot.can.command_timeout_ms / 1000.0)
+        self.firmware.set_motor_model(self.actuators["kp_scale"], self.actuators["kd_scale"],
+                                      self.actuators["no_load_speed"])
+        self._in_transit = DelayLine(self.actuators["delay_s"], physics_dt)
         self._motor_ids = [j.motor.id for j in robot.joints]
         self._ports = [j.motor.port for j in robot.joints]
         self._index = {(j.motor.port, j.motor.id): i for i, j in enumerate(robot.joints)}
@@ -196,8 +203,7 @@ class MockRobot:
         model = spec.compile()
         model.opt.timestep = self.physics_dt
         # Pure torque motors: the firmware computes the torque, MuJoCo applies it.
-        joint_limits = self.transmission.motor_torque_limits_in_joint_space(
-            np.array([j.motor.model.torque_limit for j in self.robot.joints]))
+        joint_limits = self.transmission.motor_torque_limits_in_joint_space(self.actuators["torque_limit"])
         for joint, limit in zip(self.robot.joints, joint_limits, strict=True):
             actuator = model.actuator(joint.name)
             actuator.gainprm[:] = 0.0
@@ -299,6 +305,9 @@ class MockRobot:
                     continue
                 self._on_frame(port, message, now)
         self._send_due(now)
+        for i, command in self._in_transit.due(now):
+            if not self.firmware.command(i, command, now):
+                self.stats.refused += 1
         torque = self.firmware.step(self._encoder, self._motor_velocity, now)
         self.data.ctrl[self._actuators] = self.transmission.motor_to_joint_torque(torque)
         self.firmware.temperature += self.faults.temperature_ramp_c_per_s * self.physics_dt
@@ -370,7 +379,9 @@ class MockRobot:
             self.stats.bad_frames += 1
 
     def _command(self, i: int, command: MotorCommand, now: float, query: Query, reply_type: DataType) -> None:
-        if not self.firmware.command(i, command, now):
+        if self._in_transit.delays(i):  # the motor model's transport delay: it acts later, it answers now
+            self._in_transit.push(i, command, now)
+        elif not self.firmware.command(i, command, now):
             self.stats.refused += 1
         self._reply(i, query, reply_type, now)
 

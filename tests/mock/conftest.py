@@ -15,6 +15,7 @@ from hiwalk.hal.bus import JointCommand, JointState, MotorBus
 from hiwalk.hal.imu import CanImu
 from hiwalk.hal.protocol import Mode
 from hiwalk.mock import MockFaults, MockRobot
+from hiwalk.mock.actuators import ActuatorModel
 from hiwalk.robot import Robot, load_robot
 
 _ROBOT = load_robot()
@@ -71,9 +72,10 @@ def _rig(
     faults: MockFaults | None = None,
     bus_robot: Robot = _ROBOT,
     one_to_many: bool = False,
+    actuators: ActuatorModel | None = None,
 ) -> Iterator[Rig]:
     channels = _private_channels()
-    mock = MockRobot(_ROBOT, channels=channels, initial=initial, faults=faults)
+    mock = MockRobot(_ROBOT, channels=channels, initial=initial, faults=faults, actuators=actuators)
     imu = CanImu(clock=lambda: mock.sim_time)
     bus = MotorBus(bus_robot, interface="virtual", channels=channels, clock=lambda: mock.sim_time, imu=imu,
                    wait=lambda _: mock.advance(mock.physics_dt), one_to_many=one_to_many, stamp=lambda t: t)
@@ -83,7 +85,7 @@ def _rig(
 
 @pytest.fixture
 def make_rig() -> Callable[..., AbstractContextManager[Rig]]:
-    """`with make_rig(initial, faults, bus_robot, one_to_many) as rig:` for a differently configured rig."""
+    """`with make_rig(initial, faults, bus_robot, one_to_many, actuators) as rig:` for a differently configured rig."""
     return _rig
 
 
