@@ -31,12 +31,14 @@ from pathlib import Path
 
 from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging, in_range, positive_seconds
 from hiwalk.deploy.commands import KeyboardCommand
+from hiwalk.deploy.excitation import SIGNALS, ExcitationConfig
 from hiwalk.deploy.loop import DeployLoop
 from hiwalk.deploy.safety import SafetyConfig
 from hiwalk.deploy.session import DEFAULT_POLICY, EXIT_CODES, Session, SessionError, SessionOptions
 from hiwalk.deploy.state_machine import EndReason, Event, Schedule, State
 from hiwalk.deploy.telemetry import DEFAULT_RUNS_DIR
 from hiwalk.hal.bus import INTERFACES
+from hiwalk.mock.poses import INITIAL_POSES
 from hiwalk.robot import DEFAULT_ROBOT_DIR
 
 log = logging.getLogger("hiwalk.deploy.cli")  # by name: the module also runs as __main__
@@ -212,6 +214,17 @@ def parser() -> argparse.ArgumentParser:
                         "vx, vy, wz; time from the start of walking), or 'keyboard'")
     p.add_argument("--mock", action="store_true", help="run the MuJoCo mock robot in this process")
     p.add_argument("--lockstep", action="store_true", help="with --mock: simulated time, as fast as possible")
+    p.add_argument("--initial", choices=INITIAL_POSES, default="standing",
+                   help="with --mock: how the simulated robot starts (hanging: the pelvis held in the air)")
+    p.add_argument("--actuators", type=Path, metavar="FILE",
+                   help="with --mock: the simulated motors' model (YAML: armature, damping, frictionloss, gain "
+                        "scales, delay, torque-speed envelope per motor model or joint; hiwalk-sysid's "
+                        "identified.yaml; default robot.yaml's)")
+    p.add_argument("--excite", nargs="?", const="multisine", choices=SIGNALS,
+                   help="system identification, the robot hung: the joints follow a multisine (default) or "
+                        "chirps around the default pose instead of the policy, then rest (docs/sysid.md)")
+    p.add_argument("--excite-time", type=positive_seconds, default=ExcitationConfig.duration_s,
+                   help=f"with --excite: seconds of excitation (default {ExcitationConfig.duration_s:g})")
     p.add_argument("--one-to-many", action="store_true", help="one MIT frame per six motors (fewer frames)")
     p.add_argument("--duration", type=positive_seconds,
                    help="end the session after this many seconds: come to rest (zero command, sit down, "
@@ -263,6 +276,8 @@ def main(argv: list[str] | None = None) -> int:
         runs=args.runs, policy_digest=args.policy_digest, safety=safety,
         loop=replace(defaults.loop, duration_s=args.duration),
         accept_unidentified_motors=args.accept_unidentified_motors,
+        mock_initial=args.initial, mock_actuators=args.actuators,
+        excite=None if args.excite is None else ExcitationConfig(signal=args.excite, duration_s=args.excite_time),
     )
     return run_session(options)
 

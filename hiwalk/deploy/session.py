@@ -18,6 +18,7 @@ import numpy as np
 
 from hiwalk.deploy.clock import ControlClock, LockstepClock, RealTimeClock
 from hiwalk.deploy.commands import CommandError, CommandSource, command_source
+from hiwalk.deploy.excitation import ExcitationCommand, ExcitationConfig, ExcitationDriver
 from hiwalk.deploy.loop import MODES, STATES, TRIP_CAUSES, DeployLoop, LoopConfig, PolicyDriver, cycle_fields
 from hiwalk.deploy.safety import SafeBus, SafetyConfig, SafetyLayer
 from hiwalk.deploy.state_machine import EndReason, Schedule
@@ -40,6 +41,7 @@ from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, load_robot
 from hiwalk.shipped import POLICIES
 
 if TYPE_CHECKING:  # the mock loads MuJoCo: imported with --mock only, never on the robot
+    from hiwalk.mock.actuators import ActuatorModel
     from hiwalk.mock.firmware import FirmwareIdentity
     from hiwalk.mock.robot import MockFaults, MockRobot
 
@@ -83,6 +85,8 @@ class SessionOptions:
     mock_identities: dict[str, FirmwareIdentity] = field(default_factory=dict)  # joint -> what its motor reports
     seed: int = 0
     accept_unidentified_motors: bool = False  # motors whose firmware reports no version or model may move
+    mock_actuators: Path | None = None  # --actuators: the mock's motor model file (None: robot.yaml's)
+    excite: ExcitationConfig | None = None  # --excite: the excitation drives the joints instead of the policy
 
 
 def _simulated_stamp(timestamp: float) -> float:
@@ -132,6 +136,7 @@ class Session:
                              else {port: port for port in self.robot.can.ports})
         except HalError as exc:
             raise SessionError("usage", str(exc)) from None
+        self.actuators = self._mock_actuators()
         self.interface = options.interface or ("virtual" if options.mock else "socketcan")
         if self.interface not in INTERFACES:
             raise SessionError("usage", f"--interface {self.interface}: expected one of "
@@ -148,6 +153,19 @@ class Session:
         self._meta: dict[str, Any] = {}
         self._heap_frozen = False
 
+    def _mock_actuators(self) -> ActuatorModel | None:
+        path = self.options.mock_actuators
+        if path is None:
+            return None
+        if not self.options.mock:
+            raise SessionError("usage", "--actuators needs --mock (it is the simulated robot's motor model)")
+        from hiwalk.mock.actuators import ActuatorFileError, ActuatorModel
+
+        try:
+            return ActuatorModel.from_file(path, self.robot)
+        except ActuatorFileError as exc:
+            raise SessionError("usage", f"--actuators {exc}") from None
+
     # ----------------------------------------------------------------------------------------------------
     def open(self) -> None:
         options, robot = self.options, self.robot
@@ -158,14 +176,17 @@ class Session:
         gc.freeze()
         self._heap_frozen = True
         try:
-            self.commands = command_source(options.command)
+            self.commands = (command_source(options.command) if options.excite is None
+                             else ExcitationCommand(options.excite.duration_s))
         except CommandError as exc:
             raise SessionError("usage", str(exc)) from None
         try:
             self.folder = new_run_folder(options.runs)
         except OSError as exc:
             raise SessionError("usage", f"--runs {options.runs}: cannot make a run folder ({exc})") from None
-        self.log = RunLog(self.folder, cycle_fields(len(robot.joints), len(robot.policy_joints)))
+        driver = (PolicyDriver(robot, self.policy, self.spec) if options.excite is None
+                  else ExcitationDriver(robot, options.excite))
+        self.log = RunLog(self.folder, cycle_fields(len(robot.joints), len(driver.index)))
         self._meta = {
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "robot": robot.name,
             "robot_dir": robot.directory, "description_hash": robot.description_hash,
@@ -179,6 +200,11 @@ class Session:
             "joint_names": robot.joint_names, "policy_joint_names": robot.policy_joint_names,
             "states": [s.value for s in STATES], "modes": [m.value for m in MODES],
             "trip_causes": [None if c is None else c.value for c in TRIP_CAUSES],
+            "excitation": None if options.excite is None else asdict(options.excite),
+            "action_joint_names": None if options.excite is None else robot.joint_names,
+            "mock_actuators": None if self.actuators is None else {
+                "file": self.actuators.source, **{k: v.tolist() for k, v in self.actuators.values.items()}},
+            "mock_initial": options.mock_initial if options.mock else None,
         }
         write_meta(self.folder, self._meta)
         period = 1.0 / robot.policy_rate_hz
@@ -187,7 +213,7 @@ class Session:
 
             self.mock = MockRobot(robot, interface=self.interface, channels=self.channels,
                                   faults=options.mock_faults, seed=options.seed, initial=options.mock_initial,
-                                  identities=options.mock_identities)
+                                  identities=options.mock_identities, actuators=self.actuators)
         if options.lockstep:
             if self.mock is None:
                 raise SessionError("usage", "--lockstep needs --mock (it steps the simulated robot)")
@@ -215,7 +241,6 @@ class Session:
         except HalError as exc:
             raise SessionError("hardware", str(exc)) from None
         schedule = Schedule(passive_s=options.passive_time, stand_s=options.stand_time, rest_s=options.rest_time)
-        driver = PolicyDriver(robot, self.policy, self.spec)
         self.loop = DeployLoop(robot, driver, SafeBus(self.bus), self.imu, self.safety, self.clock,
                                self.commands, self.log, schedule, options.loop)
 

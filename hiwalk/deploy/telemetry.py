@@ -222,7 +222,8 @@ def read_run(folder: Path) -> tuple[dict[str, Any], dict[str, np.ndarray], list[
     if not cycles:
         return meta, cycles, events
     widths = {**dict.fromkeys(PER_JOINT_FIELDS, len(names["joint_names"])),
-              "action": len(names["policy_joint_names"]), **VECTOR_FIELDS}
+              # an excitation run (--excite) acts on every joint and names them
+              "action": len(meta.get("action_joint_names") or names["policy_joint_names"]), **VECTOR_FIELDS}
     rows = len(next(iter(cycles.values())))
     for name in ("time", "state"):
         if name not in cycles:
