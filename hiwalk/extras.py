@@ -13,6 +13,7 @@ EXTRA_MODULES = {
     "train": ("mujoco", "torch", "rsl_rl", "tensordict", "onnx"),
     "gpu": ("mujoco", "torch", "rsl_rl", "tensordict", "onnx", "warp", "mujoco_warp"),
     "wandb": ("mujoco", "torch", "rsl_rl", "tensordict", "onnx", "wandb"),
+    "sysid": ("mujoco", "scipy", "absl", "matplotlib"),
 }
 
 

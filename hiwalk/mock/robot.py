@@ -151,6 +151,7 @@ class MockRobot:
         self._joint_dof = np.array([self.model.joint(j.name).dofadr[0] for j in robot.joints])
         self._actuators = np.array([self.model.actuator(j.name).id for j in robot.joints])
         self.actuators.apply_to_model(self.model, self._joint_dof)
+        mujoco.mj_setConst(self.model, self.data)  # armature enters the derived constants (friction's softness)
         self._reset(initial)
 
         models = [j.motor.model for j in robot.joints]

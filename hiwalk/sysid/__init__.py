@@ -1,0 +1,8 @@
+"""System identification of the motors from the robot's own run folders (`hiwalk-sysid`, docs/sysid.md).
+
+With mujoco.sysid: `parameters` declares what is fitted (per motor model: armature, damping, friction loss, gain,
+delay) as its Parameters with bounds and spec modifiers, `runs` reads the run folders into its trajectories,
+`rollouts` simulates the hung robot under the logged targets, `residuals` compares the simulation with the log,
+`identify` runs its optimiser and its confidence intervals, `report` writes identified.yaml and the plots. Every
+module but `runs` loads MuJoCo; `hiwalk.sysid.cli` imports them after parsing its arguments.
+"""

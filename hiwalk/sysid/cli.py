@@ -1,0 +1,106 @@
+"""hiwalk-sysid: identify the motors (armature, damping, friction loss, gain, delay per motor model) from the run
+folders of a hung robot's excitation (hiwalk-deploy --excite) with mujoco.sysid; writes identified.yaml and
+report.png (docs/sysid.md)."""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+from hiwalk.cli_args import OneLineParser, add_verbosity, checked, configure_logging, positive_seconds
+from hiwalk.extras import missing_extra
+from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot
+
+log = logging.getLogger("hiwalk.sysid.cli")
+TERM_CHOICES = ("armature", "damping", "frictionloss", "gain", "delay")
+
+
+def _terms(text: str) -> tuple[str, ...]:
+    terms = tuple(t.strip() for t in text.split(",") if t.strip())
+    unknown = [t for t in terms if t not in TERM_CHOICES]
+    if unknown or not terms:
+        raise ValueError(f"expected a comma-separated subset of {', '.join(TERM_CHOICES)}, got {text!r}")
+    return terms
+
+
+def parser() -> OneLineParser:
+    """hiwalk-sysid's arguments."""
+    p = OneLineParser(prog="hiwalk-sysid", description=__doc__.split(":", 1)[1].strip())
+    p.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="hiwalk-deploy run folders (--excite)")
+    p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+    p.add_argument("--out", type=Path, help="where identified.yaml and report.png go (default: the first RUN/sysid)")
+    p.add_argument("--terms", type=checked(_terms, lambda v: True, "terms"), default=TERM_CHOICES,
+                   help=f"what to fit, per motor model (default all: {','.join(TERM_CHOICES)})")
+    p.add_argument("--physics-dt", type=positive_seconds, default=0.001,
+                   help="the simulation's step: the motors' PD rate as the fit models it (the mock's step)")
+    p.add_argument("--seconds", type=positive_seconds, help="use only the first SECONDS of each run")
+    p.add_argument("--warm-start", type=positive_seconds, default=5.0,
+                   help="seconds of each run the fit first converges on, before refining on all of it")
+    p.add_argument("--iterations", type=checked(int, lambda v: v >= 1, "an integer >= 1"), default=2,
+                   help="optimiser iterations on all of the data after the warm start")
+    add_verbosity(p)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """hiwalk-sysid: fit, write identified.yaml and report.png, print where."""
+    p = parser()
+    args = p.parse_args(argv)
+    configure_logging(args.log_level)
+    if missing := missing_extra("sysid"):
+        log.error(f"hiwalk-sysid: {missing}")
+        return 2
+    try:
+        robot = load_robot(args.robot)
+    except RobotConfigError as error:
+        log.error(f"hiwalk-sysid: {error}")
+        return 2
+    from hiwalk.sysid.runs import RunError, read_segment
+
+    try:
+        segments = [read_segment(run, robot).window(args.seconds) for run in args.runs]
+    except RunError as error:
+        log.error(f"hiwalk-sysid: {error}")
+        return 2
+    stale = [s.name for s in segments if s.description_hash != robot.description_hash]
+    if stale:
+        log.error(f"hiwalk-sysid: run {stale[0]} was recorded with another robot description (hash differs from "
+                  f"{args.robot}'s)")
+        return 2
+    out = args.out or args.runs[0] / "sysid"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        log.error(f"hiwalk-sysid: --out {out}: cannot make it ({error})")
+        return 2
+    from hiwalk.sysid.identify import identify  # MuJoCo loads here, after the arguments
+    from hiwalk.sysid.report import (
+        IDENTIFIED_FILE,
+        REPORT_FILE,
+        identified_record,
+        write_identified,
+        write_report,
+    )
+
+    seconds = sum(s.times[-1] - s.times[0] for s in segments)
+    log.info(f"hiwalk-sysid: fitting {', '.join(args.terms)} per motor model to {seconds:.0f} s of "
+             f"{len(segments)} run(s)")
+    progress = sys.stderr if args.log_level <= logging.DEBUG else None
+    fit = identify(robot, segments, physics_dt=args.physics_dt, terms=args.terms, warm_start_s=args.warm_start,
+                   refine_iters=args.iterations, progress=progress)
+    record = identified_record(fit, robot, [str(r) for r in args.runs], args.physics_dt)
+    write_identified(out / IDENTIFIED_FILE, record)
+    write_report(out / REPORT_FILE, fit, robot)
+    for model, values in fit.values.items():
+        log.info(f"  {model}: " + ", ".join(f"{k} {v:.5g} ± {fit.intervals[model].get(k, 0.0):.2g}"
+                                           for k, v in values.items() if k in args.terms))
+    rms = record["identification"]["position_rms_rad"]
+    log.info(f"hiwalk-sysid: position RMS {rms['before'] * 1e3:.3f} -> {rms['after'] * 1e3:.3f} mrad "
+             f"({rms['before'] / max(rms['after'], 1e-12):.1f}x) in {fit.seconds:.0f} s; "
+             f"{out / IDENTIFIED_FILE}, {out / REPORT_FILE}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
