@@ -61,6 +61,8 @@ def _train_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-iterations", type=int, help="train until this iteration (whole run, resumes "
                                                            "included)")
     parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+    parser.add_argument("--identified", type=Path, metavar="FILE",
+                        help="hiwalk-sysid's identified.yaml: the motor randomisation's centres (docs/sysid.md)")
     parser.add_argument("--backend", choices=("mujoco_batch", "warp"),
                         help="physics: MuJoCo's CPU batch or MuJoCo Warp, hiwalk[gpu] (default: the config's, "
                              "mujoco_batch)")
@@ -145,6 +147,12 @@ def _resolve_run(args: argparse.Namespace, robot: Robot) -> tuple[TrainConfig, P
         cfg = apply_overrides(cfg, [f"runner.device={args.device}"])
     if args.logger is not None:
         cfg = apply_overrides(cfg, [f"runner.logger={args.logger}"])
+    if args.identified is not None:
+        from hiwalk.train.identified import read_identified, with_identified
+
+        if args.resume:
+            raise ConfigError(f"--identified applies to new runs: {run_dir} keeps the centres it started with")
+        cfg = with_identified(cfg, read_identified(args.identified, robot), robot)
     if world_size > 1 and cfg.runner.device.startswith("cuda"):
         # torchrun: each process its own GPU, as rsl-rl's multi-GPU training expects
         cfg = apply_overrides(cfg, [f"runner.device=cuda:{os.getenv('LOCAL_RANK', '0')}"])

@@ -161,6 +161,8 @@ class RandomizationConfig:
     init_base_lin_vel: Number = Field(0.1, ge=0, description="m/s, each axis")
     init_base_ang_vel: Number = Field(0.1, ge=0, description="rad/s, each axis")
     init_base_yaw: Number = Field(math.pi, ge=0, le=math.pi, description="rad, heading drawn in [-this, this]")
+    identified: dict[str, Number] = Field(default_factory=dict, description=(
+        "MODEL.TERM: hiwalk-sysid's motors, the centres the motor draws go around (hiwalk-train --identified)"))
 
 
 @section("algorithm")

@@ -19,6 +19,7 @@ import torch
 from hiwalk.robot import Robot
 from hiwalk.train.backend import PhysicsBackend
 from hiwalk.train.config import ConfigError, RandomizationConfig
+from hiwalk.train.identified import apply_identified
 
 FREE_JOINT_DOFS = 6
 TORSIONAL_CONDIM = 4   # MuJoCo's contact dimension with torsional friction
@@ -44,6 +45,7 @@ def simulation_model(robot: Robot, cfg: RandomizationConfig, physics_timestep: f
         model = spec.compile()
         model.geom_condim[foot_geoms(model, robot)] = TORSIONAL_CONDIM
     model.opt.timestep = physics_timestep
+    apply_identified(model, robot, cfg.identified)
     return model
 
 
@@ -192,7 +194,8 @@ class DomainRandomizer:
         armature[:, dofs] *= self.joint_armature_scale[env_ids][:, self._motors.joint_model].double()
         set_field("dof_armature", env_ids, armature)
         frictionloss = per_env("dof_frictionloss")
-        frictionloss[:, dofs] = self.joint_frictionloss[env_ids, None].double()
+        # added to the nominal friction loss: hi.xml's 0, or hiwalk-sysid's (randomization.identified)
+        frictionloss[:, dofs] += self.joint_frictionloss[env_ids, None].double()
         set_field("dof_frictionloss", env_ids, frictionloss)
         # masses, inertias, CoM and armature feed mj_setConst's derived quantities
         self._backend.update_constants(env_ids)
