@@ -97,8 +97,8 @@ def main(argv: list[str] | None = None) -> int:
                                            for k, v in values.items() if k in args.terms))
     rms = record["identification"]["position_rms_rad"]
     log.info(f"hiwalk-sysid: position RMS {rms['before'] * 1e3:.3f} -> {rms['after'] * 1e3:.3f} mrad "
-             f"({rms['before'] / max(rms['after'], 1e-12):.1f}x) in {fit.seconds:.0f} s; "
-             f"{out / IDENTIFIED_FILE}, {out / REPORT_FILE}")
+             f"({rms['before'] / max(rms['after'], 1e-12):.1f}x) in {fit.seconds:.0f} s "
+             f"({fit.cpu_seconds:.0f} s of CPU); {out / IDENTIFIED_FILE}, {out / REPORT_FILE}")
     return 0
 
 

@@ -32,7 +32,8 @@ class Fit:
     position_rms_after: np.ndarray
     traces: list[dict[str, np.ndarray]]  # per segment: times, measured, before, after positions (k, n)
     iterations: int
-    seconds: float
+    seconds: float  # wall time of the fit
+    cpu_seconds: float  # every thread's CPU time: what the fit costs on a machine shared with other work
 
 
 def _sequences(robot: Robot, segments: Sequence[Segment], physics_dt: float) -> sysid.ModelSequences:
@@ -76,7 +77,7 @@ def identify(robot: Robot, segments: Sequence[Segment], *, physics_dt: float = 0
     values at a fraction of the cost), then `refine_iters` iterations on all of it."""
     output = progress or io.StringIO()
     params = fit_parameters(robot, terms)
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     if warm_start_s is not None and max(s.times[-1] - s.times[0] for s in segments) > warm_start_s:
         _, warm_fn = _residual_fn(robot, [s.window(warm_start_s) for s in segments], physics_dt, threads)
         warm, _ = sysid.optimize(params, warm_fn, optimizer="mujoco", verbose=False, max_iters=max_iters,
@@ -86,7 +87,7 @@ def identify(robot: Robot, segments: Sequence[Segment], *, physics_dt: float = 0
     _, residual_fn = _residual_fn(robot, segments, physics_dt, threads)
     fitted, result = sysid.optimize(params, residual_fn, optimizer="mujoco", verbose=False, max_iters=max_iters,
                                     eps=FD_STEP, output=output)
-    seconds = time.perf_counter() - started
+    seconds, cpu_seconds = time.perf_counter() - started, time.process_time() - cpu_started
     residuals, _, _ = residual_fn(fitted.as_vector(), fitted)
     _, half_widths = sysid.calculate_intervals(residuals, result.jac)
 
@@ -110,4 +111,4 @@ def identify(robot: Robot, segments: Sequence[Segment], *, physics_dt: float = 0
         intervals[model] = {name: float(half_widths[names.index(parameter_name(model, name))])
                             * TERMS[name].scale(motor) for name in terms}
     return Fit(si_values(fitted, robot), intervals, si_values(nominal_params, robot), rms("before"), rms("after"),
-               traces, len(result.extras.get("objective", [])), seconds)
+               traces, len(result.extras.get("objective", [])), seconds, cpu_seconds)

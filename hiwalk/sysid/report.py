@@ -31,6 +31,7 @@ def identified_record(fit: Fit, robot: Robot, runs: list[str], physics_dt: float
             "position_rms_rad": {"before": round(float(np.sqrt(np.mean(fit.position_rms_before**2))), 7),
                                  "after": round(float(np.sqrt(np.mean(fit.position_rms_after**2))), 7)},
             "iterations": fit.iterations, "seconds": round(fit.seconds, 1),
+            "cpu_seconds": round(fit.cpu_seconds, 1),
             "delay_meaning": "from a logged cycle to its target acting, as the log sees it (the loop's latency)",
         },
     }
