@@ -105,3 +105,17 @@ def test_the_speed_envelope_takes_torque_away_at_speed():
         firmware.command(i, MotorCommand(Mode.MIT, position=0.0, velocity=0.0, torque=100.0, kp=0.0, kd=0.0), 0.0)
     torque = firmware.step(np.zeros(2), np.array([10.0, -10.0]), 0.0)
     np.testing.assert_allclose(torque, [5.0, 10.0])  # driving along its motion at half the no-load speed: half
+
+
+def test_the_commands_refuse_a_bad_actuator_file_in_one_line(tmp_path, caplog):
+    from hiwalk.deploy.cli import main as deploy
+    from hiwalk.mock.cli import main as mock
+
+    path = _write(tmp_path, 'motors:\n  "5047_36": {damping: fast}\n')
+    assert mock(["--can", "vcan0", "--actuators", str(path)]) == 2
+    assert deploy(["--mock", "--lockstep", "--actuators", str(path), "--runs", str(tmp_path / "runs")]) == 2
+    assert deploy(["--actuators", str(path), "--runs", str(tmp_path / "runs")]) == 2  # not the mock
+    lines = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
+    assert len(lines) == 3 and all("\n" not in line for line in lines)
+    assert f"{path}: motors.5047_36.damping" in lines[0] and f"{path}: motors.5047_36.damping" in lines[1]
+    assert "--actuators needs --mock" in lines[2]
