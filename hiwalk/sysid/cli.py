@@ -37,8 +37,8 @@ def parser() -> OneLineParser:
     p.add_argument("--seconds", type=positive_seconds, help="use only the first SECONDS of each run")
     p.add_argument("--warm-start", type=positive_seconds, default=5.0,
                    help="seconds of each run the fit first converges on, before refining on all of it")
-    p.add_argument("--iterations", type=checked(int, lambda v: v >= 1, "an integer >= 1"), default=2,
-                   help="optimiser iterations on all of the data after the warm start")
+    p.add_argument("--iterations", type=checked(int, lambda v: v >= 1, "an integer >= 1"), default=1,
+                   help="optimiser iterations on all of the data after the warm start (which comes most of the way)")
     add_verbosity(p)
     return p
 

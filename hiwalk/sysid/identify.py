@@ -21,6 +21,8 @@ from hiwalk.sysid.runs import Segment
 from hiwalk.sysid.wire import wire_targets
 
 FD_STEP = 1e-3  # fit units: finite differences well above the solver's tolerance (friction loss is a constraint)
+# relative step at which the optimiser stops: the iterations after it changed the values by less than 0.01 %
+STEP_TOLERANCE = 1e-4
 
 
 @dataclass(frozen=True)
@@ -72,7 +74,7 @@ def _residual_fn(robot: Robot, segments: Sequence[Segment], physics_dt: float, t
 
 def identify(robot: Robot, segments: Sequence[Segment], *, physics_dt: float = 0.001,
              terms: tuple[str, ...] = tuple(TERMS), warm_start_s: float | None = 10.0, max_iters: int = 20,
-             refine_iters: int = 3, threads: int | None = None, progress: io.TextIOBase | None = None) -> Fit:
+             refine_iters: int = 1, threads: int | None = None, progress: io.TextIOBase | None = None) -> Fit:
     """Fit `terms` per motor model: first on each segment's first `warm_start_s` (most of the way from robot.yaml's
     values at a fraction of the cost), then `refine_iters` iterations on all of it."""
     output = progress or io.StringIO()
@@ -81,20 +83,19 @@ def identify(robot: Robot, segments: Sequence[Segment], *, physics_dt: float = 0
     if warm_start_s is not None and max(s.times[-1] - s.times[0] for s in segments) > warm_start_s:
         _, warm_fn = _residual_fn(robot, [s.window(warm_start_s) for s in segments], physics_dt, threads)
         warm, _ = sysid.optimize(params, warm_fn, optimizer="mujoco", verbose=False, max_iters=max_iters,
-                                 eps=FD_STEP, output=output)
+                                 eps=FD_STEP, xtol=STEP_TOLERANCE, output=output)
         params.update_from_vector(warm.as_vector())
         max_iters = refine_iters
     _, residual_fn = _residual_fn(robot, segments, physics_dt, threads)
     fitted, result = sysid.optimize(params, residual_fn, optimizer="mujoco", verbose=False, max_iters=max_iters,
-                                    eps=FD_STEP, output=output)
+                                    eps=FD_STEP, xtol=STEP_TOLERANCE, output=output)
     seconds, cpu_seconds = time.perf_counter() - started, time.process_time() - cpu_started
-    residuals, _, _ = residual_fn(fitted.as_vector(), fitted)
+    residuals, after, _ = residual_fn(fitted.as_vector(), fitted)
     _, half_widths = sysid.calculate_intervals(residuals, result.jac)
 
     nominal_params = params.copy()
     nominal_params.update_from_vector(_nominal_vector(params, robot))
     _, before, measured = residual_fn(nominal_params.as_vector(), nominal_params)
-    _, after, _ = residual_fn(fitted.as_vector(), fitted)
     n = len(robot.joints)
     # one list per segment, one entry per candidate (here one)
     traces = [{"times": m[0].times, "measured": m[0].data[:, :n], "before": b[0].data[:, :n],
