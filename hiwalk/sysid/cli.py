@@ -13,7 +13,7 @@ from hiwalk.extras import missing_extra
 from hiwalk.robot import DEFAULT_ROBOT_DIR, RobotConfigError, load_robot
 
 log = logging.getLogger("hiwalk.sysid.cli")
-TERM_CHOICES = ("armature", "damping", "frictionloss", "gain", "delay")
+TERM_CHOICES = ("armature", "damping", "frictionloss", "gain", "delay")  # FIT_TERMS' names, without loading MuJoCo
 
 
 def _terms(text: str) -> tuple[str, ...]:
@@ -75,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         log.error(f"hiwalk-sysid: --out {out}: cannot make it ({error})")
         return 2
     from hiwalk.sysid.identify import identify  # MuJoCo loads here, after the arguments
+    from hiwalk.sysid.parameters import TERMS
     from hiwalk.sysid.report import (
         IDENTIFIED_FILE,
         REPORT_FILE,
@@ -93,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     write_identified(out / IDENTIFIED_FILE, record)
     write_report(out / REPORT_FILE, fit, robot)
     for model, values in fit.values.items():
-        log.info(f"  {model}: " + ", ".join(f"{k} {v:.5g} ± {fit.intervals[model].get(k, 0.0):.2g}"
+        log.info(f"  {model}: " + ", ".join(f"{k} {v:.5g} ± {fit.intervals[model][k]:.2g} {TERMS[k].unit}".rstrip()
                                            for k, v in values.items() if k in args.terms))
     rms = record["identification"]["position_rms_rad"]
     log.info(f"hiwalk-sysid: position RMS {rms['before'] * 1e3:.3f} -> {rms['after'] * 1e3:.3f} mrad "

@@ -14,7 +14,14 @@ from mujoco import sysid
 
 from hiwalk.robot import Robot
 from hiwalk.sysid.model import actuator_order, hanging_spec
-from hiwalk.sysid.parameters import TERMS, fit_parameters, motor_groups, parameter_name, si_values
+from hiwalk.sysid.parameters import (
+    TERMS,
+    fit_parameters,
+    motor_groups,
+    nominal_vector,
+    parameter_name,
+    si_values,
+)
 from hiwalk.sysid.residuals import JointResidual, signal_mapping
 from hiwalk.sysid.rollouts import HangingRollout, initial_state
 from hiwalk.sysid.runs import Segment
@@ -52,17 +59,6 @@ def _sequences(robot: Robot, segments: Sequence[Segment], physics_dt: float) -> 
         allow_missing_sensors=True)
 
 
-def _nominal_vector(params: sysid.ParameterDict, robot: Robot) -> np.ndarray:
-    """robot.yaml's motors in fit units (no delay beyond the log's own)."""
-    values = []
-    for model, joints in motor_groups(robot).items():
-        motor = joints[0].motor.model
-        si = {"armature": motor.armature, "damping": motor.damping, "frictionloss": motor.frictionloss,
-              "gain": 1.0, "delay": 0.0}
-        values += [si[name] / TERMS[name].scale(motor) for name in TERMS if parameter_name(model, name) in params]
-    return np.array(values)
-
-
 def _residual_fn(robot: Robot, segments: Sequence[Segment], physics_dt: float, threads: int | None
                  ) -> tuple[sysid.ModelSequences, object]:
     sequences = _sequences(robot, segments, physics_dt)
@@ -94,7 +90,7 @@ def identify(robot: Robot, segments: Sequence[Segment], *, physics_dt: float = 0
     _, half_widths = sysid.calculate_intervals(residuals, result.jac)
 
     nominal_params = params.copy()
-    nominal_params.update_from_vector(_nominal_vector(params, robot))
+    nominal_params.update_from_vector(nominal_vector(params, robot))
     _, before, measured = residual_fn(nominal_params.as_vector(), nominal_params)
     n = len(robot.joints)
     # one list per segment, one entry per candidate (here one)

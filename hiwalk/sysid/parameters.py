@@ -15,7 +15,7 @@ another torque) does so; kp and kd errors of their own cannot be told from dampi
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import mujoco
@@ -24,6 +24,9 @@ from mujoco import sysid
 
 from hiwalk.robot import Joint, MotorModel, Robot
 from hiwalk.sysid.wire import wire_gains
+
+Gains = Mapping[str, tuple[float, float]]  # joint -> (kp, kd) as the wire carries them
+Modifier = Callable[[mujoco.MjSpec, list[Joint], float, Gains], None]
 
 
 @dataclass(frozen=True)
@@ -35,7 +38,7 @@ class FitTerm:
     scale: Callable[[MotorModel], float]
     bounds: tuple[float, float]
     start: Callable[[MotorModel], float]  # in fit units
-    modify: Callable[[mujoco.MjSpec, list[Joint], float], None] | None  # SI value into the spec
+    modify: Modifier | None  # the SI value into the spec
     file_terms: tuple[str, ...]  # the actuator-file terms (hiwalk.mock.actuators) it gives
 
 
@@ -43,8 +46,8 @@ def _or(value: float, fallback: float) -> float:
     return value if value > 0 else fallback
 
 
-def _joint_field(field: str) -> Callable[[mujoco.MjSpec, list[Joint], float], None]:
-    def modify(spec: mujoco.MjSpec, joints: list[Joint], value: float) -> None:
+def _joint_field(field: str) -> Modifier:
+    def modify(spec: mujoco.MjSpec, joints: list[Joint], value: float, gains: Gains) -> None:
         for joint in joints:
             element = spec.joint(joint.name)
             if isinstance(getattr(element, field), np.ndarray):  # damping: the first of its coefficients
@@ -55,20 +58,13 @@ def _joint_field(field: str) -> Callable[[mujoco.MjSpec, list[Joint], float], No
     return modify
 
 
-def _gain(spec: mujoco.MjSpec, joints: list[Joint], value: float) -> None:
+def _gain(spec: mujoco.MjSpec, joints: list[Joint], value: float, gains: Gains) -> None:
     """Scales the gains the wire carries (modifiers rewrite the same spec: set, never multiply)."""
     for joint in joints:
         actuator = spec.actuator(joint.name)
-        kp, kd = _wire_gains(joint)
+        kp, kd = gains[joint.name]
         actuator.gainprm[0] = value * kp
         actuator.biasprm[1], actuator.biasprm[2] = -value * kp, -value * kd
-
-
-_GAINS: dict[str, tuple[float, float]] = {}
-
-
-def _wire_gains(joint: Joint) -> tuple[float, float]:
-    return _GAINS[joint.name]
 
 
 FIT_TERMS: tuple[FitTerm, ...] = (
@@ -100,8 +96,7 @@ def motor_groups(robot: Robot) -> dict[str, list[Joint]]:
 def fit_parameters(robot: Robot, terms: tuple[str, ...] = tuple(TERMS)) -> sysid.ParameterDict:
     """One Parameter per motor model and term, at its start; the terms not named are left at robot.yaml's."""
     params = sysid.ParameterDict()
-    _GAINS.update({j.name: (float(kp), float(kd)) for j, kp, kd in zip(robot.joints, *wire_gains(robot),
-                                                                        strict=True)})
+    gains = {j.name: (float(kp), float(kd)) for j, kp, kd in zip(robot.joints, *wire_gains(robot), strict=True)}
     for model, joints in motor_groups(robot).items():
         motor = joints[0].motor.model
         for name in terms:
@@ -111,7 +106,7 @@ def fit_parameters(robot: Robot, terms: tuple[str, ...] = tuple(TERMS)) -> sysid
             def modifier(spec: mujoco.MjSpec, param: sysid.Parameter, term: FitTerm = term,
                          joints: list[Joint] = joints, scale: float = scale) -> None:
                 if term.modify is not None:
-                    term.modify(spec, joints, float(param.value[0]) * scale)
+                    term.modify(spec, joints, float(param.value[0]) * scale, gains)
 
             start = float(np.clip(term.start(motor), *term.bounds))
             params.add(sysid.Parameter(parameter_name(model, name), start, term.bounds[0], term.bounds[1],
@@ -119,18 +114,32 @@ def fit_parameters(robot: Robot, terms: tuple[str, ...] = tuple(TERMS)) -> sysid
     return params
 
 
+def nominal(motor: MotorModel) -> dict[str, float]:
+    """robot.yaml's value of every term (SI): no gain error, no delay beyond the log's own."""
+    return {"armature": motor.armature, "damping": motor.damping, "frictionloss": motor.frictionloss,
+            "gain": 1.0, "delay": 0.0}
+
+
+def nominal_vector(params: sysid.ParameterDict, robot: Robot) -> np.ndarray:
+    """robot.yaml's motors in fit units, in the order of `params`."""
+    values = []
+    for model, joints in motor_groups(robot).items():
+        motor = joints[0].motor.model
+        values += [nominal(motor)[name] / TERMS[name].scale(motor) for name in TERMS
+                   if parameter_name(model, name) in params]
+    return np.array(values)
+
+
 def si_values(params: sysid.ParameterDict, robot: Robot) -> dict[str, dict[str, float]]:
     """model -> term -> value in SI units (robot.yaml's where the term was not fitted)."""
     out: dict[str, dict[str, float]] = {}
     for model, joints in motor_groups(robot).items():
         motor = joints[0].motor.model
-        nominal = {"armature": motor.armature, "damping": motor.damping, "frictionloss": motor.frictionloss,
-                   "gain": 1.0, "delay": 0.0}
         out[model] = {}
         for name, term in TERMS.items():
             key = parameter_name(model, name)
             out[model][name] = (float(params[key].value[0]) * term.scale(motor) if key in params
-                                else nominal[name])
+                                else nominal(motor)[name])
     return out
 
 

@@ -11,6 +11,7 @@ import yaml
 
 from hiwalk.robot import Robot
 from hiwalk.sysid.identify import Fit
+from hiwalk.sysid.parameters import FIT_TERMS
 
 IDENTIFIED_FILE = "identified.yaml"
 REPORT_FILE = "report.png"
@@ -18,8 +19,7 @@ REPORT_FILE = "report.png"
 
 def identified_record(fit: Fit, robot: Robot, runs: list[str], physics_dt: float) -> dict[str, Any]:
     """identified.yaml's content: the values as actuator-file terms, and how they were found."""
-    motors = {model: {"armature": v["armature"], "damping": v["damping"], "frictionloss": v["frictionloss"],
-                      "kp_scale": v["gain"], "kd_scale": v["gain"], "delay_s": v["delay"]}
+    motors = {model: {file_term: v[term.name] for term in FIT_TERMS for file_term in term.file_terms}
               for model, v in fit.values.items()}
     return {
         "motors": {m: {k: round(float(x), 7) for k, x in v.items()} for m, v in motors.items()},
