@@ -96,8 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     if timer is not None:
         timer.start()
     wiring = ", ".join(f"{port}={channel}" for port, channel in mock.channels.items())
-    log.info(f"hiwalk-mock: motors: {mock.actuators.describe(robot)}")
     log.info(f"hiwalk-mock: {robot.name} ({args.initial}) answering on {args.interface} {wiring}; Ctrl-C stops")
+    log.info(f"hiwalk-mock: motors: {mock.actuators.describe(robot)}")
     try:
         # A robot standing with its motors off falls within a second: it is held until a host speaks.
         if mock.wait_for_host(stop):
