@@ -98,8 +98,8 @@ def main() -> int:
     for model, truth in hidden.items():
         rows = [(term, truth[term], values[model][term], intervals[model][term]) for term in FLOORS]
         applied_delay = round(truth["delay_s"] / PHYSICS_DT) * PHYSICS_DT + PHYSICS_DT
-        rows.append(("gain", truth["kp_scale"], values[model]["kp_scale"], intervals[model]["gain"]))
-        rows.append(("delay_s", applied_delay, values[model]["delay_s"], intervals[model]["delay"]))
+        rows.append(("gain", truth["kp_scale"], values[model]["kp_scale"], intervals[model]["kp_scale"]))
+        rows.append(("delay_s", applied_delay, values[model]["delay_s"], intervals[model]["delay_s"]))
         for term, want, got, interval in rows:
             if term == "delay_s":
                 error, ok = f"{(got - want) * 1e3:+.2f} ms", abs(got - want) <= DELAY_FLOOR_S

@@ -19,15 +19,17 @@ REPORT_FILE = "report.png"
 
 def identified_record(fit: Fit, robot: Robot, runs: list[str], physics_dt: float) -> dict[str, Any]:
     """identified.yaml's content: the values as actuator-file terms, and how they were found."""
-    motors = {model: {file_term: v[term.name] for term in FIT_TERMS for file_term in term.file_terms}
-              for model, v in fit.values.items()}
+    def as_file_terms(per_model: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
+        return {model: {file_term: round(float(v[term.name]), 7) for term in FIT_TERMS if term.name in v
+                        for file_term in term.file_terms} for model, v in per_model.items()}
+
     return {
-        "motors": {m: {k: round(float(x), 7) for k, x in v.items()} for m, v in motors.items()},
+        "motors": as_file_terms(fit.values),
         "identification": {
             "robot": robot.name, "description_hash": robot.description_hash, "runs": runs,
             "physics_dt": physics_dt,
-            "intervals_95": {m: {k: round(float(x), 7) for k, x in v.items()} for m, v in fit.intervals.items()},
-            "robot_yaml": {m: {k: round(float(x), 7) for k, x in v.items()} for m, v in fit.nominal.items()},
+            "intervals_95": as_file_terms(fit.intervals),  # the fitted terms' half-widths
+            "robot_yaml": as_file_terms(fit.nominal),
             "position_rms_rad": {"before": round(float(np.sqrt(np.mean(fit.position_rms_before**2))), 7),
                                  "after": round(float(np.sqrt(np.mean(fit.position_rms_after**2))), 7)},
             "iterations": fit.iterations, "seconds": round(fit.seconds, 1),
