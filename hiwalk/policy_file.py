@@ -111,9 +111,12 @@ class GaitRecord(TypedDict):
     standing_clock: NotRequired[Literal["holds", "runs"]]  # FORMAT only (RUNNING_CLOCK_FORMAT: it runs)
 
 
-# `RandomizationConfig` as trained, a table of flags, numbers and [low, high] pairs; what each entry means is
-# the training config's to check when evaluation rebuilds the environment from it.
-RandomizationRecord = Annotated[dict[Name, bool | int | Finite | Pair], Field(max_length=64)]
+# `RandomizationConfig` as trained, a table of flags, numbers, [low, high] pairs and tables of numbers (the
+# identified motors' centres); what each entry means is the training config's to check when evaluation rebuilds
+# the environment from it.
+RandomizationRecord = Annotated[dict[Name, bool | int | Finite | Pair | Annotated[dict[Name, Finite],
+                                                                                  Field(max_length=64)]],
+                                Field(max_length=64)]
 
 
 @dataclass(frozen=True, config=ConfigDict(strict=True, extra="forbid"))

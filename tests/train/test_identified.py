@@ -51,3 +51,17 @@ def test_a_long_identified_delay_moves_the_latency_range(tmp_path):
 def test_an_identification_of_another_robot_description_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="description_hash"):
         read_identified(_identified(tmp_path, "0" * 64), ROBOT)
+
+
+def test_the_policy_record_carries_the_identified_centres(tmp_path):
+    import dataclasses
+    import json
+
+    from pydantic import TypeAdapter
+
+    from hiwalk.policy_file import RandomizationRecord
+
+    cfg = with_identified(preset("default"), read_identified(_identified(tmp_path), ROBOT), ROBOT)
+    table = json.loads(json.dumps(dataclasses.asdict(cfg.randomization)))  # as the export writes it
+    record = TypeAdapter(RandomizationRecord).validate_python(table)
+    assert record["identified"]["5047_36.frictionloss"] == 0.3
