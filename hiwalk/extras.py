@@ -14,6 +14,7 @@ EXTRA_MODULES = {
     "gpu": ("mujoco", "torch", "rsl_rl", "tensordict", "onnx", "warp", "mujoco_warp"),
     "wandb": ("mujoco", "torch", "rsl_rl", "tensordict", "onnx", "wandb"),
     "gamepad": ("evdev",),
+    "sysid": ("mujoco", "scipy", "absl", "matplotlib"),
 }
 
 

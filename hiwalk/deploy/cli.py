@@ -30,10 +30,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging, in_range, positive_seconds
-from hiwalk.deploy.command_names import DEFAULT_MAPPING, OPERATOR_SOURCES, shipped_mappings
+from hiwalk.deploy.command_names import DEFAULT_MAPPING, EXCITATION_S, OPERATOR_SOURCES, SIGNALS, shipped_mappings
 from hiwalk.deploy.safety_config import SAFE_RANGES, SafetyConfig
 from hiwalk.deploy.state_machine import Event, ExitCode, Schedule, State
 from hiwalk.hal.interfaces import INTERFACES
+from hiwalk.mock.poses import INITIAL_POSES
 from hiwalk.outputs import DEPLOY_RUNS_DIR
 from hiwalk.shipped import DEFAULT_POLICY, DEFAULT_ROBOT_DIR
 from hiwalk.terrain.option import SPEC_HELP, terrain_option
@@ -184,6 +185,17 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--mock", action="store_true", help="run the MuJoCo mock robot in this process")
     p.add_argument("--lockstep", action="store_true", help="with --mock: simulated time, as fast as possible")
     p.add_argument("--terrain", type=terrain_option, metavar="SPEC", help=f"with --mock: its ground, {SPEC_HELP}")
+    p.add_argument("--initial", choices=INITIAL_POSES, default="standing",
+                   help="with --mock: how the simulated robot starts (hanging: the pelvis held in the air)")
+    p.add_argument("--actuators", type=Path, metavar="FILE",
+                   help="with --mock: the simulated motors' model (YAML: armature, damping, frictionloss, gain "
+                        "scales, delay, torque-speed envelope per motor model or joint; hiwalk-sysid's "
+                        "identified.yaml; default robot.yaml's)")
+    p.add_argument("--excite", nargs="?", const="multisine", choices=SIGNALS,
+                   help="system identification, the robot hung: the joints follow a multisine (default) or "
+                        "chirps around the default pose instead of the policy, then rest (docs/sysid.md)")
+    p.add_argument("--excite-time", type=positive_seconds, default=EXCITATION_S,
+                   help=f"with --excite: seconds of excitation (default {EXCITATION_S:g})")
     p.add_argument("--one-to-many", action="store_true", help="one MIT frame per six motors (fewer frames)")
     p.add_argument("--duration", type=positive_seconds,
                    help="end the session after this many seconds: come to rest (zero command, sit down, "
@@ -228,6 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # argparse has printed the usage line
         return ExitCode.USAGE if exc.code else 0
     configure_logging(args.log_level)
+    from hiwalk.deploy.excitation import ExcitationConfig
     from hiwalk.deploy.gamepad import GamepadOptions
     from hiwalk.deploy.session import SessionOptions
 
@@ -249,6 +262,8 @@ def main(argv: list[str] | None = None) -> int:
         loop=replace(defaults.loop, duration_s=args.duration),
         accept_unidentified_motors=args.accept_unidentified_motors, mock_terrain=args.terrain,
         realtime_priority=args.realtime_priority, cpu=args.cpu, clear_timeouts=args.clear_timeouts,
+        mock_initial=args.initial, mock_actuators=args.actuators,
+        excite=None if args.excite is None else ExcitationConfig(signal=args.excite, duration_s=args.excite_time),
     )
     return run_session(options)
 

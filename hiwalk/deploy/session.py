@@ -19,6 +19,7 @@ import numpy as np
 
 from hiwalk.deploy.clock import ControlClock, LockstepClock, RealTimeClock
 from hiwalk.deploy.commands import CommandError, CommandSource, command_source
+from hiwalk.deploy.excitation import ExcitationCommand, ExcitationConfig, ExcitationDriver
 from hiwalk.deploy.gamepad import GamepadOptions
 from hiwalk.deploy.loop import MODES, STATES, TRIP_CAUSES, DeployLoop, LoopConfig, PolicyDriver, cycle_fields
 from hiwalk.deploy.realtime import RealtimeGrant, RealtimeRequest, acquire, release
@@ -45,6 +46,7 @@ from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, read_robot
 from hiwalk.shipped import DEFAULT_POLICY
 
 if TYPE_CHECKING:  # the mock loads MuJoCo: imported with --mock only, never on the robot
+    from hiwalk.mock.actuators import ActuatorModel
     from hiwalk.mock.firmware import FirmwareIdentity
     from hiwalk.mock.robot import MockFaults, MockRobot
     from hiwalk.terrain.config import TerrainConfig
@@ -91,6 +93,8 @@ class SessionOptions:
     realtime_priority: int | None = None  # SCHED_FIFO priority; None: robot.yaml's; 0: none (realtime.py)
     cpu: int | None = None  # pin the loop to this core
     clear_timeouts: bool = False  # STOP motors whose only fault is a latched command timeout, then probe again
+    mock_actuators: Path | None = None  # --actuators: the mock's motor model file (None: robot.yaml's)
+    excite: ExcitationConfig | None = None  # --excite: the excitation drives the joints instead of the policy
 
 
 def _simulated_stamp(timestamp: float) -> float:
@@ -140,6 +144,7 @@ class Session:
                              else {port: port for port in self.robot.can.ports})
         except HalError as exc:
             raise SessionError("usage", str(exc)) from None
+        self.actuators = self._mock_actuators()
         self.mock: MockRobot | None = None
         self.bus: MotorBus | None = None
         self.imu: ImuSource | None = None
@@ -154,6 +159,19 @@ class Session:
         self.realtime: RealtimeGrant | None = None
         self._meta_written = False  # meta.json holds its room: the ending can be written over it
 
+    def _mock_actuators(self) -> ActuatorModel | None:
+        path = self.options.mock_actuators
+        if path is None:
+            return None
+        if not self.options.mock:
+            raise SessionError("usage", "--actuators needs --mock (it is the simulated robot's motor model)")
+        from hiwalk.mock.actuators import ActuatorFileError, ActuatorModel
+
+        try:
+            return ActuatorModel.from_file(path, self.robot)
+        except ActuatorFileError as exc:
+            raise SessionError("usage", f"--actuators {exc}") from None
+
     # ----------------------------------------------------------------------------------------------------
     def open(self) -> None:
         options, robot = self.options, self.robot
@@ -164,13 +182,16 @@ class Session:
         gc.freeze()
         self._heap_frozen = True
         try:
-            self.commands = command_source(options.command, options.gamepad)
+            self.commands = (command_source(options.command, options.gamepad) if options.excite is None
+                             else ExcitationCommand(options.excite.duration_s))
         except CommandError as exc:
             raise SessionError("usage", str(exc)) from None
         try:
             self.folder = new_run_folder(options.runs)
         except OSError as exc:
             raise SessionError("usage", f"--runs {options.runs}: cannot make a run folder ({exc})") from None
+        driver = (PolicyDriver(robot, self.policy, self.spec) if options.excite is None
+                  else ExcitationDriver(robot, options.excite))
         self._meta = {
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "robot": robot.name,
             "robot_dir": robot.directory, "description_hash": robot.description_hash,
@@ -184,12 +205,17 @@ class Session:
             "joint_names": robot.joint_names, "policy_joint_names": robot.policy_joint_names,
             "states": [s.value for s in STATES], "modes": [m.value for m in MODES],
             "trip_causes": [None if c is None else c.value for c in TRIP_CAUSES],
+            "excitation": None if options.excite is None else asdict(options.excite),
+            "action_joint_names": None if options.excite is None else robot.joint_names,
+            "mock_actuators": None if self.actuators is None else {
+                "file": self.actuators.source, **{k: v.tolist() for k, v in self.actuators.values.items()}},
+            "mock_initial": options.mock_initial if options.mock else None,
         }
         try:
             # meta.json first, with room for its ending: the record a full disk leaves is still read whole.
             write_meta(self.folder, self._meta)
             self._meta_written = True
-            self.log = RunLog(self.folder, cycle_fields(len(robot.joints), len(robot.policy_joints)))
+            self.log = RunLog(self.folder, cycle_fields(len(robot.joints), len(driver.index)))
         except OSError as exc:
             raise SessionError("usage", f"--runs {options.runs}: cannot write the run folder {self.folder} "
                                         f"({exc.strerror or exc}): nothing moved") from None
@@ -199,7 +225,8 @@ class Session:
 
             self.mock = MockRobot(robot, interface=self.interface, channels=self.channels,
                                   faults=options.mock_faults, seed=options.seed, initial=options.mock_initial,
-                                  identities=options.mock_identities, terrain=options.mock_terrain)
+                                  identities=options.mock_identities, terrain=options.mock_terrain,
+                                  actuators=self.actuators)
         if options.mock_terrain is not None and self.mock is None:
             raise SessionError("usage", "--terrain needs --mock (it is the simulated robot's ground)")
         if options.lockstep:
@@ -229,7 +256,6 @@ class Session:
         except HalError as exc:
             raise SessionError("hardware", str(exc)) from None
         schedule = Schedule(passive_s=options.passive_time, stand_s=options.stand_time, rest_s=options.rest_time)
-        driver = PolicyDriver(robot, self.policy, self.spec)
         self.loop = DeployLoop(robot, driver, SafeBus(self.bus), self.imu, self.safety, self.clock,
                                self.commands, self.log, schedule, options.loop)
         self.commands.attach(self.loop)
