@@ -31,7 +31,7 @@ import numpy as np
 from pydantic import Field, create_model
 
 from hiwalk.hal.protocol import MotorCommand
-from hiwalk.robot import MotorModel, Robot
+from hiwalk.robot import MotorSpec, Robot
 from hiwalk.schema import NonNegative, Positive, Record, read_yaml, validated
 
 
@@ -45,7 +45,7 @@ class MotorTerm:
 
     name: str
     unit: str
-    default: Callable[[MotorModel], float]
+    default: Callable[[MotorSpec], float]
     kind: Any  # the schema type a file's value must have (NonNegative, Positive)
     equation: str
 

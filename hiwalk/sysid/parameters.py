@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 from mujoco import sysid
 
-from hiwalk.robot import Joint, MotorModel, Robot
+from hiwalk.robot import Joint, MotorSpec, Robot
 from hiwalk.sysid.wire import wire_gains
 
 Gains = Mapping[str, tuple[float, float]]  # joint -> (kp, kd) as the wire carries them
@@ -35,9 +35,9 @@ class FitTerm:
 
     name: str
     unit: str
-    scale: Callable[[MotorModel], float]
+    scale: Callable[[MotorSpec], float]
     bounds: tuple[float, float]
-    start: Callable[[MotorModel], float]  # in fit units
+    start: Callable[[MotorSpec], float]  # in fit units
     modify: Modifier | None  # the SI value into the spec
     file_terms: tuple[str, ...]  # the actuator-file terms (hiwalk.mock.actuators) it gives
 
@@ -114,7 +114,7 @@ def fit_parameters(robot: Robot, terms: tuple[str, ...] = tuple(TERMS)) -> sysid
     return params
 
 
-def nominal(motor: MotorModel) -> dict[str, float]:
+def nominal(motor: MotorSpec) -> dict[str, float]:
     """robot.yaml's value of every term (SI): no gain error, no delay beyond the log's own."""
     return {"armature": motor.armature, "damping": motor.damping, "frictionloss": motor.frictionloss,
             "gain": 1.0, "delay": 0.0}
