@@ -2,16 +2,21 @@
 `hiwalk-deploy` in another, each session on fresh ports; how each session ended.
 
     .venv/bin/python benchmarks/udp_rehearsal.py [--sessions 10] [--command policies/demo_commands.yaml]
-                                                 [--duration 65] [--hogs 0]
+                                                 [--duration 65] [--hogs 0] [--realtime-priority 0..98]
 
 Both processes run in real time on the wall clock, so the figures depend on the machine and on what else it runs
 (`--hogs N` starts N busy loops beside them); this is why the rehearsal lives here and not in the test suite.
-Printed per session: exit code, the session's own ending message, the share of motor replies lost, the share of
-late cycles; then how many of the sessions ended as planned (exit 0) and the load average.
+`--realtime-priority` is given to both (0: the default scheduler; without it, robot.yaml's SCHED_FIFO priority
+with memory locked, deploy/realtime.py). Printed per session: exit code, the share of motor replies lost and of
+late cycles, receive p50 / p99 (ms), the session's own ending message; then how many of the sessions ended as
+planned (exit 0) and the load average. The profile of the failures before the real-time settings: per cycle the
+processes waited for a core (request 7.8, receive 11.4, flush 7.9 ms p50 at load 1), not for python-can's UDP
+transport, whose own cost is tens of microseconds a frame (docs/log/2026-12-22-operator-world.md).
 """
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
 import random
@@ -34,20 +39,22 @@ def spin() -> None:
         pass
 
 
-def one_session(index: int, command: str, duration: float, folder: Path) -> tuple[int | None, str]:
+def one_session(index: int, command: str, duration: float, folder: Path,
+                realtime: list[str]) -> tuple[int | None, str]:
     """One mock process and one deploy process on fresh UDP ports: the deploy's exit code and the session's
     line of the table."""
     ports = len(load_robot().can.ports)
     first_port = str(random.Random().randrange(20000, 60000, ports))
     runs = folder / f"session{index}"
     mock = subprocess.Popen([str(SCRIPTS / "hiwalk-mock"), "--interface", "udp_multicast", "--can", first_port,
-                             "--seconds", str(duration + 60)], stdout=subprocess.PIPE, text=True)
+                             "--seconds", str(duration + 60), *realtime], stdout=subprocess.PIPE, text=True)
     try:
         ready = mock.stdout.readline() if mock.stdout else ""
         if "answering on udp_multicast" not in ready:
             return None, f"{index:>3}  the mock did not start: {ready.strip()!r}"
         deploy = subprocess.run([str(SCRIPTS / "hiwalk-deploy"), "--interface", "udp_multicast", "--can", first_port,
-                                 "--command", command, "--duration", str(duration), "--runs", str(runs), "-q"],
+                                 "--command", command, "--duration", str(duration), "--runs", str(runs), "-q",
+                                 *realtime],
                                 capture_output=True, text=True, check=False)
     finally:
         mock.terminate()
@@ -61,8 +68,10 @@ def one_session(index: int, command: str, duration: float, folder: Path) -> tupl
     n_cycles = max(len(cycles["time"]), 1)
     lost = meta["bus_stats"]["lost"] / (n_cycles * len(load_robot().joints))
     late = float(cycles["missed"].mean())
+    timing = meta.get("timing", {})
+    receive = f"{timing.get('receive_p50_ms', math.nan):.1f} / {timing.get('receive_p99_ms', math.nan):.1f}"
     return deploy.returncode, (f"{index:>3}  exit {deploy.returncode:>3}  lost {lost:6.2%}  late {late:6.2%}  "
-                               f"{meta['message']}")
+                               f"receive {receive} ms  {meta['message']}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,16 +80,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--command", default=str(DEMO), help="hiwalk-deploy --command (default: the demo script)")
     parser.add_argument("--duration", type=positive_seconds, default=65.0, help="seconds per session (default 65)")
     parser.add_argument("--hogs", type=non_negative_int, default=0, help="busy loops beside the two processes")
+    parser.add_argument("--realtime-priority", type=int, choices=range(99), metavar="0..98",
+                        help="both processes' SCHED_FIFO priority (0: the default scheduler; default robot.yaml's)")
     args = parser.parse_args(argv)
+    realtime = [] if args.realtime_priority is None else ["--realtime-priority", str(args.realtime_priority)]
     hogs = [multiprocessing.Process(target=spin, daemon=True) for _ in range(args.hogs)]
     for hog in hogs:
         hog.start()
     planned = 0
     try:
         with tempfile.TemporaryDirectory() as folder:
-            print(f"{args.sessions} sessions of {args.duration:g} s, {args.hogs} CPU hogs beside them")
+            print(f"{args.sessions} sessions of {args.duration:g} s, {args.hogs} CPU hogs beside them, "
+                  f"realtime priority {args.realtime_priority if realtime else 'robot.yaml'}")
             for index in range(args.sessions):
-                code, line = one_session(index, args.command, args.duration, Path(folder))
+                code, line = one_session(index, args.command, args.duration, Path(folder), realtime)
                 planned += code == 0
                 print(line, flush=True)
     finally:
