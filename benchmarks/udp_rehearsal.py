@@ -49,9 +49,13 @@ def one_session(index: int, command: str, duration: float, folder: Path,
     mock = subprocess.Popen([str(SCRIPTS / "hiwalk-mock"), "--interface", "udp_multicast", "--can", first_port,
                              "--seconds", str(duration + 60), *realtime], stdout=subprocess.PIPE, text=True)
     try:
-        ready = mock.stdout.readline() if mock.stdout else ""
-        if "answering on udp_multicast" not in ready:
-            return None, f"{index:>3}  the mock did not start: {ready.strip()!r}"
+        said = []
+        for line in mock.stdout or ():  # its real-time line first, then the one that says it listens
+            said.append(line.strip())
+            if "answering on udp_multicast" in line:
+                break
+        else:
+            return None, f"{index:>3}  the mock did not start: {' / '.join(said)!r}"
         deploy = subprocess.run([str(SCRIPTS / "hiwalk-deploy"), "--interface", "udp_multicast", "--can", first_port,
                                  "--command", command, "--duration", str(duration), "--runs", str(runs), "-q",
                                  *realtime],

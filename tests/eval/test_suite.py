@@ -192,12 +192,13 @@ def test_a_policy_for_another_robot_description_is_refused_in_one_line(policy_pa
     assert error.count("\n") == 1 and str(other) in error and "description hash" in error
 
 
-def test_the_command_writes_eval_json_and_plots_beside_the_policy(policy_path, tmp_path, capsys):  # noqa: F811
+def test_the_command_writes_eval_json_and_plots_under_runs(policy_path, tmp_path, capsys, monkeypatch):  # noqa: F811
     policy = tmp_path / "walker.onnx"
     shutil.copy(policy_path, policy)
+    monkeypatch.chdir(tmp_path)  # a policy outside a training run: its results go to ./runs/eval/<stem>/
     assert cli.main([str(policy), "--episodes", "2", "--seconds", "2.5", "--grid-episodes", "1", "--grid-seconds",
                      "2.5", "--randomization", "off"]) == 0
-    out = tmp_path / "walker_eval"
+    out = tmp_path / "runs" / "eval" / "walker"
     data = json.loads((out / "eval.json").read_text())
     assert set(data["metrics"]) == SIM_METRICS and data["config"]["randomization"] == "off"
     assert data["passed"] is False

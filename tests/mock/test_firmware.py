@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hiwalk.hal.bus import MotorBus
+from hiwalk.hal.bus_guard import LISTEN_BEFORE_CLAIM_S
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.identify import Identification
 from hiwalk.hal.protocol import (
@@ -111,7 +112,7 @@ def probing(**identities: FirmwareIdentity):
     channels = {port: f"identify-test-{next(_runs)}-{port}" for port in ROBOT.can.ports}
     mock = MockRobot(ROBOT, channels=channels, initial="hanging", identities=identities)
     bus = MotorBus(ROBOT, interface="virtual", channels=channels, clock=lambda: mock.sim_time,
-                   wait=lambda _: mock.advance(mock.physics_dt))
+                   wait=lambda _: mock.advance(mock.physics_dt), stamp=lambda t: t)
     with mock, bus:
         yield mock, bus
 
@@ -132,7 +133,7 @@ def test_probe_identifies_every_layout_and_returns_once_all_have_answered(identi
     assert infos["l_knee"].firmware == identity.firmware
     assert infos["l_knee"].model == KNEE.motor.model.name and infos["l_knee"].identified
     assert infos["l_knee"].hardware == identity.hardware
-    assert elapsed < 0.01  # simulated: one round trip, not the 0.5 s timeout
+    assert elapsed < LISTEN_BEFORE_CLAIM_S + 0.01  # simulated: the listen, one round trip, not the 0.5 s timeout
 
 
 @pytest.mark.parametrize(("identity", "refusal"), [

@@ -133,7 +133,7 @@ def test_hiwalk_mock_in_its_own_process_answers_a_probe_over_udp():
                              "--can", first_port, "--seconds", "30"], stdout=subprocess.PIPE, text=True)
     channels = expand_channels(ROBOT, first_port)
     try:
-        assert "answering on udp_multicast" in mock.stdout.readline()
+        assert any("answering on udp_multicast" in line for line in mock.stdout)  # after its real-time line
         with MotorBus(ROBOT, interface="udp_multicast", channels=channels) as host:
             motors = host.probe(timeout_s=20.0)  # returns as soon as every motor has answered everything
     finally:

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from hiwalk.robot import load_robot
+from hiwalk.train.config import ConfigError
 
 TORCHRUN = Path(sys.executable).with_name("torchrun")
 
@@ -67,5 +68,5 @@ def test_under_torchrun_each_process_takes_its_own_gpu_and_only_rank_0_checks_th
     assert cfg.runner.device == "cuda:1" and run_dir == tmp_path / "walk"
     monkeypatch.setenv("RANK", "0")
     monkeypatch.setenv("LOCAL_RANK", "0")
-    with pytest.raises(cli.ConfigError):   # rank 0 refuses to start a new run over an old one
+    with pytest.raises(ConfigError):   # rank 0 refuses to start a new run over an old one
         cli._resolve_run(args, load_robot())
