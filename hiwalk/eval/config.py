@@ -12,8 +12,6 @@ from hiwalk.eval.settings import DEFAULTS, GAIT_SETTLE_S, RANDOMIZATION_LEVELS, 
 from hiwalk.terrain.config import TerrainConfig
 from hiwalk.train.sections import Integer, Number, section
 
-__all__ = ["RANDOMIZATION_LEVELS", "TRIALS", "EvalConfig"]
-
 
 @section("eval", EvalError)
 class EvalConfig:

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hiwalk.eval.command_space import effort_metrics, grid_points, grid_tracking, standing_metrics
-from hiwalk.eval.config import TRIALS, EvalConfig
+from hiwalk.eval.config import EvalConfig
 from hiwalk.eval.errors import EvalError
 from hiwalk.eval.metrics import (
     fall_rate,
@@ -46,7 +46,7 @@ from hiwalk.eval.rollout import (
     randomization_settings,
     rollout,
 )
-from hiwalk.eval.settings import GAIT_SETTLE_S
+from hiwalk.eval.settings import GAIT_SETTLE_S, TRIALS
 from hiwalk.eval.terrain_trials import TERRAIN_FLOORS, terrain_trial
 from hiwalk.policy import PolicyMetadata
 from hiwalk.robot import Robot, load_robot
