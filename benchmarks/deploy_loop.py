@@ -60,7 +60,9 @@ from pathlib import Path
 import numpy as np
 
 from hiwalk.deploy.clock import RealTimeClock
-from hiwalk.deploy.loop import STATES, CycleTimes, LoopConfig
+from hiwalk.deploy.cycle_record import STATES
+from hiwalk.deploy.cycle_times import CycleTimes
+from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.safety import SafetyConfig
 from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionOptions
 from hiwalk.deploy.state_machine import State

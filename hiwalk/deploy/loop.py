@@ -14,8 +14,9 @@ therefore sends the brake in the cycle that decided it. Timed every cycle: the l
 replies being in to the command being ready, plus recording the row: the controller, everything but the bus),
 the response (from the replies being in to the command being on the bus: the controller's share of the robot's
 latency), the state request, the command's send (encoding the frames), the receive (waiting for and decoding
-the replies), the tick's lateness (jitter), the policy's warm-up and its inference; `CycleTimes.summary()`
-gives the figures the benchmark prints.
+the replies), the tick's lateness (jitter), the policy's warm-up and its inference: the moments of
+cycle_times.CYCLE_MARKS on the loop's stopwatch; `CycleTimes.summary()` gives the figures the benchmark prints,
+cycle_record.COLUMNS the row.
 """
 
 from __future__ import annotations
@@ -25,29 +26,25 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from hiwalk.deploy.balance import AnkleBalance
 from hiwalk.deploy.clock import ControlClock, Tick
 from hiwalk.deploy.console import CommandSource
-from hiwalk.deploy.safety import FilterReport, SafeBus, SafeCommand, SafetyLayer, Trip, TripCause
+from hiwalk.deploy.cycle_record import Cycle, Decision, cycle_row
+from hiwalk.deploy.cycle_times import CycleStopwatch, CycleTimes
+from hiwalk.deploy.policy_driver import PolicyDriver
+from hiwalk.deploy.safety import FilterReport, SafeBus, SafetyLayer, Trip
 from hiwalk.deploy.state_machine import EndReason, Event, Schedule, State, StateMachine, Transition
 from hiwalk.deploy.telemetry import RunLog
+from hiwalk.deploy.trajectories import Ramp, SitDown
 from hiwalk.hal.bus import JointState
-from hiwalk.hal.command_frames import COMMAND_MODES
 from hiwalk.hal.imu import ImuSource
 from hiwalk.hal.imu_frames import ImuSample
 from hiwalk.hal.protocol import Mode
-from hiwalk.observation import FrameStack, ObservationSpec, actor_frame, advance_gait_phase
-from hiwalk.policy import OnnxPolicy, command_bounds, command_deadband, zero_within_deadband
 from hiwalk.robot import Robot
 
-STATES = tuple(State)
-MODES = COMMAND_MODES  # a telemetry row records its command's mode by index here
-TRIP_CAUSES = (None, *TripCause)  # index 0: no trip
-SIT_BACK_MIN_S = 0.5  # the first part of the sit-down: in double support the policy's targets are near default
 POLICY_STATES = (State.WALK, State.STOP)  # the states the policy drives
 
 
@@ -78,221 +75,6 @@ class LoopConfig:
     balance: bool = True
 
 
-def cycle_fields(joints: int, actions: int) -> dict[str, tuple[tuple[int, ...], Any]]:
-    """What the loop records each cycle (telemetry rows); indices into STATES, MODES, TRIP_CAUSES."""
-    per_joint = ("position", "velocity", "torque", "temperature", "age", "target", "torque_estimate")
-    flags = ("position_clamped", "rate_limited", "effort_limited")
-    return {
-        "time": ((), np.float64), "state": ((), np.int8), "mode": ((), np.int8), "trip": ((), np.int8),
-        "lateness": ((), np.float32), "missed": ((), np.bool_), "work": ((), np.float32),
-        "request": ((), np.float32), "send": ((), np.float32), "receive": ((), np.float32),
-        "warm": ((), np.float32), "inference": ((), np.float32),
-        **{name: ((joints,), np.float32) for name in per_joint},
-        "fault": ((joints,), np.int16), **{name: ((joints,), np.bool_) for name in flags},
-        "action": ((actions,), np.float32), "command": ((3,), np.float32),
-        "imu_quaternion": ((4,), np.float32), "imu_gyro": ((3,), np.float32), "tilt": ((), np.float32),
-        "lost": ((), np.int32), "late": ((), np.int32), "rejected": ((), np.int32),
-        "implausible": ((), np.int32),
-    }
-
-
-class DurationStats:
-    """Count, maximum and percentiles of durations (s) in a fixed amount of memory, however long a session runs.
-
-    A log-binned histogram (HdrHistogram's idea): 240 bins a decade from 0.1 us to 100 s, so a percentile is
-    within 1 % of the exact one. Durations under 0.1 us count as 0; over 100 s, as the maximum. `samples`
-    keeps every value too, for a benchmark that needs them cycle by cycle (memory then grows with the session).
-    """
-
-    LOW_S, HIGH_S, BINS_PER_DECADE = 1e-7, 100.0, 240
-
-    def __init__(self, keep_samples: bool = False) -> None:
-        decades = math.log10(self.HIGH_S / self.LOW_S)
-        self._bins = round(decades * self.BINS_PER_DECADE)
-        self._counts = np.zeros(self._bins + 2, dtype=np.int64)  # [under LOW_S, bins..., over HIGH_S]
-        self.count = 0
-        self.max = -math.inf
-        self.samples: list[float] | None = [] if keep_samples else None
-
-    def add(self, seconds: float) -> None:
-        if seconds < self.LOW_S:
-            index = 0
-        else:
-            index = min(int(math.log10(seconds / self.LOW_S) * self.BINS_PER_DECADE) + 1, self._bins + 1)
-        self._counts[index] += 1
-        self.count += 1
-        self.max = max(self.max, seconds)
-        if self.samples is not None:
-            self.samples.append(seconds)
-
-    def quantile(self, q: float) -> float:
-        """The q-quantile (0..1) of the durations added: the geometric middle of its bin, at most the maximum."""
-        if self.count == 0:
-            return math.nan
-        index = int(np.searchsorted(np.cumsum(self._counts), max(1, math.ceil(q * self.count))))
-        if index == 0:
-            return 0.0
-        if index > self._bins:
-            return self.max
-        middle = self.LOW_S * 10.0 ** ((index - 0.5) / self.BINS_PER_DECADE)
-        return min(middle, self.max)
-
-
-_TIMED = ("work", "response", "request", "send", "receive", "flush", "lateness", "warm", "inference")
-
-
-class CycleTimes:
-    """Per-cycle timings (s), summarised as they come: own work (recording the row included), response
-    (replies in -> command on the bus), request, send, receive, flush (telemetry written after the command is
-    out), lateness; warm-up and inference on walking cycles only."""
-
-    def __init__(self, keep_samples: bool = False) -> None:
-        self.work, self.response, self.request, self.send, self.receive, self.flush, self.lateness, self.warm, \
-            self.inference = (DurationStats(keep_samples) for _ in _TIMED)
-        self.missed = 0
-
-    def summary(self) -> dict[str, float]:
-        def stats(name: str, values: DurationStats) -> dict[str, float]:
-            if not values.count:
-                return {}
-            return {f"{name}_p50_ms": values.quantile(0.5) * 1e3, f"{name}_p99_ms": values.quantile(0.99) * 1e3,
-                    f"{name}_max_ms": values.max * 1e3}
-
-        names = {"lateness": "jitter"}
-        return {"cycles": self.work.count, "deadline_misses": self.missed,
-                **{k: v for name in _TIMED for k, v in stats(names.get(name, name), getattr(self, name)).items()}}
-
-
-@dataclass(frozen=True)
-class CycleSplit:
-    """Where one cycle's time went (s): the parts the row records."""
-
-    work: float  # replies in -> command ready
-    request: float
-    send: float
-    receive: float
-    warm: float  # nan: not warmed
-
-
-@dataclass(frozen=True)
-class Decision:
-    """What one cycle decided: the command, what the filter did, and the policy's part when walking."""
-
-    command: SafeCommand
-    report: FilterReport | None = None
-    action: np.ndarray | None = None
-    velocity: np.ndarray | None = None  # the velocity command the policy saw
-    inference: float | None = None  # s
-
-
-def _or_nan(value: Any) -> Any:
-    return math.nan if value is None else value
-
-
-class PolicyDriver:
-    """State -> observation -> policy -> joint targets, with the observation code training uses.
-
-    The default pose the actions offset comes from the robot description (the policy's record was checked to
-    agree with it); the velocity command is bounded to what the policy was trained on and robot.yaml allows.
-    """
-
-    def __init__(self, robot: Robot, policy: OnnxPolicy, spec: ObservationSpec) -> None:
-        metadata = policy.metadata
-        self.policy, self.spec = policy, spec
-        self.index = robot.policy_to_model
-        self.default = robot.array("default_position", robot.policy_joints)
-        self.command_low, self.command_high = command_bounds(metadata, robot)
-        self.command_deadband = command_deadband(metadata)
-        self.action_scale, self.action_clip = metadata.action_scale, metadata.action_clip
-        self.cycle_time, self.standing_clock = metadata.cycle_time, metadata.standing_clock
-        self.phase = 0.0  # the gait clock, advanced by each observation as training's environment does
-        self._phase_at: float | None = None
-        self.stack = FrameStack(np, 1, self.spec.actor_frames, self.spec.actor_frame_dim,
-                                like=np.zeros(1, np.float32))
-        self.last_action = np.zeros(metadata.action_dim)
-        self._fresh = True
-
-    def reset(self) -> None:
-        """A new episode: zero recurrent state, empty history, no last action."""
-        self.policy.reset()
-        self.last_action = np.zeros_like(self.last_action)
-        self.phase, self._phase_at = 0.0, None
-        self._fresh = True
-
-    def observe(self, now: float, command: np.ndarray, state: JointState, imu: ImuSample) -> np.ndarray:
-        """The actor's input at `now` (s, session clock): the gait clock advances by the time since the last
-        observation (a missed period included), under `command`."""
-        if self._phase_at is not None:
-            cycles = (now - self._phase_at) / self.cycle_time
-            self.phase = float(advance_gait_phase(np, self.phase, cycles, not command.any(), self.standing_clock))
-        self._phase_at = now
-        frame = actor_frame(
-            np, self.spec, phase=self.phase, command=command,
-            joint_pos_rel=state.position[self.index] - self.default, joint_vel=state.velocity[self.index],
-            last_action=self.last_action, base_ang_vel=np.asarray(imu.gyro),
-            base_quat=np.asarray(imu.quaternion),
-        ).astype(np.float32)[None]
-        if self._fresh:
-            # As training does at a reset: the history starts filled with the first frame.
-            self.stack.reset(np.array([0]), frame[0])
-            self._fresh = False
-        return self.stack.push(frame)[0]
-
-    def bound_command(self, wanted: np.ndarray) -> np.ndarray:
-        """The velocity command clamped into the trained ranges and robot.yaml's command_limits, each axis
-        within the trained deadband zero: the policy never met a command there, only standing."""
-        return zero_within_deadband(np.clip(wanted, self.command_low, self.command_high), self.command_deadband)
-
-    def warm(self) -> None:
-        """Bring the network into the caches before a call that must be fast; changes no state."""
-        self.policy.warm()
-
-    def act(self, observation: np.ndarray) -> np.ndarray:
-        return np.asarray(self.policy(observation), dtype=float)
-
-    def targets(self, action: np.ndarray) -> np.ndarray:
-        """Policy-joint targets (action order): default + scale * clip(action); keeps the clipped action."""
-        self.last_action = np.clip(action, -self.action_clip, self.action_clip)
-        return self.default + self.action_scale * self.last_action
-
-
-class Ramp:
-    """Minimum-jerk move from `start` to `goal` (model order): at least `min_s`, and long enough that no
-    joint moves faster than `speed_rad_s`."""
-
-    def __init__(self, start: np.ndarray, goal: np.ndarray, began: float, min_s: float, speed_rad_s: float
-                 ) -> None:
-        self.start, self.goal, self.began = start, goal, began
-        distance = float(np.max(np.abs(goal - start)))
-        # Minimum jerk peaks at 1.875 x the mean speed.
-        self.duration = max(min_s, 1.875 * distance / speed_rad_s)
-
-    def at(self, now: float) -> np.ndarray:
-        s = min(max((now - self.began) / self.duration, 0.0), 1.0)
-        blend = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
-        return self.start + (self.goal - self.start) * blend
-
-    def done(self, now: float) -> bool:
-        return now - self.began >= self.duration
-
-
-class SitDown:
-    """From `start` back to the default pose (as fast as a ramp may), a stand there, then the slow move to the
-    rest pose; one path in time, like Ramp."""
-
-    def __init__(self, start: np.ndarray, default: np.ndarray, rest: np.ndarray, began: float,
-                 config: LoopConfig) -> None:
-        self.back = Ramp(start, default, began, SIT_BACK_MIN_S, config.ramp_speed_rad_s)
-        self.down = Ramp(default, rest, began + self.back.duration + config.sit_stand_s, config.sit_min_s,
-                         config.sit_speed_rad_s)
-
-    def at(self, now: float) -> np.ndarray:
-        return self.back.at(now) if now < self.down.began else self.down.at(now)
-
-    def done(self, now: float) -> bool:
-        return self.down.done(now)
-
-
 class DeployLoop:
     def __init__(self, robot: Robot, driver: PolicyDriver, bus: SafeBus, imu: ImuSource, safety: SafetyLayer,
                  clock: ControlClock, commands: CommandSource, log: RunLog, schedule: Schedule,
@@ -301,6 +83,7 @@ class DeployLoop:
         self.clock, self.commands, self.log, self.config = clock, commands, log, config
         self.machine = StateMachine(schedule, clock.now())
         self.times = CycleTimes()
+        self.watch = CycleStopwatch()
         self.default = robot.array("default_position")
         self.rest = robot.rest_position()
         self.kp, self.kd = robot.array("kp"), robot.array("kd")
@@ -343,19 +126,20 @@ class DeployLoop:
 
     def step(self) -> bool:
         """One control cycle; False once the session is over."""
+        watch = self.watch
         tick = self.clock.wait_next_tick()
-        t0 = time.perf_counter()
+        watch.mark("ticked")
         self.bus.request_state()
-        t1 = time.perf_counter()
+        watch.mark("requested")
         self.clock.wait_for_replies()
-        warm = math.nan
+        watch.mark("waited")
         if self.config.warm_policy and self.machine.state in POLICY_STATES:
-            started = time.perf_counter()
             self.driver.warm()
-            warm = time.perf_counter() - started
-        t2 = time.perf_counter()
+            watch.mark("warmed")
+        else:
+            watch.skip("warmed")
         state = self.bus.receive(self.clock.reply_timeout_s)
-        t3 = time.perf_counter()
+        watch.mark("received")
         now = self.clock.now()
         imu = self.imu.latest()
         trip = self.safety.assess(state, imu, self.imu.age_s())
@@ -365,16 +149,14 @@ class DeployLoop:
         ramp_done = self._ramp is not None and self._ramp.done(now)
         self._take(self.machine.automatic(now, ramp_done=ramp_done, stopped=self._stopped(now)), now)
         decision = self._compute(now, state, imu)
-        t4 = time.perf_counter()
+        watch.mark("decided")
         self.bus.send(decision.command)
-        t5 = time.perf_counter()
-        self._record(now, tick, state, imu, decision, trip, CycleSplit(t4 - t3, t1 - t0, t5 - t4, t3 - t2, warm))
-        t6 = time.perf_counter()
+        watch.mark("sent")
+        self._record(now, tick, state, imu, decision, trip)
+        watch.mark("recorded")
         self.log.flush()  # slack time: the command is out
-        # The summary's work includes recording the row; the row itself holds the part before the send.
-        self.times.work.add(t4 - t3 + t6 - t5)
-        self.times.response.add(t5 - t3)
-        self.times.flush.add(time.perf_counter() - t6)
+        watch.mark("flushed")
+        self.times.add_cycle(watch, tick.lateness, tick.missed, decision.inference)
         self.cycle_index += 1
         return not (self.machine.state is State.DAMP
                     and self.machine.time_in_state(now) >= self.config.damp_hold_s)
@@ -436,7 +218,8 @@ class DeployLoop:
             self._ramp = Ramp(start, self.default, now, config.ramp_min_s, config.ramp_speed_rad_s)
         elif transition.target is State.SIT:
             # From the last target (the policy's in double support, the ramp's, the standing pose).
-            self._ramp = SitDown(self._targets, self.default, self.rest, now, config)
+            self._ramp = SitDown(self._targets, self.default, self.rest, now, back_speed_rad_s=config.ramp_speed_rad_s,
+                                 stand_s=config.sit_stand_s, min_s=config.sit_min_s, speed_rad_s=config.sit_speed_rad_s)
         elif transition.target is State.WALK:
             self.driver.reset()
             self._walk_started_at = now
@@ -492,43 +275,15 @@ class DeployLoop:
         return self._balance.apply(target, np.asarray(imu.quaternion), np.asarray(imu.gyro))
 
     def _record(self, now: float, tick: Tick, state: JointState, imu: ImuSample | None, decision: Decision,
-                trip: Trip | None, split: CycleSplit) -> None:
-        times = self.times
-        times.request.add(split.request)
-        times.send.add(split.send)
-        times.receive.add(split.receive)
-        if not math.isnan(split.warm):
-            times.warm.add(split.warm)
-        times.lateness.add(tick.lateness)
-        times.missed += tick.missed
-        if decision.inference is not None:
-            times.inference.add(decision.inference)
+                trip: Trip | None) -> None:
         command = decision.command.command
-        mit = command.mode is Mode.MIT
-        if mit:
+        if command.mode is Mode.MIT:
             self._targets = command.position
         elapsed = now - self.started_at
-        row: dict[str, Any] = {
-            "time": elapsed, "state": STATES.index(self.machine.state), "mode": MODES.index(command.mode),
-            "trip": TRIP_CAUSES.index(trip.cause if trip is not None else None), "lateness": tick.lateness,
-            "missed": tick.missed, "work": split.work, "request": split.request, "send": split.send,
-            "receive": split.receive, "warm": split.warm, "inference": _or_nan(decision.inference),
-            "position": state.position, "velocity": state.velocity, "torque": state.torque,
-            "temperature": state.temperature, "age": state.age_s, "fault": state.fault,
-            "target": command.position if mit else math.nan,
-            "action": _or_nan(decision.action), "command": _or_nan(decision.velocity),
-            "imu_quaternion": _or_nan(imu and imu.quaternion), "imu_gyro": _or_nan(imu and imu.gyro),
-            "tilt": self.safety.tilt, "lost": self.bus.stats.lost, "late": self.bus.stats.late,
-            "rejected": self.bus.stats.rejected, "implausible": self.bus.stats.implausible,
-        }
-        report = decision.report
-        if report is not None:
-            row.update(position_clamped=report.position_clamped, rate_limited=report.rate_limited,
-                       effort_limited=report.effort_limited, torque_estimate=report.torque_estimate)
-            self._log_limit_onsets(elapsed, report)
-        else:
-            row["torque_estimate"] = math.nan
-        self.log.cycle(row)
+        self.log.cycle(cycle_row(Cycle(elapsed, self.machine.state, trip, tick, state, imu, decision, command,
+                                       self.watch, self.safety.tilt, self.bus.stats)))
+        if decision.report is not None:
+            self._log_limit_onsets(elapsed, decision.report)
 
     def _log_limit_onsets(self, elapsed: float, report: FilterReport) -> None:
         """An event when a joint starts being clamped or pulled back (the cycle rows have every cycle)."""

@@ -19,9 +19,11 @@ import numpy as np
 
 from hiwalk.deploy.clock import ControlClock, LockstepClock, RealTimeClock
 from hiwalk.deploy.commands import CommandError, CommandSource, command_source
+from hiwalk.deploy.cycle_record import MODES, STATES, TRIP_CAUSES, cycle_fields
 from hiwalk.deploy.excitation import ExcitationCommand, ExcitationConfig, ExcitationDriver
 from hiwalk.deploy.gamepad import GamepadOptions
-from hiwalk.deploy.loop import MODES, STATES, TRIP_CAUSES, DeployLoop, LoopConfig, PolicyDriver, cycle_fields
+from hiwalk.deploy.loop import DeployLoop, LoopConfig
+from hiwalk.deploy.policy_driver import PolicyDriver
 from hiwalk.deploy.realtime import RealtimeGrant, RealtimeRequest, acquire, release
 from hiwalk.deploy.safety import SafeBus, SafetyConfig, SafetyLayer
 from hiwalk.deploy.state_machine import ExitCode, Schedule

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from hiwalk.deploy.balance import AnkleBalance, ankle_offsets
-from hiwalk.deploy.loop import STATES, LoopConfig
+from hiwalk.deploy.cycle_record import STATES
+from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.session import DEFAULT_POLICY, Session
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_cycles

@@ -122,7 +122,7 @@ def test_a_bad_end_or_value_names_the_row(tmp_path, text, expected):
 
 
 def test_the_driver_zeroes_each_axis_within_the_trained_deadband_after_the_clamp(policy_path, tmp_path):
-    from hiwalk.deploy.loop import PolicyDriver
+    from hiwalk.deploy.policy_driver import PolicyDriver
     from hiwalk.observation import ObservationSpec
     from hiwalk.policy import OnnxPolicy
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hiwalk.deploy.loop import CycleTimes, DurationStats
+from hiwalk.deploy.cycle_times import CycleTimes, DurationStats
 
 
 @pytest.mark.parametrize("q", [0.5, 0.9, 0.99])

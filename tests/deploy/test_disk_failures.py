@@ -14,7 +14,8 @@ import pytest
 
 from hiwalk.deploy import telemetry
 from hiwalk.deploy.cli import run_session
-from hiwalk.deploy.loop import DeployLoop, LoopConfig, PolicyDriver
+from hiwalk.deploy.loop import DeployLoop, LoopConfig
+from hiwalk.deploy.policy_driver import PolicyDriver
 from hiwalk.deploy.safety import SafeBus, SafetyLayer, Trip, TripCause
 from hiwalk.deploy.session import DEFAULT_POLICY, EXIT_CODES, Session
 from hiwalk.deploy.state_machine import State

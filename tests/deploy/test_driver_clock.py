@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hiwalk.deploy.loop import PolicyDriver
+from hiwalk.deploy.policy_driver import PolicyDriver
 from hiwalk.hal.bus import JointState
 from hiwalk.hal.imu_frames import ImuSample
 from hiwalk.observation import ObservationSpec

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+from hiwalk.deploy.cycle_record import STATES
 from hiwalk.deploy.gamepad import GamepadOptions
-from hiwalk.deploy.loop import STATES, LoopConfig
+from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.session import DEFAULT_POLICY, Session
 from hiwalk.deploy.state_machine import EndReason, State
 from hiwalk.deploy.telemetry import read_cycles, read_events

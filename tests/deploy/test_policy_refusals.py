@@ -15,7 +15,8 @@ import onnx
 import pytest
 
 from hiwalk.deploy.cli import main
-from hiwalk.deploy.loop import STATES, LoopConfig
+from hiwalk.deploy.cycle_record import STATES
+from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.session import DEFAULT_POLICY, EXIT_CODES
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_cycles, read_meta

@@ -8,7 +8,7 @@ from dataclasses import replace
 import can
 import pytest
 
-from hiwalk.deploy.loop import TRIP_CAUSES
+from hiwalk.deploy.cycle_record import TRIP_CAUSES
 from hiwalk.deploy.safety import TripCause
 from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionError
 from hiwalk.deploy.state_machine import EndReason, State

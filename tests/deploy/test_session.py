@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from hiwalk.deploy.cli import main
-from hiwalk.deploy.loop import STATES, TRIP_CAUSES, LoopConfig
+from hiwalk.deploy.cycle_record import STATES, TRIP_CAUSES
+from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.run_plots import plot_run
 from hiwalk.deploy.safety import SafetyConfig, TripCause
 from hiwalk.deploy.session import EXIT_CODES, Session, SessionError

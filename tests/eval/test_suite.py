@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from hiwalk.deploy.cli import run_session
-from hiwalk.deploy.loop import STATES, cycle_fields
+from hiwalk.deploy.cycle_record import STATES, cycle_fields
 from hiwalk.deploy.session import DEFAULT_POLICY
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import CycleLog, EventLog, write_meta

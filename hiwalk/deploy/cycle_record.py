@@ -1,0 +1,132 @@
+"""What the deploy loop records each cycle: the telemetry columns, declared once with how a cycle gives each.
+
+`COLUMNS` names every column of the run folder's cycle rows with its width (one value, one per joint, one per
+policy action, or a fixed count), its dtype and its value for one `Cycle`; `cycle_fields` gives the shapes the
+run log preallocates and `cycle_row` the row the loop records, both from that table. Enum-valued columns are
+indices into STATES, MODES and TRIP_CAUSES, which meta.json lists.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hiwalk.deploy.clock import Tick
+from hiwalk.deploy.cycle_times import CycleStopwatch
+from hiwalk.deploy.safety import FilterReport, SafeCommand, Trip, TripCause
+from hiwalk.deploy.state_machine import State
+from hiwalk.hal.bus import BusStats, JointState
+from hiwalk.hal.command_frames import COMMAND_MODES, JointCommand
+from hiwalk.hal.imu_frames import ImuSample
+from hiwalk.hal.protocol import Mode
+
+STATES = tuple(State)
+MODES = COMMAND_MODES  # a telemetry row records its command's mode by index here
+TRIP_CAUSES = (None, *TripCause)  # index 0: no trip
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What one cycle decided: the command, what the filter did, and the policy's part when walking."""
+
+    command: SafeCommand
+    report: FilterReport | None = None
+    action: np.ndarray | None = None
+    velocity: np.ndarray | None = None  # the velocity command the policy saw
+    inference: float | None = None  # s
+
+
+@dataclass(slots=True)
+class Cycle:
+    """Everything one cycle's row is made of."""
+
+    elapsed: float  # s since the session started
+    state: State
+    trip: Trip | None
+    tick: Tick
+    joints: JointState
+    imu: ImuSample | None
+    decision: Decision
+    command: JointCommand  # the decision's, as sent
+    watch: CycleStopwatch
+    tilt: float
+    bus: BusStats
+
+
+@dataclass(frozen=True)
+class Column:
+    """One telemetry column: `width` None (one value), "joints", "actions" or a count; its value in a cycle."""
+
+    width: str | int | None
+    dtype: Any
+    value: Callable[[Cycle], Any]
+
+
+def _or_nan(value: Any) -> Any:
+    return math.nan if value is None else value
+
+
+def _report(name: str, absent: Any) -> Callable[[Cycle], Any]:
+    """A column of the safety filter's report; `absent` where the command was not filtered (not MIT)."""
+    def value(cycle: Cycle) -> Any:
+        report = cycle.decision.report
+        return absent if report is None else getattr(report, name)
+    return value
+
+
+def _target(cycle: Cycle) -> Any:
+    command = cycle.command
+    return command.position if command.mode is Mode.MIT else math.nan
+
+
+COLUMNS: dict[str, Column] = {
+    "time": Column(None, np.float64, lambda c: c.elapsed),
+    "state": Column(None, np.int8, lambda c: STATES.index(c.state)),
+    "mode": Column(None, np.int8, lambda c: MODES.index(c.command.mode)),
+    "trip": Column(None, np.int8, lambda c: TRIP_CAUSES.index(c.trip.cause if c.trip is not None else None)),
+    "lateness": Column(None, np.float32, lambda c: c.tick.lateness),
+    "missed": Column(None, np.bool_, lambda c: c.tick.missed),
+    "work": Column(None, np.float32, lambda c: c.watch.work),  # replies in -> command ready
+    "request": Column(None, np.float32, lambda c: c.watch.request),
+    "send": Column(None, np.float32, lambda c: c.watch.send),
+    "receive": Column(None, np.float32, lambda c: c.watch.receive),
+    "warm": Column(None, np.float32, lambda c: c.watch.warm),  # nan: not warmed
+    "inference": Column(None, np.float32, lambda c: _or_nan(c.decision.inference)),
+    "position": Column("joints", np.float32, lambda c: c.joints.position),
+    "velocity": Column("joints", np.float32, lambda c: c.joints.velocity),
+    "torque": Column("joints", np.float32, lambda c: c.joints.torque),
+    "temperature": Column("joints", np.float32, lambda c: c.joints.temperature),
+    "age": Column("joints", np.float32, lambda c: c.joints.age_s),
+    "target": Column("joints", np.float32, _target),
+    "torque_estimate": Column("joints", np.float32, _report("torque_estimate", math.nan)),
+    "fault": Column("joints", np.int16, lambda c: c.joints.fault),
+    "position_clamped": Column("joints", np.bool_, _report("position_clamped", False)),
+    "rate_limited": Column("joints", np.bool_, _report("rate_limited", False)),
+    "effort_limited": Column("joints", np.bool_, _report("effort_limited", False)),
+    "action": Column("actions", np.float32, lambda c: _or_nan(c.decision.action)),
+    "command": Column(3, np.float32, lambda c: _or_nan(c.decision.velocity)),
+    "imu_quaternion": Column(4, np.float32, lambda c: _or_nan(c.imu and c.imu.quaternion)),
+    "imu_gyro": Column(3, np.float32, lambda c: _or_nan(c.imu and c.imu.gyro)),
+    "tilt": Column(None, np.float32, lambda c: c.tilt),
+    "lost": Column(None, np.int32, lambda c: c.bus.lost),
+    "late": Column(None, np.int32, lambda c: c.bus.late),
+    "rejected": Column(None, np.int32, lambda c: c.bus.rejected),
+    "implausible": Column(None, np.int32, lambda c: c.bus.implausible),
+}
+_VALUES = tuple((name, column.value) for name, column in COLUMNS.items())
+
+
+def cycle_fields(joints: int, actions: int) -> dict[str, tuple[tuple[int, ...], Any]]:
+    """Each column's shape in a row and dtype, for `joints` joints and `actions` policy actions."""
+    widths: dict[str | int | None, tuple[int, ...]] = {None: (), "joints": (joints,), "actions": (actions,)}
+    return {name: (widths[column.width] if column.width in widths else (int(column.width),), column.dtype)
+            for name, column in COLUMNS.items()}
+
+
+def cycle_row(cycle: Cycle) -> dict[str, Any]:
+    """One cycle's row, a value for every column."""
+    return {name: value(cycle) for name, value in _VALUES}
