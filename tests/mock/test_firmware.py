@@ -165,15 +165,17 @@ def test_the_override_accepts_only_a_firmware_that_reports_nothing():
 def test_probe_names_a_motor_that_answers_in_an_unknown_layout():
     with probing() as (mock, bus):
         # The knee's firmware answers its state request with a query code v0.3.3 does not have.
-        real_reply = mock._reply
+        responder = mock.responder
+        real_reply = responder._reply
 
         def odd_reply(i, query, reply_type, now):
             if ROBOT.joints[i].name == "l_knee":
-                mock._queue(mock._ports[i], 0x10000 | KNEE.motor.id << 8, bytes.fromhex("0F 1C 00 C8 00"), now)
+                mock.wire.queue(responder.ports[i], 0x10000 | KNEE.motor.id << 8, bytes.fromhex("0F 1C 00 C8 00"),
+                                now)
             else:
                 real_reply(i, query, reply_type, now)
 
-        mock._reply = odd_reply
+        responder._reply = odd_reply
         with pytest.raises(HalError, match=rf"{WHO} answers in a layout hiwalk does not know \(id 0x10400: 0f 1c"):
             bus.probe(timeout_s=0.05)
 
