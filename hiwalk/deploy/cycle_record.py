@@ -19,7 +19,8 @@ from hiwalk.deploy.clock import Tick
 from hiwalk.deploy.cycle_times import CycleStopwatch
 from hiwalk.deploy.safety import FilterReport, SafeCommand, Trip, TripCause
 from hiwalk.deploy.state_machine import State
-from hiwalk.hal.bus import BusStats, JointState
+from hiwalk.hal.bus import JointState
+from hiwalk.hal.bus_stats import BusStats
 from hiwalk.hal.command_frames import COMMAND_MODES, JointCommand
 from hiwalk.hal.imu_frames import ImuSample
 from hiwalk.hal.protocol import Mode

@@ -35,37 +35,31 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import can
-import numpy as np
 
-from hiwalk.hal.bus_guard import LISTEN_BEFORE_CLAIM_S, ForeignCommands
+from hiwalk.hal.bus_guard import LISTEN_BEFORE_CLAIM_S
+from hiwalk.hal.bus_receiver import COMMAND_QUERY, VIRTUAL_RX_QUEUE, BusReceiver
+from hiwalk.hal.bus_stats import BusStats
 from hiwalk.hal.command_frames import CommandFrames, JointCommand
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.identify import Identification
 from hiwalk.hal.imu import CanImu
-from hiwalk.hal.imu_frames import IMU_FRAME_ID
 from hiwalk.hal.interfaces import check_interface
-from hiwalk.hal.motor_readings import JointState, MotorReadings
+from hiwalk.hal.motor_readings import JointState
 from hiwalk.hal.protocol import (
     CommandTimeout,
     DataType,
-    FrameKind,
     Mode,
-    MotorState,
     ProtocolError,
     Query,
     StateRequest,
     Version,
     VersionItem,
     VersionQuery,
-    decode_reply,
     describe_fault,
     encode_older_version_query,
     encode_system_command,
     firmware_table,
-    frame_kind,
-    parse_id,
 )
-from hiwalk.hal.reply_matcher import ReplyMatcher
 from hiwalk.hal.transmission import Transmission
 from hiwalk.robot import Robot
 
@@ -74,10 +68,6 @@ UDP_PORTS = range(1024, 65536)
 # python-can's UDP bus costs about 30 us a frame in each process, its own frames looped back included: a cycle's
 # replies from hiwalk-mock take 3-7 ms to arrive where CAN's take about 1.
 UDP_REPLY_TIMEOUT_S = 0.012
-CAN_ERR_BUSOFF = 0x40  # linux/can/error.h: the error class bit SocketCAN sets when a controller goes bus-off
-VIRTUAL_RX_QUEUE = 1024  # frames a virtual channel buffers per reader: several cycles of 23 replies + IMU
-_POLL_SLICE_S = 0.0002  # wait per port while several ports still owe replies
-COMMAND_QUERY = Query.STATE  # what commands ask back: not the state request's layout, so the two are told apart
 # A motor answers within about 1 ms on the robot and the mock; a reply later than this answers an older request.
 REPLY_WINDOW_S = 0.004
 
@@ -180,21 +170,6 @@ def expand_channels(robot: Robot, text: str) -> dict[str, str]:
     return parse_channels(robot, text)
 
 
-@dataclass
-class BusStats:
-    sent: int = 0  # frames written
-    received: int = 0  # state replies decoded
-    late: int = 0  # replies after their request's window or the next request, or to an older request
-    duplicates: int = 0  # second answers to one request (a replay)
-    lost: int = 0  # motors that had not answered fresh when the next command or state request went out
-    implausible: int = 0  # fresh replies with a reading no joint or motor can have
-    rejected: int = 0  # not 29-bit FD, a layout never requested, an unknown motor, the IMU on a wrong port
-    error_frames: int = 0  # CAN error frames (SocketCAN reports bus-off only this way)
-    bus_off: int = 0  # error frames with the bus-off flag
-    decode_errors: int = 0  # frames no decoder accepted
-    send_errors: int = 0  # frames python-can could not queue (TX buffer or a reader's queue full)
-
-
 @dataclass(frozen=True)
 class MotorInfo:
     joint: str
@@ -249,32 +224,36 @@ class MotorBus:
             raise HalError(f"MotorBus channels: no channel for port {missing[0]} (robot.yaml lists "
                            f"{', '.join(robot.can.ports)})")
         self.robot, self.interface, self.channels = robot, interface, channels
-        self.imu, self.query, self.dtype, self.one_to_many = imu, query, dtype, one_to_many
+        self.imu, self.dtype, self.one_to_many = imu, dtype, one_to_many
         self.table = firmware_table(robot.can.firmware)
         self.transmission = Transmission(robot)
         self.stats = BusStats()
-        # command frames another controller sent (bus_guard.py); UDP multicast loops our own back
-        self.foreign = ForeignCommands(echoes=interface == "udp_multicast")
         self.reply_window_s = reply_window_s
-        self.imu_port = robot.can.ports[0]
         self._clock = clock
-        self._wait = wait
-        self._stamp = stamp or self._wall_stamp
-        self._reply_dtype = DataType.INT16 if dtype is DataType.ONE_TO_MANY_INT16 else dtype
         self._channels = CanChannels(interface, channels, robot.can.ports, fd=robot.can.fd)
-        self._buses = self._channels.buses
         self._fd = robot.can.fd
         self._ports = [j.motor.port for j in robot.joints]
         self._ids = [j.motor.id for j in robot.joints]
-        self._index = {(j.motor.port, j.motor.id): i for i, j in enumerate(robot.joints)}
-        self._on_port = {port: [i for i, p in enumerate(self._ports) if p == port]
-                         for port in robot.can.ports}
         self._frames = CommandFrames(robot, self.transmission, self.table, dtype, one_to_many=one_to_many)
-        self._readings = MotorReadings(robot, self.transmission)
-        self._matcher = ReplyMatcher(len(robot.joints))
-        self._awaiting = np.zeros(len(robot.joints), dtype=bool)
-        self._identification: Identification | None = None  # set while probe() listens
+        # UDP multicast loops our own frames back: not another controller's
+        self._receiver = BusReceiver(robot, self.transmission, self.table, query,
+                                     DataType.INT16 if dtype is DataType.ONE_TO_MANY_INT16 else dtype,
+                                     self._channels.buses, self.stats, imu=imu, clock=clock, wait=wait,
+                                     stamp=stamp, echoes=interface == "udp_multicast")
+        self.foreign = self._receiver.foreign
+        self._readings = self._receiver.readings
+        self._matcher = self._receiver.matcher
+        self._awaiting = self._receiver.awaiting
         self._last_command: JointCommand | None = None
+
+    @property
+    def query(self) -> Query:
+        """The state request's layout (temperature included by default); never the commands' COMMAND_QUERY."""
+        return self._receiver.query
+
+    @query.setter
+    def query(self, query: Query) -> None:
+        self._receiver.query = query
 
     # ----------------------------------------------------------------------------------------------------
     def open(self) -> None:
@@ -317,7 +296,7 @@ class MotorBus:
 
     def _start_cycle(self, frames: list[tuple[str, int, bytes]], query: Query, window_s: float, *,
                      command: bool) -> None:
-        self._drain()  # what came before this request answers the earlier ones
+        self._receiver.drain()  # what came before this request answers the earlier ones
         self.stats.lost += int(self._awaiting.sum())
         self._awaiting[:] = True
         self._begin_request(query, window_s, command)
@@ -332,7 +311,7 @@ class MotorBus:
 
     def receive(self, timeout_s: float) -> JointState:
         """Replies until every motor has answered or timeout_s passed; 0 only drains (never blocks)."""
-        self._collect(lambda: not self._awaiting.any(), timeout_s, self._awaiting)
+        self._receiver.collect(lambda: not self._awaiting.any(), timeout_s, self._awaiting)
         return self.state()
 
     def cycle(self, command: JointCommand, timeout_s: float) -> JointState:
@@ -362,20 +341,21 @@ class MotorBus:
             reports[i].answered_state = bool(readings.replied_at[i] > before[i])
             return reports[i].complete
 
-        self._identification = identification
+        self._receiver.identification = identification
         try:
             for i in range(n):
                 for request in (VersionQuery(VersionItem.FIRMWARE), VersionQuery(VersionItem.HARDWARE),
                                 VersionQuery(VersionItem.MODEL), StateRequest(self.query)):
                     self._transmit(self._ports[i], *encode_system_command(self._ids[i], request, table=self.table))
-            self._collect(lambda: all([answered(i) for i in range(n)]), timeout_s, None)
+            self._receiver.collect(lambda: all([answered(i) for i in range(n)]), timeout_s, None)
             silent = [i for i in range(n) if not reports[i].heard]
             for i in silent:
                 self._transmit(self._ports[i], *encode_older_version_query(self._ids[i]))
             if silent:
-                self._collect(lambda: all(reports[i].older_version is not None for i in silent), timeout_s, None)
+                self._receiver.collect(lambda: all(reports[i].older_version is not None for i in silent), timeout_s,
+                                       None)
         finally:
-            self._identification = None
+            self._receiver.identification = None
         for i in range(n):
             answered(i)
         refusals = identification.refusals(accept_unidentified=accept_unidentified, timeout_s=timeout_s)
@@ -390,7 +370,7 @@ class MotorBus:
 
     def _listen_before_claiming(self) -> None:
         """Refuse to start beside another controller: listen for its command frames before sending any."""
-        self._collect(lambda: False, LISTEN_BEFORE_CLAIM_S, None)
+        self._receiver.collect(lambda: False, LISTEN_BEFORE_CLAIM_S, None)
         if self.foreign.frames:
             raise HalError(f"another controller is sending motor commands on this bus ({self.foreign.frames} "
                            f"frames in {LISTEN_BEFORE_CLAIM_S * 1e3:.0f} ms on {self.foreign.describe(self.channels)}"
@@ -409,7 +389,7 @@ class MotorBus:
 
     # ----------------------------------------------------------------------------------------------------
     def _transmit(self, port: str, arbitration_id: int, data: bytes) -> None:
-        bus = self._bus(port)
+        bus = self._receiver.bus(port)
         message = can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=True, is_fd=self._fd,
                               bitrate_switch=self._fd)
         self.foreign.sent(port, arbitration_id, data)
@@ -418,94 +398,3 @@ class MotorBus:
             self.stats.sent += 1
         except can.CanOperationError:
             self.stats.send_errors += 1
-
-    def _bus(self, port: str) -> can.BusABC:
-        try:
-            return self._buses[port]
-        except KeyError:
-            raise HalError("MotorBus is not open: call open() first") from None
-
-    def _collect(self, done: Callable[[], bool], timeout_s: float, owing: np.ndarray | None) -> None:
-        # Without a wait hook the deadline is wall time: a clock nobody advances must not stall the loop.
-        clock = time.monotonic if self._wait is None else self._clock
-        deadline = clock() + timeout_s
-        while True:
-            self._drain()
-            remaining = deadline - clock()
-            if done() or remaining <= 0:
-                return
-            if self._wait is not None:
-                self._wait(remaining)
-                continue
-            waiting = [p for p in self.robot.can.ports if owing is None or owing[self._on_port[p]].any()]
-            port = waiting[0] if waiting else self.robot.can.ports[0]
-            # One port owing: block on it; several: short slices so no port's replies wait on another's.
-            message = self._bus(port).recv(remaining if len(waiting) == 1 else min(remaining, _POLL_SLICE_S))
-            if message is not None:
-                self._handle(port, message)
-
-    def _drain(self) -> None:
-        for port in self.robot.can.ports:
-            bus = self._bus(port)
-            for _ in range(VIRTUAL_RX_QUEUE):
-                message = bus.recv(0)
-                if message is None:
-                    break
-                self._handle(port, message)
-
-    def _handle(self, port: str, message: can.Message) -> None:
-        if message.is_error_frame:
-            self.stats.error_frames += 1
-            self.stats.bus_off += bool(message.arbitration_id & CAN_ERR_BUSOFF)
-            return
-        if not message.is_extended_id or message.is_fd != self._fd:
-            self.stats.rejected += 1  # an 11-bit or classic frame can look like a reply; no motor sends one
-            return
-        if message.arbitration_id == IMU_FRAME_ID:
-            if port != self.imu_port:
-                self.stats.rejected += 1
-            elif self.imu is not None:
-                self.imu.feed(message.data)
-            return
-        data = bytes(message.data)
-        if self.foreign.feed(port, message.arbitration_id, data):
-            return  # a command: another controller's, or (UDP) our own echo (bus_guard.py)
-        if self._identification is not None:
-            self._identification.feed(port, message.arbitration_id, data)
-        try:
-            kind = frame_kind(message.arbitration_id, data)
-            if kind is FrameKind.STATE_REPLY:
-                reply = decode_reply(message.arbitration_id, data, table=self.table)
-                if self._expected(port, message.arbitration_id, reply):
-                    self._on_state(port, reply, self._arrival(message.timestamp))
-            # Identification replies are the probe's (fed above); commands from another host are none of
-            # our business.
-        except ProtocolError:
-            self.stats.decode_errors += 1
-        except KeyError:  # a version or model reply from a motor robot.yaml does not list
-            self.stats.rejected += 1
-
-    def _expected(self, port: str, arbitration_id: int, reply: MotorState) -> bool:
-        """A reply from a motor robot.yaml lists, in a layout and data type this bus asks for."""
-        layouts = (self.query, COMMAND_QUERY)
-        expected = ((port, reply.motor_id) in self._index and reply.query in layouts
-                    and parse_id(arbitration_id).dtype is self._reply_dtype)
-        self.stats.rejected += not expected
-        return expected
-
-    def _arrival(self, timestamp: float) -> float:
-        return self._stamp(timestamp) if timestamp > 0 else self._clock()  # 0: the interface did not stamp
-
-    def _wall_stamp(self, timestamp: float) -> float:
-        return self._clock() - (time.time() - timestamp)
-
-    def _on_state(self, port: str, reply: MotorState, arrival: float) -> None:
-        i = self._index[port, reply.motor_id]
-        self.stats.received += 1
-        request = self._matcher.fresh(i, reply.query, arrival, self.stats)
-        if request is None:
-            return
-        if request is self._matcher.latest:
-            self._awaiting[i] = False
-        if not self._readings.record(i, reply, request.sent_at):
-            self.stats.implausible += 1
