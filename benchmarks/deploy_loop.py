@@ -64,11 +64,12 @@ from hiwalk.deploy.cycle_record import STATES
 from hiwalk.deploy.cycle_times import CycleTimes
 from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.safety import SafetyConfig
-from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionOptions
+from hiwalk.deploy.session import Session, SessionOptions
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_cycles, read_events
 from hiwalk.policy import OnnxPolicy
 from hiwalk.robot import load_robot
+from hiwalk.shipped import DEFAULT_POLICY
 
 
 def untrained_policy(folder: Path) -> Path:

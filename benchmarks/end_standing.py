@@ -24,10 +24,11 @@ from pathlib import Path
 
 from hiwalk.cli_args import OneLineParser, positive_seconds
 from hiwalk.deploy.loop import LoopConfig
-from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionOptions
+from hiwalk.deploy.session import Session, SessionOptions
 from hiwalk.deploy.signals import SignalLatch, SignalRequests
 from hiwalk.deploy.state_machine import Event, State
 from hiwalk.robot import load_robot
+from hiwalk.shipped import DEFAULT_POLICY
 
 KINDS = ("duration", "script", "key", "sigint", "sigterm", "stand")
 AFTER_S = 3.0

@@ -35,11 +35,12 @@ import numpy as np
 
 from hiwalk.deploy.commands import CommandSource, command_source
 from hiwalk.deploy.loop import LoopConfig
-from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionOptions
+from hiwalk.deploy.session import Session, SessionOptions
 from hiwalk.deploy.state_machine import EndReason, Event, State
 from hiwalk.deploy.telemetry import read_cycles, read_events, read_meta
 from hiwalk.hal.protocol import Fault
 from hiwalk.policy import OnnxPolicy
+from hiwalk.shipped import DEFAULT_POLICY
 
 DEMO_COMMANDS = Path(__file__).resolve().parents[1] / "policies" / "demo_commands.yaml"
 DEMO_LENGTH_S = 60.0  # the script's rows span its first minute; the soak repeats it

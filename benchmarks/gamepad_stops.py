@@ -26,9 +26,10 @@ import numpy as np
 
 from hiwalk.cli_args import OneLineParser
 from hiwalk.deploy.gamepad import GamepadOptions, load_mapping
-from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionOptions
+from hiwalk.deploy.session import Session, SessionOptions
 from hiwalk.deploy.state_machine import State
 from hiwalk.robot import load_robot
+from hiwalk.shipped import DEFAULT_POLICY
 
 KINDS = ("deadman", "unplug")
 SPEED = 0.6  # m/s, the floor's

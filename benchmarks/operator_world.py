@@ -31,11 +31,12 @@ import can
 
 from hiwalk.deploy.cli import run_session
 from hiwalk.deploy.loop import DeployLoop, LoopConfig
-from hiwalk.deploy.session import DEFAULT_POLICY, EXIT_CODES, Session, SessionOptions
+from hiwalk.deploy.session import EXIT_CODES, Session, SessionOptions
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_meta
 from hiwalk.hal.protocol import Mode, MotorCommand, encode_command, firmware_table
 from hiwalk.robot import load_robot
+from hiwalk.shipped import DEFAULT_POLICY
 
 ROBOT = load_robot()
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)

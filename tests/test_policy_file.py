@@ -14,7 +14,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hiwalk.deploy.session import DEFAULT_POLICY
 from hiwalk.policy import OnnxPolicy
 from hiwalk.policy_file import (
     DIGEST_FORMAT,
@@ -29,6 +28,7 @@ from hiwalk.policy_file import (
     read_policy_file,
     restamp,
 )
+from hiwalk.shipped import DEFAULT_POLICY
 from hiwalk.train.cli import export_main
 
 from .deploy.conftest import as_digest_format, doctored_policy

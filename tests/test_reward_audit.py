@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hiwalk.deploy.session import DEFAULT_POLICY
 from hiwalk.robot import load_robot
+from hiwalk.shipped import DEFAULT_POLICY
 from hiwalk.train.config import TrainConfig
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "reward_audit.py"

@@ -11,7 +11,7 @@ import gc
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -19,13 +19,15 @@ import numpy as np
 
 from hiwalk.deploy.clock import ControlClock, LockstepClock, RealTimeClock
 from hiwalk.deploy.commands import CommandError, CommandSource, command_source
-from hiwalk.deploy.cycle_record import MODES, STATES, TRIP_CAUSES, cycle_fields
-from hiwalk.deploy.excitation import ExcitationCommand, ExcitationConfig, ExcitationDriver
-from hiwalk.deploy.gamepad import GamepadOptions
-from hiwalk.deploy.loop import DeployLoop, LoopConfig
+from hiwalk.deploy.cycle_record import cycle_fields
+from hiwalk.deploy.excitation import ExcitationCommand, ExcitationDriver
+from hiwalk.deploy.loop import DeployLoop
 from hiwalk.deploy.policy_driver import PolicyDriver
+from hiwalk.deploy.preflight import latched_timeouts, motor_refusal
 from hiwalk.deploy.realtime import RealtimeGrant, RealtimeRequest, acquire, release
+from hiwalk.deploy.run_meta import run_meta
 from hiwalk.deploy.safety import SafeBus, SafetyConfig, SafetyLayer
+from hiwalk.deploy.session_options import SessionOptions
 from hiwalk.deploy.state_machine import ExitCode, Schedule
 from hiwalk.deploy.telemetry import (
     CAN_LOG_FILE,
@@ -39,19 +41,14 @@ from hiwalk.hal.bus import REPLY_WINDOW_S, UDP_REPLY_TIMEOUT_S, MotorBus, MotorI
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu import CanImu, ImuSource, YesenseImu
 from hiwalk.hal.interfaces import check_interface
-from hiwalk.hal.protocol import Fault
 from hiwalk.model_check import check_models
 from hiwalk.observation import ObservationSpec
-from hiwalk.outputs import DEPLOY_RUNS_DIR
 from hiwalk.policy import OnnxPolicy, PolicyFileError, PolicyMismatchError, check_deployable
-from hiwalk.robot import DEFAULT_ROBOT_DIR, Robot, RobotConfigError, read_robot
-from hiwalk.shipped import DEFAULT_POLICY
+from hiwalk.robot import Robot, RobotConfigError, read_robot
 
 if TYPE_CHECKING:  # the mock loads MuJoCo: imported with --mock only, never on the robot
     from hiwalk.mock.actuators import ActuatorModel
-    from hiwalk.mock.firmware import FirmwareIdentity
-    from hiwalk.mock.robot import MockFaults, MockRobot
-    from hiwalk.terrain.config import TerrainConfig
+    from hiwalk.mock.robot import MockRobot
 
 # How a session ended -> the process's exit status; the session records both in meta.json, the CLI exits with it.
 EXIT_CODES = {code.name.lower(): code.value for code in ExitCode}
@@ -65,38 +62,6 @@ class SessionError(Exception):
     def __init__(self, code: str, message: str) -> None:
         super().__init__(message)
         self.code = code
-
-
-@dataclass
-class SessionOptions:
-    policy: Path = DEFAULT_POLICY
-    robot: Path = DEFAULT_ROBOT_DIR
-    can: str | None = None  # --can text; None: robot.yaml's port names
-    interface: str | None = None  # None: virtual with the mock, else socketcan
-    imu: str | None = None  # None: the mock's CAN frames with the mock or on UDP, else robot.yaml's
-    command: str = "0,0,0"
-    gamepad: GamepadOptions = field(default_factory=GamepadOptions)  # with command "gamepad"
-    mock: bool = False
-    lockstep: bool = False
-    one_to_many: bool = False
-    passive_time: float | None = Schedule.passive_s
-    stand_time: float | None = Schedule.stand_s
-    rest_time: float | None = Schedule.rest_s
-    runs: Path = DEPLOY_RUNS_DIR
-    policy_digest: str | None = None  # --policy-digest: the network sha256 this session may run
-    safety: SafetyConfig = field(default_factory=SafetyConfig)
-    loop: LoopConfig = field(default_factory=LoopConfig)
-    mock_faults: MockFaults | None = None  # None: none injected
-    mock_initial: str = "standing"
-    mock_identities: dict[str, FirmwareIdentity] = field(default_factory=dict)  # joint -> what its motor reports
-    mock_terrain: TerrainConfig | None = None  # --terrain: the mock's ground; None: hi.xml's plane
-    seed: int = 0
-    accept_unidentified_motors: bool = False  # motors whose firmware reports no version or model may move
-    realtime_priority: int | None = None  # SCHED_FIFO priority; None: robot.yaml's; 0: none (realtime.py)
-    cpu: int | None = None  # pin the loop to this core
-    clear_timeouts: bool = False  # STOP motors whose only fault is a latched command timeout, then probe again
-    mock_actuators: Path | None = None  # --actuators: the mock's motor model file (None: robot.yaml's)
-    excite: ExcitationConfig | None = None  # --excite: the excitation drives the joints instead of the policy
 
 
 def _simulated_stamp(timestamp: float) -> float:
@@ -194,25 +159,8 @@ class Session:
             raise SessionError("usage", f"--runs {options.runs}: cannot make a run folder ({exc})") from None
         driver = (PolicyDriver(robot, self.policy, self.spec) if options.excite is None
                   else ExcitationDriver(robot, options.excite))
-        self._meta = {
-            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "robot": robot.name,
-            "robot_dir": robot.directory, "description_hash": robot.description_hash,
-            "policy": options.policy, "policy_sha256": self.policy.metadata.network_sha256,
-            "policy_metadata": asdict(self.policy.metadata),
-            "options": {"can": options.can, "interface": self.interface, "channels": self.channels,
-                        "command": options.command, "mock": options.mock, "lockstep": options.lockstep,
-                        "one_to_many": options.one_to_many,
-                        "accept_unidentified_motors": options.accept_unidentified_motors},
-            "safety": asdict(options.safety), "safety_in_force": self.safety_in_force(), "loop": asdict(options.loop),
-            "joint_names": robot.joint_names, "policy_joint_names": robot.policy_joint_names,
-            "states": [s.value for s in STATES], "modes": [m.value for m in MODES],
-            "trip_causes": [None if c is None else c.value for c in TRIP_CAUSES],
-            "excitation": None if options.excite is None else asdict(options.excite),
-            "action_joint_names": None if options.excite is None else robot.joint_names,
-            "mock_actuators": None if self.actuators is None else {
-                "file": self.actuators.source, **{k: v.tolist() for k, v in self.actuators.values.items()}},
-            "mock_initial": options.mock_initial if options.mock else None,
-        }
+        self._meta = run_meta(options, robot, self.policy, self.interface, self.channels, self.safety_in_force(),
+                              self.actuators)
         try:
             # meta.json first, with room for its ending: the record a full disk leaves is still read whole.
             write_meta(self.folder, self._meta)
@@ -288,20 +236,11 @@ class Session:
                 write_meta(self.folder, self._meta)
             except OSError as exc:  # the disk failed: the probe's events say it, the session goes on
                 _log.error(f"hiwalk-deploy: {self.folder / 'meta.json'}: cannot write ({exc.strerror or exc})")
-        faulted = [f"{name}: {info.fault_text}" for name, info in self.infos.items() if info.fault]
-        latched = [name for name, info in self.infos.items() if info.fault == Fault.COMMUNICATION_TIMEOUT]
-        if faulted and not (self.options.clear_timeouts and len(latched) == len(faulted)):
-            if len(latched) == len(faulted):
-                raise SessionError("hardware", f"motor faults before start: command timeout (0x15) latched in "
-                                               f"{', '.join(latched)} (the last session's end, docs/hal.md): run "
-                                               "again with --clear-timeouts (a STOP, zero torque, acknowledges it)")
-            raise SessionError("hardware", f"motor faults before start: {'; '.join(faulted)}; clear them "
-                                           "(power-cycle or reboot the motors) before deploying")
-        limit = self.options.safety.max_temperature_c
-        hot = [f"{name} {info.temperature:.1f} C" for name, info in self.infos.items()
-               if info.temperature > limit]
-        if hot:
-            raise SessionError("hardware", f"motors over {limit:g} C before start: {', '.join(hot)}")
+        latched = latched_timeouts(self.infos)
+        refusal = motor_refusal(self.infos, self.options.safety.max_temperature_c,
+                                clear_timeouts=self.options.clear_timeouts)
+        if refusal is not None:
+            raise SessionError("hardware", refusal)
         bus.set_command_timeout(self.robot.can.command_timeout_ms)
         waited = 0.0
         while self.imu.latest() is None and waited < IMU_WAIT_S:

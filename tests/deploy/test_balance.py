@@ -11,11 +11,12 @@ import pytest
 from hiwalk.deploy.balance import AnkleBalance, ankle_offsets
 from hiwalk.deploy.cycle_record import STATES
 from hiwalk.deploy.loop import LoopConfig
-from hiwalk.deploy.session import DEFAULT_POLICY, Session
+from hiwalk.deploy.session import Session
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_cycles
 from hiwalk.observation import quat_to_rpy
 from hiwalk.robot import StanceBalance
+from hiwalk.shipped import DEFAULT_POLICY
 
 from .conftest import ROBOT, quick_options
 

@@ -14,9 +14,10 @@ import pytest
 from hiwalk.deploy import plot
 from hiwalk.deploy.cli import run_session
 from hiwalk.deploy.loop import LoopConfig
-from hiwalk.deploy.session import DEFAULT_POLICY, EXIT_CODES
+from hiwalk.deploy.session import EXIT_CODES
 from hiwalk.deploy.telemetry import CYCLES_DIR, EVENTS_FILE, META_FILE, read_cycles, read_events, read_run, run_notes
 from hiwalk.eval import cli as eval_cli
+from hiwalk.shipped import DEFAULT_POLICY
 
 from .conftest import quick_options
 

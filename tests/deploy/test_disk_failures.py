@@ -17,10 +17,11 @@ from hiwalk.deploy.cli import run_session
 from hiwalk.deploy.loop import DeployLoop, LoopConfig
 from hiwalk.deploy.policy_driver import PolicyDriver
 from hiwalk.deploy.safety import SafeBus, SafetyLayer, Trip, TripCause
-from hiwalk.deploy.session import DEFAULT_POLICY, EXIT_CODES, Session
+from hiwalk.deploy.session import EXIT_CODES, Session
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_meta
 from hiwalk.hal.protocol import Mode
+from hiwalk.shipped import DEFAULT_POLICY
 
 from .conftest import quick_options
 

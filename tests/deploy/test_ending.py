@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from hiwalk.deploy.loop import LoopConfig
-from hiwalk.deploy.session import DEFAULT_POLICY, Session
+from hiwalk.deploy.session import Session
 from hiwalk.deploy.state_machine import Event, State
+from hiwalk.shipped import DEFAULT_POLICY
 
 from .conftest import ROBOT, all_braking, quick_options
 

@@ -11,9 +11,10 @@ import numpy as np
 from hiwalk.deploy.cycle_record import STATES
 from hiwalk.deploy.gamepad import GamepadOptions
 from hiwalk.deploy.loop import LoopConfig
-from hiwalk.deploy.session import DEFAULT_POLICY, Session
+from hiwalk.deploy.session import Session
 from hiwalk.deploy.state_machine import EndReason, State
 from hiwalk.deploy.telemetry import read_cycles, read_events
+from hiwalk.shipped import DEFAULT_POLICY
 
 from .conftest import quick_options
 from .test_ending import tilt

@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import pytest
 
-from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionError
+from hiwalk.deploy.session import Session, SessionError
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_events
 from hiwalk.hal.protocol import Fault
 from hiwalk.mock import MockFaults
+from hiwalk.shipped import DEFAULT_POLICY
 
 from .conftest import ROBOT, quick_options
 

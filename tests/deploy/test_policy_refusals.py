@@ -17,11 +17,12 @@ import pytest
 from hiwalk.deploy.cli import main
 from hiwalk.deploy.cycle_record import STATES
 from hiwalk.deploy.loop import LoopConfig
-from hiwalk.deploy.session import DEFAULT_POLICY, EXIT_CODES
+from hiwalk.deploy.session import EXIT_CODES
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import read_cycles, read_meta
 from hiwalk.policy_file import METADATA_KEY, read_policy_file
 from hiwalk.robot import DEFAULT_ROBOT_DIR
+from hiwalk.shipped import DEFAULT_POLICY
 
 from .conftest import doctored_policy, private_channels, step_until
 

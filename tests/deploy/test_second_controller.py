@@ -10,9 +10,10 @@ import pytest
 
 from hiwalk.deploy.cycle_record import TRIP_CAUSES
 from hiwalk.deploy.safety import TripCause
-from hiwalk.deploy.session import DEFAULT_POLICY, Session, SessionError
+from hiwalk.deploy.session import Session, SessionError
 from hiwalk.deploy.state_machine import EndReason, State
 from hiwalk.hal.protocol import Mode, MotorCommand, encode_command, firmware_table
+from hiwalk.shipped import DEFAULT_POLICY
 
 from .conftest import ROBOT, quick_options
 

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from hiwalk.deploy.loop import LoopConfig
-from hiwalk.deploy.session import DEFAULT_POLICY
 from hiwalk.deploy.state_machine import EndReason, State
 from hiwalk.policy import OnnxPolicy, check_compatible
+from hiwalk.shipped import DEFAULT_POLICY
 
 from .conftest import ROBOT, pelvis_height, quick_options, trips
 

@@ -13,9 +13,10 @@ import pytest
 from hiwalk.deploy.cli import run_session
 from hiwalk.deploy.commands import KeyboardCommand
 from hiwalk.deploy.loop import DeployLoop
-from hiwalk.deploy.session import DEFAULT_POLICY, EXIT_CODES, Session
+from hiwalk.deploy.session import EXIT_CODES, Session
 from hiwalk.deploy.state_machine import EndReason, Event, State
 from hiwalk.deploy.telemetry import read_meta
+from hiwalk.shipped import DEFAULT_POLICY
 
 from .conftest import quick_options
 

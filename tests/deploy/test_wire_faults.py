@@ -7,9 +7,10 @@ import numpy as np
 
 from hiwalk.deploy.loop import LoopConfig
 from hiwalk.deploy.safety import TripCause
-from hiwalk.deploy.session import DEFAULT_POLICY, Session
+from hiwalk.deploy.session import Session
 from hiwalk.deploy.state_machine import EndReason, State
 from hiwalk.deploy.telemetry import read_cycles
+from hiwalk.shipped import DEFAULT_POLICY
 
 from .conftest import ROBOT, pelvis_height, quick_options, step_until, trips
 

@@ -15,7 +15,6 @@ import pytest
 
 from hiwalk.deploy.cli import run_session
 from hiwalk.deploy.cycle_record import STATES, cycle_fields
-from hiwalk.deploy.session import DEFAULT_POLICY
 from hiwalk.deploy.state_machine import State
 from hiwalk.deploy.telemetry import CycleLog, EventLog, write_meta
 from hiwalk.eval import cli
@@ -33,6 +32,7 @@ from hiwalk.eval.rollout import (
 from hiwalk.eval.terrain_trials import TERRAIN_FLOORS
 from hiwalk.eval.trials import FLOORS, EvalConfig, evaluate
 from hiwalk.policy import PolicyMismatchError
+from hiwalk.shipped import DEFAULT_POLICY
 from hiwalk.train.config import GaitConfig
 
 from ..deploy.conftest import ROBOT, as_digest_format, doctored_policy, policy_path, quick_options  # noqa: F401 (a fixture)
