@@ -10,11 +10,18 @@ import argparse
 import logging
 import math
 from collections.abc import Callable
-from typing import NoReturn, TypeVar
+from pathlib import Path
+from typing import TYPE_CHECKING, NoReturn, TypeVar
 
+from hiwalk.extras import missing_extra
 from hiwalk.logs import set_level
+from hiwalk.shipped import DEFAULT_ROBOT_DIR
+
+if TYPE_CHECKING:
+    from hiwalk.robot import Robot
 
 T = TypeVar("T", int, float)
+P = TypeVar("P", bound=argparse.ArgumentParser)
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -51,16 +58,46 @@ positive_seconds = checked(float, lambda v: math.isfinite(v) and v > 0, "a numbe
 finite_speed = checked(float, math.isfinite, "a finite speed in m/s")
 
 
-def add_verbosity(parser: argparse.ArgumentParser) -> None:
-    """-v / -q: the standard library's logging at DEBUG or WARNING instead of INFO (configure_logging)."""
+def add_verbosity(parser: P) -> P:
+    """-v / -q: the standard library's logging at DEBUG or WARNING instead of INFO (configure_logging); the
+    parser, completed."""
     group = parser.add_mutually_exclusive_group()
     group.add_argument("-v", "--verbose", action="store_const", const=logging.DEBUG, dest="log_level",
                        help="say more: debug messages too")
     group.add_argument("-q", "--quiet", action="store_const", const=logging.WARNING, dest="log_level",
                        help="say less: warnings and errors only")
     parser.set_defaults(log_level=logging.INFO)
+    return parser
 
 
 def configure_logging(level: int) -> None:
     """The level -v / -q chose for hiwalk's log lines (hiwalk.logs: results on stdout, errors on stderr)."""
     set_level(level)
+
+
+def add_robot_option(parser: argparse.ArgumentParser) -> None:
+    """--robot: the robot description directory, the shipped one by default."""
+    parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+
+
+def parse_command_line(parser: argparse.ArgumentParser, argv: list[str] | None) -> argparse.Namespace:
+    """A command's arguments, with hiwalk's log lines set to their -v / -q."""
+    args = parser.parse_args(argv)
+    configure_logging(args.log_level)
+    return args
+
+
+def require_extra(parser: argparse.ArgumentParser, extra: str) -> None:
+    """The one line `prog: error: ...` and exit code 2 when the optional dependencies `extra` names are missing."""
+    if missing := missing_extra(extra):
+        parser.exit(2, f"{parser.prog}: error: {missing}\n")
+
+
+def load_command_robot(parser: argparse.ArgumentParser, directory: Path) -> Robot:
+    """The robot description in `directory`, or the one line `prog: <what is wrong>` and exit code 2."""
+    from hiwalk.robot import RobotConfigError, load_robot  # the description loads after the arguments
+
+    try:
+        return load_robot(directory)
+    except RobotConfigError as error:
+        parser.exit(2, f"{parser.prog}: {error}\n")

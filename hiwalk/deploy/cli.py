@@ -29,14 +29,21 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging, in_range, positive_seconds
+from hiwalk.cli_args import (
+    OneLineParser,
+    add_robot_option,
+    add_verbosity,
+    in_range,
+    parse_command_line,
+    positive_seconds,
+)
 from hiwalk.deploy.command_names import DEFAULT_MAPPING, EXCITATION_S, OPERATOR_SOURCES, SIGNALS, shipped_mappings
 from hiwalk.deploy.safety_config import SAFE_RANGES, SafetyConfig
 from hiwalk.deploy.state_machine import Event, ExitCode, Schedule, State
 from hiwalk.hal.interfaces import INTERFACES
 from hiwalk.mock.poses import INITIAL_POSES
 from hiwalk.outputs import DEPLOY_RUNS_DIR
-from hiwalk.shipped import DEFAULT_POLICY, DEFAULT_ROBOT_DIR
+from hiwalk.shipped import DEFAULT_POLICY
 from hiwalk.terrain.option import SPEC_HELP, terrain_option
 
 # The session (Pinocchio, onnxruntime, python-can, pydantic) loads in the functions that run one, after the
@@ -162,7 +169,7 @@ def parser() -> argparse.ArgumentParser:
                                 epilog="\n".join(__doc__.split("\n")[1:]))
     p.add_argument("--policy", type=Path, default=DEFAULT_POLICY,
                    help=f"ONNX policy (default {DEFAULT_POLICY})")
-    p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+    add_robot_option(p)
     p.add_argument("--can", metavar="CHANNELS",
                    help="CAN interfaces: one per robot.yaml port (can0,can1,can2,can3), port=channel pairs, "
                         "or one numbered name for consecutive ones (vcan0 = vcan0..vcan3); "
@@ -229,17 +236,15 @@ def parser() -> argparse.ArgumentParser:
                    help="SCHED_FIFO priority of the loop (default robot.yaml control.realtime_priority; 0: the "
                         "default scheduler); memory is locked with it; not asked for with --lockstep")
     p.add_argument("--cpu", type=int, metavar="N", help="pin the loop to this core (e.g. one isolcpus= keeps free)")
-    add_verbosity(p)
-    return p
+    return add_verbosity(p)
 
 
 def main(argv: list[str] | None = None) -> int:
     """hiwalk-deploy: one session on the robot or the mock; returns the exit code of its ending."""
     try:
-        args = parser().parse_args(argv)
+        args = parse_command_line(parser(), argv)
     except SystemExit as exc:  # argparse has printed the usage line
         return ExitCode.USAGE if exc.code else 0
-    configure_logging(args.log_level)
     from hiwalk.deploy.excitation import ExcitationConfig
     from hiwalk.deploy.gamepad import GamepadOptions
     from hiwalk.deploy.session import SessionOptions

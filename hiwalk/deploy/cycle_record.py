@@ -91,11 +91,11 @@ COLUMNS: dict[str, Column] = {
     "trip": Column(None, np.int8, lambda c: TRIP_CAUSES.index(c.trip.cause if c.trip is not None else None)),
     "lateness": Column(None, np.float32, lambda c: c.tick.lateness),
     "missed": Column(None, np.bool_, lambda c: c.tick.missed),
-    "work": Column(None, np.float32, lambda c: c.watch.work),  # replies in -> command ready
-    "request": Column(None, np.float32, lambda c: c.watch.request),
-    "send": Column(None, np.float32, lambda c: c.watch.send),
-    "receive": Column(None, np.float32, lambda c: c.watch.receive),
-    "warm": Column(None, np.float32, lambda c: c.watch.warm),  # nan: not warmed
+    "work": Column(None, np.float32, lambda c: c.watch.spent("work")),  # replies in -> command ready
+    "request": Column(None, np.float32, lambda c: c.watch.spent("request")),
+    "send": Column(None, np.float32, lambda c: c.watch.spent("send")),
+    "receive": Column(None, np.float32, lambda c: c.watch.spent("receive")),
+    "warm": Column(None, np.float32, lambda c: c.watch.spent("warm")),  # nan: not warmed
     "inference": Column(None, np.float32, lambda c: _or_nan(c.decision.inference)),
     "position": Column("joints", np.float32, lambda c: c.joints.position),
     "velocity": Column("joints", np.float32, lambda c: c.joints.velocity),

@@ -1,7 +1,7 @@
 """Where a control cycle's time goes: a stopwatch of its named moments, and the summaries of many cycles.
 
-One cycle marks its moments on a `CycleStopwatch` (`CYCLE_MARKS`, in their order); the spans between them are
-the row's timing columns (cycle_record.py) and the figures `CycleTimes.summary()` gives the benchmark.
+One cycle marks its moments on a `CycleStopwatch` (`CYCLE_MARKS`, in their order); the spans between them
+(`SPANS`) are the row's timing columns (cycle_record.py) and the figures `CycleTimes.summary()` gives the benchmark.
 """
 
 from __future__ import annotations
@@ -15,6 +15,17 @@ import numpy as np
 # warmed (skipped when not), the replies received, the command ready, sent, its row recorded, the telemetry
 # flushed.
 CYCLE_MARKS = ("ticked", "requested", "waited", "warmed", "received", "decided", "sent", "recorded", "flushed")
+# The spans a row and the summary record, by name: (from, to) among CYCLE_MARKS.
+SPANS = {
+    "request": ("ticked", "requested"),
+    "warm": ("waited", "warmed"),
+    "receive": ("warmed", "received"),
+    "work": ("received", "decided"),  # replies in -> command ready: the controller's part before the send
+    "send": ("decided", "sent"),
+    "response": ("received", "sent"),  # replies in -> command on the bus: the controller's share of the latency
+    "recording": ("sent", "recorded"),
+    "flush": ("recorded", "flushed"),
+}
 
 
 class CycleStopwatch:
@@ -39,40 +50,10 @@ class CycleStopwatch:
     def span(self, start: str, end: str) -> float:
         return math.nan if end in self._skipped else self._at[end] - self._at[start]
 
-    # The spans a row and the summary record (s).
-    @property
-    def request(self) -> float:
-        return self.span("ticked", "requested")
-
-    @property
-    def warm(self) -> float:
-        return self.span("waited", "warmed")
-
-    @property
-    def receive(self) -> float:
-        return self.span("warmed", "received")
-
-    @property
-    def work(self) -> float:
-        """Replies in -> command ready: the controller's part before the send."""
-        return self.span("received", "decided")
-
-    @property
-    def send(self) -> float:
-        return self.span("decided", "sent")
-
-    @property
-    def response(self) -> float:
-        """Replies in -> command on the bus: the controller's share of the robot's latency."""
-        return self.span("received", "sent")
-
-    @property
-    def recording(self) -> float:
-        return self.span("sent", "recorded")
-
-    @property
-    def flush(self) -> float:
-        return self.span("recorded", "flushed")
+    def spent(self, name: str) -> float:
+        """The span SPANS names (s)."""
+        start, end = SPANS[name]
+        return self.span(start, end)
 
 
 class DurationStats:
@@ -132,13 +113,10 @@ class CycleTimes:
 
     def add_cycle(self, watch: CycleStopwatch, lateness: float, missed: bool, inference: float | None) -> None:
         """One cycle's figures; the summary's work includes recording the row (the row's own work does not)."""
-        self.work.add(watch.work + watch.recording)
-        self.response.add(watch.response)
-        self.request.add(watch.request)
-        self.send.add(watch.send)
-        self.receive.add(watch.receive)
-        self.flush.add(watch.flush)
-        warm = watch.warm
+        self.work.add(watch.spent("work") + watch.spent("recording"))
+        for name in ("response", "request", "send", "receive", "flush"):
+            getattr(self, name).add(watch.spent(name))
+        warm = watch.spent("warm")
         if not math.isnan(warm):
             self.warm.add(warm)
         self.lateness.add(lateness)

@@ -42,7 +42,7 @@ from hiwalk.deploy.gamepad import (
     stream_rows,
 )
 from hiwalk.deploy.state_machine import StateMachine
-from hiwalk.deploy.telemetry import EVENTS_FILE
+from hiwalk.deploy.telemetry import EVENTS_FILE, RunFolderError, read_jsonl
 from hiwalk.extras import missing_extra
 
 if TYPE_CHECKING:
@@ -77,18 +77,12 @@ class ReplayFeed(PadFeed):
     @classmethod
     def from_file(cls, path: str | Path) -> ReplayFeed:
         path = Path(path)
-        events: list[PadEvent] = []
         try:
-            lines = path.read_text().splitlines()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise GamepadError(f"--gamepad {path}: cannot read the recorded stream ({exc})") from None
-        for number, line in enumerate(lines, start=1):
-            if not line.strip():
-                continue
-            try:
-                record = json.loads(line)
-            except json.JSONDecodeError as exc:
-                raise GamepadError(f"{path}: line {number}: not valid JSON ({exc.msg})") from None
+            records = read_jsonl(path, skip_cut_last=False)
+        except RunFolderError as exc:
+            raise GamepadError(f"--gamepad {exc}") from None
+        events: list[PadEvent] = []
+        for number, record in records:
             if isinstance(record, dict) and record.get("kind") == "pad":
                 events.extend(_stream_events(record.get("events"), f"{path}: line {number}"))
         if not events:

@@ -155,29 +155,38 @@ class EventLog:
         self._file.close()
 
 
+def read_jsonl(path: Path, *, skip_cut_last: bool) -> list[tuple[int, Any]]:
+    """Each non-blank line of a JSON Lines file, decoded, with its line number; RunFolderError naming the file or
+    the line that cannot be read. `skip_cut_last`: a last line that is not JSON is the record a crash cut,
+    skipped with a warning (the lines before it are whole)."""
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RunFolderError(f"{path}: cannot read it ({exc})") from None
+    records: list[tuple[int, Any]] = []
+    last = max((number for number, line in enumerate(lines, start=1) if line.strip()), default=0)
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            records.append((number, json.loads(line)))
+        except json.JSONDecodeError as exc:
+            if skip_cut_last and number == last:
+                _warn_once(f"{path}: line {number}: cut short (the run ended while writing it): skipped, "
+                           f"the {len(records)} records before it read")
+                break
+            raise RunFolderError(f"{path}: line {number}: not valid JSON ({exc.msg}; cut short?)") from None
+    return records
+
+
 def read_events(folder: Path) -> list[dict[str, Any]]:
     """A run folder's events.jsonl, one record a line (none without the file); RunFolderError naming the line that
     is not an event (cut short, not JSON)."""
     path = folder / EVENTS_FILE
     if not path.exists():
         return []
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RunFolderError(f"{path}: cannot read it ({exc})") from None
     events = []
-    last = max((number for number, line in enumerate(lines, start=1) if line.strip()), default=0)
-    for number, line in enumerate(lines, start=1):
-        if not line.strip():
-            continue
-        try:
-            event = json.loads(line)
-        except json.JSONDecodeError as exc:
-            if number == last:  # the record a crash cut: the rest of the run is whole
-                _warn_once(f"{path}: line {number}: cut short (the run ended while writing it): skipped, "
-                           f"the {len(events)} events before it read")
-                break
-            raise RunFolderError(f"{path}: line {number}: not valid JSON ({exc.msg}; cut short?)") from None
+    for number, event in read_jsonl(path, skip_cut_last=True):
         if not isinstance(event, dict) or not isinstance(event.get("kind"), str) \
                 or not isinstance(event.get("t"), (int, float)):
             raise RunFolderError(f"{path}: line {number}: expected an event object with 't' and 'kind'")

@@ -21,19 +21,19 @@ from pathlib import Path
 
 from hiwalk.cli_args import (
     OneLineParser,
+    add_robot_option,
     add_verbosity,
     checked,
-    configure_logging,
     finite_speed,
     non_negative_int,
+    parse_command_line,
     positive_int,
     positive_seconds,
+    require_extra,
 )
 from hiwalk.eval.errors import user_errors
 from hiwalk.eval.settings import DEFAULTS, GAIT_SETTLE_S, RANDOMIZATION_LEVELS, TRIALS
-from hiwalk.extras import missing_extra
 from hiwalk.outputs import default_output
-from hiwalk.shipped import DEFAULT_ROBOT_DIR
 from hiwalk.terrain.option import SPEC_HELP, terrain_option
 
 # The settings' schema (pydantic), the run reader, the policy, the simulation and the plots load in main(),
@@ -78,20 +78,18 @@ def parser() -> OneLineParser:
     p.add_argument("--terrain-seconds", type=grid_seconds, default=defaults.terrain_s,
                    help=f"terrain trial: how long each command is held (default {defaults.terrain_s:g})")
     p.add_argument("--output", type=Path, metavar="DIR", help="where eval.json and the plots go")
-    p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
-    add_verbosity(p)
-    return p
+    add_robot_option(p)
+    return add_verbosity(p)
 
 
 def main(argv: list[str] | None = None) -> int:
     """hiwalk-eval: score a policy in simulation, or a deploy run folder, against the floors."""
     p = parser()
-    args = p.parse_args(argv)
-    configure_logging(args.log_level)
+    args = parse_command_line(p, argv)
     if (args.policy is None) == (args.run is None):
         p.error("give either POLICY (an .onnx file) or --run RUN_FOLDER")
-    if args.policy is not None and (missing := missing_extra("train")):  # a run folder needs numpy only
-        p.exit(2, f"hiwalk-eval: error: {missing}\n")
+    if args.policy is not None:  # a run folder needs numpy only
+        require_extra(p, "train")
     from hiwalk.deploy.telemetry import read_run, run_notes
     from hiwalk.eval.report import (
         evaluate_run,

@@ -21,12 +21,17 @@ import subprocess
 import sys
 from pathlib import Path
 
-from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging, positive_seconds
+from hiwalk.cli_args import (
+    OneLineParser,
+    add_robot_option,
+    add_verbosity,
+    parse_command_line,
+    positive_seconds,
+    require_extra,
+)
 from hiwalk.eval.errors import user_errors
 from hiwalk.eval.segments import Segment, parse_commands
-from hiwalk.extras import missing_extra
 from hiwalk.outputs import default_output
-from hiwalk.shipped import DEFAULT_ROBOT_DIR
 from hiwalk.terrain.option import SPEC_HELP, terrain_option
 
 # MuJoCo, torch and the policy load in main(), after the arguments (and after MUJOCO_GL is chosen: MuJoCo picks
@@ -71,20 +76,17 @@ def parser() -> OneLineParser:
     p.add_argument("--terrain", type=terrain_option, metavar="SPEC",
                    help=f"the ground: {SPEC_HELP} (default flat); the robot starts at a tile's centre")
     p.add_argument("--output", type=Path, metavar="DIR", help="where the plots go")
-    p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
-    add_verbosity(p)
-    return p
+    add_robot_option(p)
+    return add_verbosity(p)
 
 
 def main(argv: list[str] | None = None) -> int:
     """hiwalk-play: one robot through a command sequence, scored and plotted, with a video or the viewer."""
     p = parser()
-    args = p.parse_args(argv)
-    configure_logging(args.log_level)
+    args = parse_command_line(p, argv)
     if args.video is not None and args.video.suffix not in (".gif", ".mp4"):
         p.error(f"--video {args.video}: expected a .gif or .mp4 file name")
-    if missing := missing_extra("train"):
-        p.exit(2, f"hiwalk-play: error: {missing}\n")
+    require_extra(p, "train")
     from hiwalk.eval.viewer import ViewerError, display_missing
 
     if args.viewer and (reason := display_missing()):

@@ -33,6 +33,7 @@ import socket
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Self
 
 import can
 
@@ -139,6 +140,26 @@ class CanChannels:
         self.buses.clear()
 
 
+class OwnsChannels:
+    """`open`, `close` and `with` for a class whose ports are the CanChannels at `self._channels` (the motor
+    bus's and the mock's)."""
+
+    _channels: CanChannels
+
+    def open(self) -> None:
+        self._channels.open()
+
+    def close(self) -> None:
+        self._channels.close()
+
+    def __enter__(self) -> Self:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 def parse_channels(robot: Robot, text: str) -> dict[str, str]:
     """`--can` text to {port: channel}: one channel per port in robot.yaml order, or port=channel pairs."""
     ports = robot.can.ports
@@ -189,7 +210,7 @@ class MotorInfo:
         return self.model is not None and self.firmware is not None
 
 
-class MotorBus:
+class MotorBus(OwnsChannels):
     def __init__(
         self,
         robot: Robot,
@@ -254,20 +275,6 @@ class MotorBus:
     @query.setter
     def query(self, query: Query) -> None:
         self._receiver.query = query
-
-    # ----------------------------------------------------------------------------------------------------
-    def open(self) -> None:
-        self._channels.open()
-
-    def close(self) -> None:
-        self._channels.close()
-
-    def __enter__(self) -> MotorBus:
-        self.open()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # ----------------------------------------------------------------------------------------------------
     def send(self, command: JointCommand) -> None:

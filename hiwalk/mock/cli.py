@@ -10,9 +10,16 @@ import sys
 import threading
 from typing import TYPE_CHECKING
 
-from hiwalk.cli_args import OneLineParser, add_verbosity, checked, configure_logging, positive_seconds
+from hiwalk.cli_args import (
+    OneLineParser,
+    add_verbosity,
+    checked,
+    load_command_robot,
+    parse_command_line,
+    positive_seconds,
+    require_extra,
+)
 from hiwalk.deploy.realtime import RealtimeRequest, acquire, release
-from hiwalk.extras import missing_extra
 from hiwalk.hal.interfaces import INTERFACES
 from hiwalk.mock.poses import INITIAL_POSES
 from hiwalk.shipped import DEFAULT_ROBOT_DIR
@@ -49,8 +56,7 @@ def parser() -> OneLineParser:
                    help="SCHED_FIFO priority of the simulation, with its memory locked (default robot.yaml "
                         "control.realtime_priority; 0: the default scheduler): a mock behind the wall clock "
                         "starves the deploy beside it")
-    add_verbosity(p)
-    return p
+    return add_verbosity(p)
 
 
 def check_timing(p: OneLineParser, args: argparse.Namespace, robot: Robot) -> None:
@@ -66,22 +72,14 @@ def check_timing(p: OneLineParser, args: argparse.Namespace, robot: Robot) -> No
 def main(argv: list[str] | None = None) -> int:
     """hiwalk-mock: the simulated Hi answering the motors' protocol on a CAN bus until stopped."""
     p = parser()
-    args = p.parse_args(argv)
-    configure_logging(args.log_level)
-    if missing := missing_extra("mock"):
-        log.error(f"hiwalk-mock: {missing}")
-        return 2
+    args = parse_command_line(p, argv)
+    require_extra(p, "mock")
     # the robot description, python-can and MuJoCo load here, after the arguments
     from hiwalk.hal.bus import expand_channels, socketcan_missing
     from hiwalk.hal.errors import HalError
     from hiwalk.mock.robot import MockRobot
-    from hiwalk.robot import RobotConfigError, load_robot
 
-    try:
-        robot = load_robot(args.robot)
-    except RobotConfigError as error:
-        log.error(f"hiwalk-mock: {error}")
-        return 2
+    robot = load_command_robot(p, args.robot)
     check_timing(p, args, robot)
     from hiwalk.mock.actuators import ActuatorFileError, ActuatorModel
 

@@ -24,7 +24,7 @@ from collections.abc import Mapping
 import mujoco
 import numpy as np
 
-from hiwalk.hal.bus import CanChannels
+from hiwalk.hal.bus import CanChannels, OwnsChannels
 from hiwalk.hal.errors import HalError
 from hiwalk.hal.imu_frames import ImuSample, encode_imu_frame
 from hiwalk.hal.protocol import firmware_table
@@ -45,7 +45,7 @@ __all__ = ["MockFaults", "MockRobot", "MockStats"]
 _MAX_LAG_S = 0.1  # run_realtime gives up catching up beyond this and lets the simulation fall behind
 
 
-class MockRobot:
+class MockRobot(OwnsChannels):
     def __init__(
         self,
         robot: Robot,
@@ -160,19 +160,6 @@ class MockRobot:
     def joint_torques(self) -> np.ndarray:
         """The torque the motors put on each joint during the last step."""
         return self.data.ctrl[self._actuators].copy()
-
-    def open(self) -> None:
-        self._channels.open()
-
-    def close(self) -> None:
-        self._channels.close()
-
-    def __enter__(self) -> MockRobot:
-        self.open()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def advance(self, seconds: float) -> None:
         """Run round(seconds / physics_dt) physics steps, as fast as the machine allows; the frames on the bus

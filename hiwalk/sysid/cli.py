@@ -8,9 +8,17 @@ import logging
 import sys
 from pathlib import Path
 
-from hiwalk.cli_args import OneLineParser, add_verbosity, checked, configure_logging, positive_seconds
-from hiwalk.extras import missing_extra
-from hiwalk.shipped import DEFAULT_ROBOT_DIR
+from hiwalk.cli_args import (
+    OneLineParser,
+    add_robot_option,
+    add_verbosity,
+    checked,
+    load_command_robot,
+    parse_command_line,
+    positive_int,
+    positive_seconds,
+    require_extra,
+)
 
 log = logging.getLogger("hiwalk.sysid.cli")
 TERM_CHOICES = ("armature", "damping", "frictionloss", "gain", "delay")  # FIT_TERMS' names, without loading MuJoCo
@@ -28,7 +36,7 @@ def parser() -> OneLineParser:
     """hiwalk-sysid's arguments."""
     p = OneLineParser(prog="hiwalk-sysid", description=__doc__.split(":", 1)[1].strip())
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="hiwalk-deploy run folders (--excite)")
-    p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+    add_robot_option(p)
     p.add_argument("--out", type=Path, help="where identified.yaml and report.png go (default: the first RUN/sysid)")
     p.add_argument("--terms", type=checked(_terms, lambda v: True, "terms"), default=TERM_CHOICES,
                    help=f"what to fit, per motor model (default all: {','.join(TERM_CHOICES)})")
@@ -37,27 +45,17 @@ def parser() -> OneLineParser:
     p.add_argument("--seconds", type=positive_seconds, help="use only the first SECONDS of each run")
     p.add_argument("--warm-start", type=positive_seconds, default=5.0,
                    help="seconds of each run the fit first converges on, before refining on all of it")
-    p.add_argument("--iterations", type=checked(int, lambda v: v >= 1, "an integer >= 1"), default=1,
+    p.add_argument("--iterations", type=positive_int, default=1,
                    help="optimiser iterations on all of the data after the warm start (which comes most of the way)")
-    add_verbosity(p)
-    return p
+    return add_verbosity(p)
 
 
 def main(argv: list[str] | None = None) -> int:
     """hiwalk-sysid: fit, write identified.yaml and report.png, print where."""
     p = parser()
-    args = p.parse_args(argv)
-    configure_logging(args.log_level)
-    if missing := missing_extra("sysid"):
-        log.error(f"hiwalk-sysid: {missing}")
-        return 2
-    from hiwalk.robot import RobotConfigError, load_robot  # the description and everything after the arguments
-
-    try:
-        robot = load_robot(args.robot)
-    except RobotConfigError as error:
-        log.error(f"hiwalk-sysid: {error}")
-        return 2
+    args = parse_command_line(p, argv)
+    require_extra(p, "sysid")
+    robot = load_command_robot(p, args.robot)  # the description and everything after the arguments
     from hiwalk.sysid.runs import RunError, read_segment
 
     try:

@@ -24,9 +24,14 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
 
-from hiwalk.cli_args import OneLineParser, add_verbosity, configure_logging, non_negative_int
-from hiwalk.extras import missing_extra
-from hiwalk.shipped import DEFAULT_ROBOT_DIR
+from hiwalk.cli_args import (
+    OneLineParser,
+    add_robot_option,
+    add_verbosity,
+    non_negative_int,
+    parse_command_line,
+    require_extra,
+)
 from hiwalk.train.names import ARCHS, PRESETS
 
 # Everything past the standard library and these light modules (the config schema, the robot description,
@@ -70,7 +75,7 @@ def _train_parser() -> argparse.ArgumentParser:
                         help="continue runs/NAME from its latest checkpoint with its config.yaml")
     parser.add_argument("--max-iterations", type=int, help="train until this iteration (whole run, resumes "
                                                            "included)")
-    parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+    add_robot_option(parser)
     parser.add_argument("--identified", type=Path, metavar="FILE",
                         help="hiwalk-sysid's identified.yaml: the motor randomisation's centres (docs/sysid.md)")
     parser.add_argument("--backend", choices=("mujoco_batch", "warp"),
@@ -84,19 +89,16 @@ def _train_parser() -> argparse.ArgumentParser:
                         help="detach: train in a new session, output to runs/NAME/train.log")
     parser.add_argument("--eager", action="store_true",
                         help="skip torch.compile of the environment's tensor code: starts at once, steps slower")
-    add_verbosity(parser)
-    return parser
+    return add_verbosity(parser)
 
 
 def main(argv: list[str] | None = None) -> int:
     """hiwalk-train: train, resume or list the config; --background detaches into runs/NAME/train.log."""
     parser = _train_parser()
-    args = parser.parse_args(argv)
-    configure_logging(args.log_level)
+    args = parse_command_line(parser, argv)
     if args.list_config:
         return _list_config(parser, args)
-    if missing := missing_extra("gpu" if args.backend == "warp" else "train"):
-        parser.exit(2, f"hiwalk-train: error: {missing}\n")
+    require_extra(parser, "gpu" if args.backend == "warp" else "train")
     from hiwalk.robot import load_robot
     from hiwalk.train.runner import POLICY_FILE, train
     from hiwalk.train.threads import learner_threads
@@ -219,20 +221,18 @@ def export_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--checkpoint", help="model_<it>.pt in the run (default: the latest)")
     parser.add_argument("--output", type=Path, help="the .onnx file (default: beside the checkpoint; with "
                                                     "--restamp: the file itself)")
-    parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
+    add_robot_option(parser)
     parser.add_argument("--restamp", type=Path, metavar="FILE",
                         help="rewrite an older policy file's metadata in today's format with its network digest, "
                              "the network unchanged (this vouches for the network: only for files you trust)")
     add_verbosity(parser)
-    args = parser.parse_args(argv)
-    configure_logging(args.log_level)
+    args = parse_command_line(parser, argv)
     if (args.restamp is None) == (args.run is None) or (args.restamp is not None and args.checkpoint):
         parser.exit(2, "hiwalk-export: error: expected a run directory, or --restamp FILE (without "
                        "--checkpoint)\n")
     if args.restamp is not None:
         return _restamp(parser, args.restamp, args.output or args.restamp)
-    if missing := missing_extra("train"):
-        parser.exit(2, f"hiwalk-export: error: {missing}\n")
+    require_extra(parser, "train")
     from hiwalk.robot import load_robot
     from hiwalk.train.checkpoint_export import EXPORT_ERRORS, export_checkpoint, pick_checkpoint
 
