@@ -20,6 +20,7 @@ from hiwalk.shipped import DEFAULT_ROBOT_DIR
 if TYPE_CHECKING:
     from hiwalk.robot import Robot
 
+_log = logging.getLogger("hiwalk.cli")
 T = TypeVar("T", int, float)
 P = TypeVar("P", bound=argparse.ArgumentParser)
 
@@ -87,17 +88,22 @@ def parse_command_line(parser: argparse.ArgumentParser, argv: list[str] | None) 
     return args
 
 
-def require_extra(parser: argparse.ArgumentParser, extra: str) -> None:
-    """The one line `prog: error: ...` and exit code 2 when the optional dependencies `extra` names are missing."""
-    if missing := missing_extra(extra):
-        parser.exit(2, f"{parser.prog}: error: {missing}\n")
+def has_extra(parser: argparse.ArgumentParser, extra: str) -> bool:
+    """Whether the optional dependencies `extra` names are installed; if not, the one line `prog: error: ...` is
+    logged and the command exits with code 2."""
+    missing = missing_extra(extra)
+    if missing:
+        _log.error(f"{parser.prog}: error: {missing}")
+    return not missing
 
 
-def load_command_robot(parser: argparse.ArgumentParser, directory: Path) -> Robot:
-    """The robot description in `directory`, or the one line `prog: <what is wrong>` and exit code 2."""
+def load_command_robot(parser: argparse.ArgumentParser, directory: Path) -> Robot | None:
+    """The robot description in `directory`; None once the one line `prog: <what is wrong>` is logged (the
+    command exits with code 2)."""
     from hiwalk.robot import RobotConfigError, load_robot  # the description loads after the arguments
 
     try:
         return load_robot(directory)
     except RobotConfigError as error:
-        parser.exit(2, f"{parser.prog}: {error}\n")
+        _log.error(f"{parser.prog}: {error}")
+        return None

@@ -1,5 +1,7 @@
-"""hiwalk's log lines: every module logs to its own `hiwalk.*` logger, and the package's logger prints them as
-the commands always printed them, with no level or module prefix: progress and results on stdout, warnings and
+"""hiwalk's log lines: how the package's logger prints what its modules log.
+
+Every module logs to its own `hiwalk.*` logger, and the package's logger prints them as the commands always
+printed them, with no level or module prefix: progress and results on stdout, warnings and
 errors on stderr. The commands' `-v` / `-q` set its level (hiwalk.cli_args); a program that embeds hiwalk can
 give the `hiwalk` logger handlers of its own instead.
 """

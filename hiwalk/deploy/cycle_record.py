@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -60,11 +61,12 @@ class Cycle:
 
 @dataclass(frozen=True)
 class Column:
-    """One telemetry column: `width` None (one value), "joints", "actions" or a count; its value in a cycle."""
+    """One telemetry column: `width` None (one value), "joints", "actions" or a count; its value in a cycle, a
+    function of the Cycle or the path of a Cycle attribute ("joints.position")."""
 
     width: str | int | None
     dtype: Any
-    value: Callable[[Cycle], Any]
+    value: Callable[[Cycle], Any] | str
 
 
 def _or_nan(value: Any) -> Any:
@@ -85,26 +87,26 @@ def _target(cycle: Cycle) -> Any:
 
 
 COLUMNS: dict[str, Column] = {
-    "time": Column(None, np.float64, lambda c: c.elapsed),
+    "time": Column(None, np.float64, "elapsed"),
     "state": Column(None, np.int8, lambda c: STATES.index(c.state)),
     "mode": Column(None, np.int8, lambda c: MODES.index(c.command.mode)),
     "trip": Column(None, np.int8, lambda c: TRIP_CAUSES.index(c.trip.cause if c.trip is not None else None)),
-    "lateness": Column(None, np.float32, lambda c: c.tick.lateness),
-    "missed": Column(None, np.bool_, lambda c: c.tick.missed),
+    "lateness": Column(None, np.float32, "tick.lateness"),
+    "missed": Column(None, np.bool_, "tick.missed"),
     "work": Column(None, np.float32, lambda c: c.watch.spent("work")),  # replies in -> command ready
     "request": Column(None, np.float32, lambda c: c.watch.spent("request")),
     "send": Column(None, np.float32, lambda c: c.watch.spent("send")),
     "receive": Column(None, np.float32, lambda c: c.watch.spent("receive")),
     "warm": Column(None, np.float32, lambda c: c.watch.spent("warm")),  # nan: not warmed
     "inference": Column(None, np.float32, lambda c: _or_nan(c.decision.inference)),
-    "position": Column("joints", np.float32, lambda c: c.joints.position),
-    "velocity": Column("joints", np.float32, lambda c: c.joints.velocity),
-    "torque": Column("joints", np.float32, lambda c: c.joints.torque),
-    "temperature": Column("joints", np.float32, lambda c: c.joints.temperature),
-    "age": Column("joints", np.float32, lambda c: c.joints.age_s),
+    "position": Column("joints", np.float32, "joints.position"),
+    "velocity": Column("joints", np.float32, "joints.velocity"),
+    "torque": Column("joints", np.float32, "joints.torque"),
+    "temperature": Column("joints", np.float32, "joints.temperature"),
+    "age": Column("joints", np.float32, "joints.age_s"),
     "target": Column("joints", np.float32, _target),
     "torque_estimate": Column("joints", np.float32, _report("torque_estimate", math.nan)),
-    "fault": Column("joints", np.int16, lambda c: c.joints.fault),
+    "fault": Column("joints", np.int16, "joints.fault"),
     "position_clamped": Column("joints", np.bool_, _report("position_clamped", False)),
     "rate_limited": Column("joints", np.bool_, _report("rate_limited", False)),
     "effort_limited": Column("joints", np.bool_, _report("effort_limited", False)),
@@ -112,13 +114,17 @@ COLUMNS: dict[str, Column] = {
     "command": Column(3, np.float32, lambda c: _or_nan(c.decision.velocity)),
     "imu_quaternion": Column(4, np.float32, lambda c: _or_nan(c.imu and c.imu.quaternion)),
     "imu_gyro": Column(3, np.float32, lambda c: _or_nan(c.imu and c.imu.gyro)),
-    "tilt": Column(None, np.float32, lambda c: c.tilt),
-    "lost": Column(None, np.int32, lambda c: c.bus.lost),
-    "late": Column(None, np.int32, lambda c: c.bus.late),
-    "rejected": Column(None, np.int32, lambda c: c.bus.rejected),
-    "implausible": Column(None, np.int32, lambda c: c.bus.implausible),
+    "tilt": Column(None, np.float32, "tilt"),
+    "lost": Column(None, np.int32, "bus.lost"),
+    "late": Column(None, np.int32, "bus.late"),
+    "rejected": Column(None, np.int32, "bus.rejected"),
+    "implausible": Column(None, np.int32, "bus.implausible"),
 }
-_VALUES = tuple((name, column.value) for name, column in COLUMNS.items())
+# The row is built every cycle before the next tick: every attribute path in one attrgetter call (C, no Python
+# call per column), then the columns that compute their value.
+_PATHS = tuple(name for name, column in COLUMNS.items() if isinstance(column.value, str))
+_READ_PATHS = attrgetter(*(COLUMNS[name].value for name in _PATHS))
+_COMPUTED = tuple((name, column.value) for name, column in COLUMNS.items() if not isinstance(column.value, str))
 
 
 def cycle_fields(joints: int, actions: int) -> dict[str, tuple[tuple[int, ...], Any]]:
@@ -130,4 +136,7 @@ def cycle_fields(joints: int, actions: int) -> dict[str, tuple[tuple[int, ...], 
 
 def cycle_row(cycle: Cycle) -> dict[str, Any]:
     """One cycle's row, a value for every column."""
-    return {name: value(cycle) for name, value in _VALUES}
+    row = dict(zip(_PATHS, _READ_PATHS(cycle), strict=True))
+    for name, value in _COMPUTED:
+        row[name] = value(cycle)
+    return row

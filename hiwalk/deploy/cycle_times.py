@@ -40,7 +40,8 @@ class CycleStopwatch:
 
     def mark(self, moment: str) -> None:
         self._at[moment] = time.perf_counter()
-        self._skipped.discard(moment)
+        if self._skipped:
+            self._skipped.discard(moment)
 
     def skip(self, moment: str) -> None:
         """The step ending at `moment` did not run: the moment is the one before it."""
@@ -50,10 +51,15 @@ class CycleStopwatch:
     def span(self, start: str, end: str) -> float:
         return math.nan if end in self._skipped else self._at[end] - self._at[start]
 
+    def spans(self) -> dict[str, float]:
+        """Every span SPANS names (s), at once."""
+        at, skipped = self._at, self._skipped
+        return {name: math.nan if end in skipped else at[end] - at[start] for name, (start, end) in SPANS.items()}
+
     def spent(self, name: str) -> float:
         """The span SPANS names (s)."""
         start, end = SPANS[name]
-        return self.span(start, end)
+        return math.nan if end in self._skipped else self._at[end] - self._at[start]
 
 
 class DurationStats:
@@ -113,12 +119,15 @@ class CycleTimes:
 
     def add_cycle(self, watch: CycleStopwatch, lateness: float, missed: bool, inference: float | None) -> None:
         """One cycle's figures; the summary's work includes recording the row (the row's own work does not)."""
-        self.work.add(watch.spent("work") + watch.spent("recording"))
-        for name in ("response", "request", "send", "receive", "flush"):
-            getattr(self, name).add(watch.spent(name))
-        warm = watch.spent("warm")
-        if not math.isnan(warm):
-            self.warm.add(warm)
+        spans = watch.spans()
+        self.work.add(spans["work"] + spans["recording"])
+        self.response.add(spans["response"])
+        self.request.add(spans["request"])
+        self.send.add(spans["send"])
+        self.receive.add(spans["receive"])
+        self.flush.add(spans["flush"])
+        if not math.isnan(spans["warm"]):
+            self.warm.add(spans["warm"])
         self.lateness.add(lateness)
         self.missed += missed
         if inference is not None:

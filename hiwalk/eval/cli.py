@@ -25,11 +25,11 @@ from hiwalk.cli_args import (
     add_verbosity,
     checked,
     finite_speed,
+    has_extra,
     non_negative_int,
     parse_command_line,
     positive_int,
     positive_seconds,
-    require_extra,
 )
 from hiwalk.eval.errors import user_errors
 from hiwalk.eval.settings import DEFAULTS, GAIT_SETTLE_S, RANDOMIZATION_LEVELS, TRIALS
@@ -88,8 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_command_line(p, argv)
     if (args.policy is None) == (args.run is None):
         p.error("give either POLICY (an .onnx file) or --run RUN_FOLDER")
-    if args.policy is not None:  # a run folder needs numpy only
-        require_extra(p, "train")
+    if args.policy is not None and not has_extra(p, "train"):  # a run folder needs numpy only
+        return 2
     from hiwalk.deploy.telemetry import read_run, run_notes
     from hiwalk.eval.report import (
         evaluate_run,

@@ -25,9 +25,9 @@ from hiwalk.cli_args import (
     OneLineParser,
     add_robot_option,
     add_verbosity,
+    has_extra,
     parse_command_line,
     positive_seconds,
-    require_extra,
 )
 from hiwalk.eval.errors import user_errors
 from hiwalk.eval.segments import Segment, parse_commands
@@ -86,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_command_line(p, argv)
     if args.video is not None and args.video.suffix not in (".gif", ".mp4"):
         p.error(f"--video {args.video}: expected a .gif or .mp4 file name")
-    require_extra(p, "train")
+    if not has_extra(p, "train"):
+        return 2
     from hiwalk.eval.viewer import ViewerError, display_missing
 
     if args.viewer and (reason := display_missing()):

@@ -23,6 +23,7 @@ PLAUSIBLE_TEMPERATURE_C is implausible: counted, and the motor keeps its last go
 trips on a run of them and on the age of the good one).
 
 Cycle accounting: a motor that has not answered the current request fresh when the next goes out is lost.
+The receiving side (reading the ports, sorting frames, matching and recording replies) is bus_receiver.py's.
 """
 
 from __future__ import annotations

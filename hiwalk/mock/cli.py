@@ -14,10 +14,10 @@ from hiwalk.cli_args import (
     OneLineParser,
     add_verbosity,
     checked,
+    has_extra,
     load_command_robot,
     parse_command_line,
     positive_seconds,
-    require_extra,
 )
 from hiwalk.deploy.realtime import RealtimeRequest, acquire, release
 from hiwalk.hal.interfaces import INTERFACES
@@ -73,13 +73,16 @@ def main(argv: list[str] | None = None) -> int:
     """hiwalk-mock: the simulated Hi answering the motors' protocol on a CAN bus until stopped."""
     p = parser()
     args = parse_command_line(p, argv)
-    require_extra(p, "mock")
+    if not has_extra(p, "mock"):
+        return 2
     # the robot description, python-can and MuJoCo load here, after the arguments
     from hiwalk.hal.bus import expand_channels, socketcan_missing
     from hiwalk.hal.errors import HalError
     from hiwalk.mock.robot import MockRobot
 
     robot = load_command_robot(p, args.robot)
+    if robot is None:
+        return 2
     check_timing(p, args, robot)
     from hiwalk.mock.actuators import ActuatorFileError, ActuatorModel
 

@@ -1,10 +1,11 @@
-"""A MuJoCo Hi whose motors answer on the CAN bus as the firmware does.
+"""A MuJoCo Hi whose motors answer on the CAN bus as the firmware does: the physics, the motors' law and the IMU.
 
 The PD actuators of hi.xml become pure torque motors; the torque comes from each motor's firmware law
 (hiwalk.mock.firmware) computed in motor space and mapped to the joints through the transmission's
 transpose, so a host that gets the ankle linkage wrong cannot hold the pose. A physics step first reads
-every frame waiting on each port and answers it (replies carry the state at the start of the step), then
-runs the firmware, applies the torques and steps MuJoCo; the IMU frame goes out at its own rate.
+every frame waiting on each port and answers it (responder.py; replies carry the state at the start of the
+step, and go out through wire.py), then runs the firmware, applies the torques and steps MuJoCo; the IMU frame
+goes out at its own rate.
 
 `run_realtime` paces the steps by the wall clock and reads the bus at every step: the host is another
 process. `advance` runs them as fast as it can for a host in this thread (lockstep, the in-process real-time
@@ -46,6 +47,8 @@ _MAX_LAG_S = 0.1  # run_realtime gives up catching up beyond this and lets the s
 
 
 class MockRobot(OwnsChannels):
+    """The simulated robot: its physics step by step, the motors' firmware, their CAN side and the IMU frame."""
+
     def __init__(
         self,
         robot: Robot,

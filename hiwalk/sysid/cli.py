@@ -13,11 +13,11 @@ from hiwalk.cli_args import (
     add_robot_option,
     add_verbosity,
     checked,
+    has_extra,
     load_command_robot,
     parse_command_line,
     positive_int,
     positive_seconds,
-    require_extra,
 )
 
 log = logging.getLogger("hiwalk.sysid.cli")
@@ -54,8 +54,11 @@ def main(argv: list[str] | None = None) -> int:
     """hiwalk-sysid: fit, write identified.yaml and report.png, print where."""
     p = parser()
     args = parse_command_line(p, argv)
-    require_extra(p, "sysid")
+    if not has_extra(p, "sysid"):
+        return 2
     robot = load_command_robot(p, args.robot)  # the description and everything after the arguments
+    if robot is None:
+        return 2
     from hiwalk.sysid.runs import RunError, read_segment
 
     try:

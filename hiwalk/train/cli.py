@@ -28,9 +28,9 @@ from hiwalk.cli_args import (
     OneLineParser,
     add_robot_option,
     add_verbosity,
+    has_extra,
     non_negative_int,
     parse_command_line,
-    require_extra,
 )
 from hiwalk.train.names import ARCHS, PRESETS
 
@@ -98,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_command_line(parser, argv)
     if args.list_config:
         return _list_config(parser, args)
-    require_extra(parser, "gpu" if args.backend == "warp" else "train")
+    if not has_extra(parser, "gpu" if args.backend == "warp" else "train"):
+        return 2
     from hiwalk.robot import load_robot
     from hiwalk.train.runner import POLICY_FILE, train
     from hiwalk.train.threads import learner_threads
@@ -232,7 +233,8 @@ def export_main(argv: list[str] | None = None) -> int:
                        "--checkpoint)\n")
     if args.restamp is not None:
         return _restamp(parser, args.restamp, args.output or args.restamp)
-    require_extra(parser, "train")
+    if not has_extra(parser, "train"):
+        return 2
     from hiwalk.robot import load_robot
     from hiwalk.train.checkpoint_export import EXPORT_ERRORS, export_checkpoint, pick_checkpoint
 

@@ -1,4 +1,6 @@
-"""The reward terms: each a small pure function `term(s, m, c) -> (N,)` over the batched state, of the env's
+"""The reward terms: each a small pure function of the batched state that measures one thing the walk should do.
+
+Each is `term(s, m, c) -> (N,)` over the batched state, of the env's
 `RewardState` `s`, the manager's `ManagerSignals` `m` (gait history, reward noise, joint groups) and the reward
 parameters `c`; it returns an unweighted measure, its docstring gives the equation, and the weight in the
 reward table (reward_table.py) carries the sign (mjlab style). The locomotion terms are Humanoid-Gym's; the

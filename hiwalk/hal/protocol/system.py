@@ -1,4 +1,6 @@
-"""System frames: state requests, identification queries, reboot, save, set zero, change id, command timeout and
+"""The system frames: everything but motion commands that the host asks of a motor, and the motors' answers.
+
+They are state requests, identification queries, reboot, save, set zero, change id, command timeout and
 periodic replies, and the motors' identification replies and acknowledgements. Host side: `encode_system_command`
 and the `decode_*_reply` / `decode_acknowledgement` readers; motor side (the mock): `decode_system_command` and
 the `encode_*_reply` / `encode_acknowledgement` writers."""
