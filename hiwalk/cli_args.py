@@ -90,7 +90,7 @@ def parse_command_line(parser: argparse.ArgumentParser, argv: list[str] | None) 
 
 def has_extra(parser: argparse.ArgumentParser, extra: str) -> bool:
     """Whether the optional dependencies `extra` names are installed; if not, the one line `prog: error: ...` is
-    logged and the command exits with code 2."""
+    logged, and the command exits with code 2."""
     missing = missing_extra(extra)
     if missing:
         _log.error(f"{parser.prog}: error: {missing}")

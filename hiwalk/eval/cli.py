@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     if (args.policy is None) == (args.run is None):
         p.error("give either POLICY (an .onnx file) or --run RUN_FOLDER")
     if args.policy is not None and not has_extra(p, "train"):  # a run folder needs numpy only
-        return 2
+        p.exit(2)
     from hiwalk.deploy.telemetry import read_run, run_notes
     from hiwalk.eval.report import (
         evaluate_run,

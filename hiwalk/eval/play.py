@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.video is not None and args.video.suffix not in (".gif", ".mp4"):
         p.error(f"--video {args.video}: expected a .gif or .mp4 file name")
     if not has_extra(p, "train"):
-        return 2
+        p.exit(2)
     from hiwalk.eval.viewer import ViewerError, display_missing
 
     if args.viewer and (reason := display_missing()):

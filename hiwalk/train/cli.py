@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.list_config:
         return _list_config(parser, args)
     if not has_extra(parser, "gpu" if args.backend == "warp" else "train"):
-        return 2
+        parser.exit(2)
     from hiwalk.robot import load_robot
     from hiwalk.train.runner import POLICY_FILE, train
     from hiwalk.train.threads import learner_threads
@@ -234,7 +234,7 @@ def export_main(argv: list[str] | None = None) -> int:
     if args.restamp is not None:
         return _restamp(parser, args.restamp, args.output or args.restamp)
     if not has_extra(parser, "train"):
-        return 2
+        parser.exit(2)
     from hiwalk.robot import load_robot
     from hiwalk.train.checkpoint_export import EXPORT_ERRORS, export_checkpoint, pick_checkpoint
 
