@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from hiwalk.deploy.clock import Tick
-from hiwalk.deploy.cycle_times import CycleStopwatch
+from hiwalk.deploy.cycle_times import Spans
 from hiwalk.deploy.safety import FilterReport, SafeCommand, Trip, TripCause
 from hiwalk.deploy.state_machine import State
 from hiwalk.hal.bus import JointState
@@ -42,6 +42,9 @@ class Decision:
     inference: float | None = None  # s
 
 
+NO_REPORT = FilterReport(False, False, False, math.nan)  # type: ignore[arg-type]  # the columns of no filtering
+
+
 @dataclass(slots=True)
 class Cycle:
     """Everything one cycle's row is made of."""
@@ -53,8 +56,9 @@ class Cycle:
     joints: JointState
     imu: ImuSample | None
     decision: Decision
+    report: FilterReport  # the decision's, or NO_REPORT where the command was not filtered (not MIT)
     command: JointCommand  # the decision's, as sent
-    watch: CycleStopwatch
+    spans: Spans  # the stopwatch's, taken when the command is out
     tilt: float
     bus: BusStats
 
@@ -73,14 +77,6 @@ def _or_nan(value: Any) -> Any:
     return math.nan if value is None else value
 
 
-def _report(name: str, absent: Any) -> Callable[[Cycle], Any]:
-    """A column of the safety filter's report; `absent` where the command was not filtered (not MIT)."""
-    def value(cycle: Cycle) -> Any:
-        report = cycle.decision.report
-        return absent if report is None else getattr(report, name)
-    return value
-
-
 def _target(cycle: Cycle) -> Any:
     command = cycle.command
     return command.position if command.mode is Mode.MIT else math.nan
@@ -93,11 +89,11 @@ COLUMNS: dict[str, Column] = {
     "trip": Column(None, np.int8, lambda c: TRIP_CAUSES.index(c.trip.cause if c.trip is not None else None)),
     "lateness": Column(None, np.float32, "tick.lateness"),
     "missed": Column(None, np.bool_, "tick.missed"),
-    "work": Column(None, np.float32, lambda c: c.watch.spent("work")),  # replies in -> command ready
-    "request": Column(None, np.float32, lambda c: c.watch.spent("request")),
-    "send": Column(None, np.float32, lambda c: c.watch.spent("send")),
-    "receive": Column(None, np.float32, lambda c: c.watch.spent("receive")),
-    "warm": Column(None, np.float32, lambda c: c.watch.spent("warm")),  # nan: not warmed
+    "work": Column(None, np.float32, "spans.work"),  # replies in -> command ready
+    "request": Column(None, np.float32, "spans.request"),
+    "send": Column(None, np.float32, "spans.send"),
+    "receive": Column(None, np.float32, "spans.receive"),
+    "warm": Column(None, np.float32, "spans.warm"),  # nan: not warmed
     "inference": Column(None, np.float32, lambda c: _or_nan(c.decision.inference)),
     "position": Column("joints", np.float32, "joints.position"),
     "velocity": Column("joints", np.float32, "joints.velocity"),
@@ -105,11 +101,11 @@ COLUMNS: dict[str, Column] = {
     "temperature": Column("joints", np.float32, "joints.temperature"),
     "age": Column("joints", np.float32, "joints.age_s"),
     "target": Column("joints", np.float32, _target),
-    "torque_estimate": Column("joints", np.float32, _report("torque_estimate", math.nan)),
+    "torque_estimate": Column("joints", np.float32, "report.torque_estimate"),
     "fault": Column("joints", np.int16, "joints.fault"),
-    "position_clamped": Column("joints", np.bool_, _report("position_clamped", False)),
-    "rate_limited": Column("joints", np.bool_, _report("rate_limited", False)),
-    "effort_limited": Column("joints", np.bool_, _report("effort_limited", False)),
+    "position_clamped": Column("joints", np.bool_, "report.position_clamped"),
+    "rate_limited": Column("joints", np.bool_, "report.rate_limited"),
+    "effort_limited": Column("joints", np.bool_, "report.effort_limited"),
     "action": Column("actions", np.float32, lambda c: _or_nan(c.decision.action)),
     "command": Column(3, np.float32, lambda c: _or_nan(c.decision.velocity)),
     "imu_quaternion": Column(4, np.float32, lambda c: _or_nan(c.imu and c.imu.quaternion)),

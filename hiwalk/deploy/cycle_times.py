@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import make_dataclass
 
 import numpy as np
 
@@ -28,9 +29,13 @@ SPANS = {
 }
 
 
+# One cycle's spans as attributes (s): the fields are SPANS' names.
+Spans = make_dataclass("Spans", [(name, float) for name in SPANS], slots=True, frozen=False)
+
+
 class CycleStopwatch:
-    """The moments of the cycle under way by name (time.perf_counter s); `span` is the time between two, nan
-    when the step that ends it was skipped this cycle."""
+    """The moments of the cycle under way by name (time.perf_counter s); `spans()` gives the times between them,
+    nan for a span whose ending step was skipped this cycle."""
 
     __slots__ = ("_at", "_skipped")
 
@@ -48,18 +53,10 @@ class CycleStopwatch:
         self._at[moment] = self._at[CYCLE_MARKS[CYCLE_MARKS.index(moment) - 1]]
         self._skipped.add(moment)
 
-    def span(self, start: str, end: str) -> float:
-        return math.nan if end in self._skipped else self._at[end] - self._at[start]
-
-    def spans(self) -> dict[str, float]:
-        """Every span SPANS names (s), at once."""
+    def spans(self) -> Spans:
+        """Every span SPANS names (s), at once; those of moments not yet marked this cycle are the last cycle's."""
         at, skipped = self._at, self._skipped
-        return {name: math.nan if end in skipped else at[end] - at[start] for name, (start, end) in SPANS.items()}
-
-    def spent(self, name: str) -> float:
-        """The span SPANS names (s)."""
-        start, end = SPANS[name]
-        return math.nan if end in self._skipped else self._at[end] - self._at[start]
+        return Spans(*[math.nan if end in skipped else at[end] - at[start] for start, end in SPANS.values()])
 
 
 class DurationStats:
@@ -120,14 +117,14 @@ class CycleTimes:
     def add_cycle(self, watch: CycleStopwatch, lateness: float, missed: bool, inference: float | None) -> None:
         """One cycle's figures; the summary's work includes recording the row (the row's own work does not)."""
         spans = watch.spans()
-        self.work.add(spans["work"] + spans["recording"])
-        self.response.add(spans["response"])
-        self.request.add(spans["request"])
-        self.send.add(spans["send"])
-        self.receive.add(spans["receive"])
-        self.flush.add(spans["flush"])
-        if not math.isnan(spans["warm"]):
-            self.warm.add(spans["warm"])
+        self.work.add(spans.work + spans.recording)
+        self.response.add(spans.response)
+        self.request.add(spans.request)
+        self.send.add(spans.send)
+        self.receive.add(spans.receive)
+        self.flush.add(spans.flush)
+        if not math.isnan(spans.warm):
+            self.warm.add(spans.warm)
         self.lateness.add(lateness)
         self.missed += missed
         if inference is not None:

@@ -32,7 +32,7 @@ import numpy as np
 from hiwalk.deploy.balance import AnkleBalance
 from hiwalk.deploy.clock import ControlClock, Tick
 from hiwalk.deploy.console import CommandSource
-from hiwalk.deploy.cycle_record import Cycle, Decision, cycle_row
+from hiwalk.deploy.cycle_record import NO_REPORT, Cycle, Decision, cycle_row
 from hiwalk.deploy.cycle_times import CycleStopwatch, CycleTimes
 from hiwalk.deploy.policy_driver import PolicyDriver
 from hiwalk.deploy.safety import FilterReport, SafeBus, SafetyLayer, Trip
@@ -280,10 +280,12 @@ class DeployLoop:
         if command.mode is Mode.MIT:
             self._targets = command.position
         elapsed = now - self.started_at
-        self.log.cycle(cycle_row(Cycle(elapsed, self.machine.state, trip, tick, state, imu, decision, command,
-                                       self.watch, self.safety.tilt, self.bus.stats)))
-        if decision.report is not None:
-            self._log_limit_onsets(elapsed, decision.report)
+        report = decision.report
+        self.log.cycle(cycle_row(Cycle(elapsed, self.machine.state, trip, tick, state, imu, decision,
+                                       NO_REPORT if report is None else report, command, self.watch.spans(),
+                                       self.safety.tilt, self.bus.stats)))
+        if report is not None:
+            self._log_limit_onsets(elapsed, report)
 
     def _log_limit_onsets(self, elapsed: float, report: FilterReport) -> None:
         """An event when a joint starts being clamped or pulled back (the cycle rows have every cycle)."""
