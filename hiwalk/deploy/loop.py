@@ -35,7 +35,7 @@ from hiwalk.deploy.console import CommandSource
 from hiwalk.deploy.cycle_record import NO_REPORT, Cycle, Decision, cycle_row
 from hiwalk.deploy.cycle_times import CycleStopwatch, CycleTimes
 from hiwalk.deploy.policy_driver import PolicyDriver
-from hiwalk.deploy.safety import FilterReport, SafeBus, SafetyLayer, Trip
+from hiwalk.deploy.safety import FilterReport, LimitOnsets, SafeBus, SafetyLayer, Trip
 from hiwalk.deploy.state_machine import EndReason, Event, Schedule, State, StateMachine, Transition
 from hiwalk.deploy.telemetry import RunLog
 from hiwalk.deploy.trajectories import Ramp, SitDown
@@ -76,6 +76,8 @@ class LoopConfig:
 
 
 class DeployLoop:
+    """The controller of one session: its cycles from PASSIVE to the end in DAMP, each recorded (module doc)."""
+
     def __init__(self, robot: Robot, driver: PolicyDriver, bus: SafeBus, imu: ImuSource, safety: SafetyLayer,
                  clock: ControlClock, commands: CommandSource, log: RunLog, schedule: Schedule,
                  config: LoopConfig) -> None:
@@ -94,7 +96,7 @@ class DeployLoop:
         self.started_at = math.nan
         self._walk_started_at = math.nan
         self._targets = self.default.copy()  # the last PD target sent: where a ramp back from WALK starts
-        self._flags = np.zeros((2, len(robot.joints)), dtype=bool)
+        self._limits = LimitOnsets(len(robot.joints))
         self._command_clipped = False
         self.cycle_index = 0
 
@@ -289,16 +291,8 @@ class DeployLoop:
 
     def _log_limit_onsets(self, elapsed: float, report: FilterReport) -> None:
         """An event when a joint starts being clamped or pulled back (the cycle rows have every cycle)."""
-        if not (report.position_clamped.any() or report.effort_limited.any()):
-            self._flags[:] = False  # nothing is limited, so nothing starts being limited: the usual cycle
-            return
-        flags = np.stack([report.position_clamped, report.effort_limited])
-        onsets = flags & ~self._flags
-        self._flags = flags
-        for kind, row in zip(("position_clamped", "effort_limited"), onsets, strict=True):
-            if row.any():
-                self.log.event(elapsed, kind, joints=[self.robot.joint_names[i] for i in np.flatnonzero(row)],
-                               state=self.machine.state)
+        for kind, joints in self._limits.onsets(report):
+            self.log.event(elapsed, kind, joints=[self.robot.joint_names[i] for i in joints], state=self.machine.state)
 
     def _fail(self, exc: BaseException) -> None:
         """An exception ended the loop: DAMP, brake for damp_hold_s as far as the bus still works."""

@@ -73,6 +73,25 @@ class FilterReport:
     torque_estimate: np.ndarray  # Nm, for the target that was sent
 
 
+class LimitOnsets:
+    """The joints that start being clamped or effort-limited by the filter, cycle by cycle (FilterReport)."""
+
+    KINDS = ("position_clamped", "effort_limited")
+
+    def __init__(self, joints: int) -> None:
+        self._flags = np.zeros((len(self.KINDS), joints), dtype=bool)
+
+    def onsets(self, report: FilterReport) -> list[tuple[str, np.ndarray]]:
+        """(kind, joint indices) for each kind some joint started this cycle."""
+        if not (report.position_clamped.any() or report.effort_limited.any()):
+            self._flags[:] = False  # nothing is limited, so nothing starts being limited: the usual cycle
+            return []
+        flags = np.stack([report.position_clamped, report.effort_limited])
+        started = flags & ~self._flags
+        self._flags = flags
+        return [(kind, np.flatnonzero(row)) for kind, row in zip(self.KINDS, started, strict=True) if row.any()]
+
+
 _KEY = object()
 
 
