@@ -42,7 +42,8 @@ class Decision:
     inference: float | None = None  # s
 
 
-NO_REPORT = FilterReport(False, False, False, math.nan)  # type: ignore[arg-type]  # the columns of no filtering
+# The report columns of a command the filter did not see (not MIT): no joint limited, no torque estimate.
+NO_REPORT = FilterReport(False, False, False, math.nan)  # type: ignore[arg-type]
 
 
 @dataclass(slots=True)
