@@ -17,7 +17,6 @@ transport, whose own cost is tens of microseconds a frame (docs/log/2026-12-22-o
 from __future__ import annotations
 
 import math
-import multiprocessing
 import os
 import random
 import subprocess
@@ -26,17 +25,14 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
+from cpu_hogs import cpu_hogs  # beside this script
+
 from hiwalk.cli_args import OneLineParser, non_negative_int, positive_int, positive_seconds
 from hiwalk.deploy.telemetry import read_cycles, read_meta
 from hiwalk.robot import load_robot
 
 SCRIPTS = Path(sysconfig.get_path("scripts"))
 DEMO = Path(__file__).resolve().parent.parent / "policies" / "demo_commands.yaml"
-
-
-def spin() -> None:
-    while True:
-        pass
 
 
 def one_session(index: int, command: str, duration: float, folder: Path,
@@ -88,21 +84,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="both processes' SCHED_FIFO priority (0: the default scheduler; default robot.yaml's)")
     args = parser.parse_args(argv)
     realtime = [] if args.realtime_priority is None else ["--realtime-priority", str(args.realtime_priority)]
-    hogs = [multiprocessing.Process(target=spin, daemon=True) for _ in range(args.hogs)]
-    for hog in hogs:
-        hog.start()
     planned = 0
-    try:
-        with tempfile.TemporaryDirectory() as folder:
-            print(f"{args.sessions} sessions of {args.duration:g} s, {args.hogs} CPU hogs beside them, "
-                  f"realtime priority {args.realtime_priority if realtime else 'robot.yaml'}")
-            for index in range(args.sessions):
-                code, line = one_session(index, args.command, args.duration, Path(folder), realtime)
-                planned += code == 0
-                print(line, flush=True)
-    finally:
-        for hog in hogs:
-            hog.terminate()
+    with cpu_hogs(args.hogs), tempfile.TemporaryDirectory() as folder:
+        print(f"{args.sessions} sessions of {args.duration:g} s, {args.hogs} CPU hogs beside them, "
+              f"realtime priority {args.realtime_priority if realtime else 'robot.yaml'}")
+        for index in range(args.sessions):
+            code, line = one_session(index, args.command, args.duration, Path(folder), realtime)
+            planned += code == 0
+            print(line, flush=True)
     print(f"{planned} of {args.sessions} ended as planned; load average {os.getloadavg()[0]:.2f} "
           f"on {os.cpu_count()} cores")
     return 0
