@@ -1,7 +1,7 @@
 """The README's main job (`hiwalk-deploy --can vcan0 --mock --command policies/demo_commands.yaml --duration 65`)
 beside busy loops, with the real-time settings and without them, in turns in one run.
 
-    .venv/bin/python benchmarks/main_job_load.py [--sessions 10] [--hogs 2] [--duration 65]
+    .venv/bin/python benchmarks/main_job_load.py [--sessions 10] [--hogs 2] [--duration 65] [--runs DIR]
 
 Each round runs the job twice: as the README gives it (robot.yaml's SCHED_FIFO priority, memory locked) and with
 `--realtime-priority 0` (the default scheduler), so both see the same machine. Printed per session: the setting,
@@ -45,15 +45,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sessions", type=positive_int, default=10, help="sessions per setting (default 10)")
     parser.add_argument("--hogs", type=non_negative_int, default=2, help="busy loops beside the job (default 2)")
     parser.add_argument("--duration", type=positive_seconds, default=65.0, help="seconds per session (default 65)")
+    parser.add_argument("--runs", type=Path, help="keep the sessions' run folders here (default: deleted)")
     args = parser.parse_args(argv)
     planned = dict.fromkeys(SETTINGS, 0)
     jitter: dict[str, list[float]] = {setting: [] for setting in SETTINGS}
     print(f"{args.sessions} rounds of the main job ({args.duration:g} s), {args.hogs} CPU hogs beside it, "
           f"{os.cpu_count()} cores")
-    with cpu_hogs(args.hogs), tempfile.TemporaryDirectory() as folder:
+    with cpu_hogs(args.hogs), tempfile.TemporaryDirectory() as scratch:
+        folder = args.runs or Path(scratch)
         for index in range(args.sessions):
             for setting in SETTINGS:
-                code, meta = one_session(setting, args.duration, Path(folder) / f"{setting}-{index}")
+                code, meta = one_session(setting, args.duration, folder / f"{setting}-{index}")
                 timing = meta.get("timing") or {}
                 planned[setting] += code == 0
                 if "jitter_p99_ms" in timing:

@@ -2,7 +2,7 @@
 `hiwalk-deploy` in another, each session on fresh ports; how each session ended.
 
     .venv/bin/python benchmarks/udp_rehearsal.py [--sessions 10] [--command policies/demo_commands.yaml]
-                                                 [--duration 65] [--hogs 0] [--realtime-priority 0..98]
+                                                 [--duration 65] [--hogs 0] [--realtime-priority 0..98] [--runs DIR]
 
 Both processes run in real time on the wall clock, so the figures depend on the machine and on what else it runs
 (`--hogs N` starts N busy loops beside them); this is why the rehearsal lives here and not in the test suite.
@@ -82,14 +82,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--hogs", type=non_negative_int, default=0, help="busy loops beside the two processes")
     parser.add_argument("--realtime-priority", type=int, choices=range(99), metavar="0..98",
                         help="both processes' SCHED_FIFO priority (0: the default scheduler; default robot.yaml's)")
+    parser.add_argument("--runs", type=Path, help="keep the sessions' run folders here (default: deleted)")
     args = parser.parse_args(argv)
     realtime = [] if args.realtime_priority is None else ["--realtime-priority", str(args.realtime_priority)]
     planned = 0
-    with cpu_hogs(args.hogs), tempfile.TemporaryDirectory() as folder:
+    with cpu_hogs(args.hogs), tempfile.TemporaryDirectory() as scratch:
+        folder = args.runs or Path(scratch)
         print(f"{args.sessions} sessions of {args.duration:g} s, {args.hogs} CPU hogs beside them, "
               f"realtime priority {args.realtime_priority if realtime else 'robot.yaml'}")
         for index in range(args.sessions):
-            code, line = one_session(index, args.command, args.duration, Path(folder), realtime)
+            code, line = one_session(index, args.command, args.duration, folder, realtime)
             planned += code == 0
             print(line, flush=True)
     print(f"{planned} of {args.sessions} ended as planned; load average {os.getloadavg()[0]:.2f} "
