@@ -1,0 +1,162 @@
+"""The walking fit: armature, damping, friction loss, gain and delay per motor model from the contact-free cycles
+of walking runs (hiwalk.sysid.walking's equation), with mujoco.sysid's optimiser and confidence intervals.
+
+Per cycle and free joint the residual is the equation's imbalance, the motor's impulse as the PD law at the
+wire's gains and targets gives it (the targets held, delayed by `delay`, integrated over the cycle), stepped as
+the motors step it (every `physics_dt` h, on the step's starting state):
+
+    gain (kp (int p*(t - delay) dt - S_p) - kd S_v) - damping dp - armature dv - frictionloss T sign(v) - R
+    S_p = int p dt - h dp / 2 + h^2 dv / 12,   S_v = dp - h dv   (the step sums of p and v)
+
+projected off the cycle's base velocity change (hiwalk.sysid.walking). At 1 kHz the step sums matter: without
+them kd h (30 % of a 5047's armature) went into the armature and kp h / 2 into the damping.
+
+Linear in every term but the delay; the optimiser (the same mujoco.sysid least squares as the hung fit, over the
+same Parameters) finds the delay with them, and its Jacobian gives the intervals.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from mujoco import sysid
+
+from hiwalk.robot import Robot
+from hiwalk.sysid.parameters import TERMS, fit_parameters, motor_groups, nominal_vector, parameter_name, si_values
+from hiwalk.sysid.runs import WalkingLog
+from hiwalk.sysid.walking import CycleTerms, cycle_terms, projectors, rigid_model
+from hiwalk.sysid.wire import wire_gains, wire_targets
+
+RESIDUAL_SCALE = 1e-3  # N m s: a residual of 1 is this much impulse over a cycle
+FD_STEP = 1e-4  # fit units: the residual is smooth (no simulation)
+MAX_GAP = 1.5  # a cycle longer than this many times the usual one spans a gap in the log
+
+
+@dataclass(frozen=True)
+class WalkingFit:
+    values: dict[str, dict[str, float]]  # motor model -> term -> SI value
+    intervals: dict[str, dict[str, float]]  # motor model -> term -> 95 % half-width (SI)
+    nominal: dict[str, dict[str, float]]  # robot.yaml's
+    torque_rms_before: np.ndarray  # (n,) N m: the cycles' mean torque imbalance at robot.yaml's motors
+    torque_rms_after: np.ndarray  # (n,) at the identified ones (nan: a joint with no free cycle)
+    cycles: dict[str, int]  # motor model -> (cycle, joint) pairs fitted
+    traces: list[dict[str, np.ndarray]]  # per run: times (k,), free (k, n), measured R and modelled (k, n) N m
+    iterations: int
+    seconds: float
+    cpu_seconds: float
+
+
+class _Run:
+    """One run's cycle terms with what the residual needs precomputed: the held wire targets' running integral."""
+
+    def __init__(self, robot: Robot, log: WalkingLog, terms: CycleTerms) -> None:
+        self.terms, self.times = terms, log.times
+        steps = np.diff(log.times)
+        self.free = terms.free & (steps < MAX_GAP * np.median(steps))[:, None]
+        self.projector = projectors(replace(terms, free=self.free))
+        self.targets = wire_targets(robot, log.targets)
+        self.area = np.concatenate([np.zeros((1, self.targets.shape[1])),
+                                    np.cumsum(self.targets[:-1] * steps[:, None], 0)])
+
+    def target_integral(self, joints: np.ndarray, delay: float) -> np.ndarray:
+        """(k, len(joints)) int over each cycle of the targets held from their row's time plus `delay`."""
+        def area(at: np.ndarray) -> np.ndarray:
+            k = np.clip(np.searchsorted(self.times, at, side="right") - 1, 0, len(self.times) - 1)
+            return self.area[k][:, joints] + self.targets[k][:, joints] * (at - self.times[k])[:, None]
+
+        return area(self.times[1:] - delay) - area(self.times[:-1] - delay)
+
+
+class WalkingResidual:
+    """mujoco.sysid's residual function, `(x, params) -> (residuals, predicted, measured)`, over the runs."""
+
+    def __init__(self, robot: Robot, runs: Sequence[_Run], physics_dt: float) -> None:
+        self.robot, self.runs, self.physics_dt = robot, runs, physics_dt
+        self.weights = np.ones(len(robot.joints))  # per joint: 1 / its imbalance's spread (reweighted fits)
+        self.kp, self.kd = wire_gains(robot)
+        self.groups = {model: np.array([robot.joint_names.index(j.name) for j in joints])
+                       for model, joints in motor_groups(robot).items()}
+
+    @staticmethod
+    def imbalance(run: _Run, modelled: np.ndarray) -> np.ndarray:
+        """(k, n) the equation's imbalance left after each cycle's best base velocity change (0 off the free)."""
+        return np.einsum("kij,kj->ki", run.projector, modelled - run.terms.rigid_impulse)
+
+    def modelled(self, run: _Run, values: dict[str, dict[str, float]]) -> np.ndarray:
+        """(k, n) the impulse the motor model leaves for the rigid body (the equation's left side)."""
+        t, h = run.terms, self.physics_dt
+        out = np.zeros_like(t.rigid_impulse)
+        for model, joints in self.groups.items():
+            v = values[model]
+            target = run.target_integral(joints, v["delay"])
+            dp, dv = t.position_change[:, joints], t.velocity_change[:, joints]
+            # the PD law acts on each step's starting state (semi-implicit Euler, p_i+1 = p_i + h v_i+1): the
+            # step sums of p and v lag their integrals; the joint's damping acts on the step's end (implicit)
+            position_sum = t.position_integral[:, joints] - h / 2 * dp + h * h / 12 * dv
+            velocity_sum = dp - h * dv
+            out[:, joints] = (v["gain"] * (self.kp[joints] * (target - position_sum) - self.kd[joints] * velocity_sum)
+                              - v["damping"] * dp - v["armature"] * dv - v["frictionloss"] * t.slip_time[:, joints])
+        return out
+
+    def __call__(self, x: np.ndarray, params: sysid.ParameterDict
+                 ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+        """x (p,) or, as mujoco's finite differences ask, (p, batch): residuals (r,) or (r, batch) per run."""
+        if x.ndim == 2:
+            columns = [self(column, params)[0] for column in x.T]
+            return [np.stack(per_run, axis=1) for per_run in zip(*columns, strict=True)], [], []
+        params.update_from_vector(x)
+        values = si_values(params, self.robot)
+        residuals, predicted, measured = [], [], []
+        for run in self.runs:
+            modelled = self.modelled(run, values)
+            residuals.append((self.imbalance(run, modelled) * self.weights)[run.free] / RESIDUAL_SCALE)
+            predicted.append(modelled)
+            measured.append(run.terms.rigid_impulse)
+        return residuals, predicted, measured
+
+
+def _torque_rms(residual: WalkingResidual, params: sysid.ParameterDict) -> np.ndarray:
+    _, predicted, _ = residual(params.as_vector(), params)
+    sq = np.zeros(len(residual.robot.joints))
+    count = np.zeros(len(residual.robot.joints))
+    for run, p in zip(residual.runs, predicted, strict=True):
+        error = residual.imbalance(run, p) / np.diff(run.times)[:, None]
+        sq += np.where(run.free, error**2, 0.0).sum(0)
+        count += run.free.sum(0)
+    with np.errstate(invalid="ignore"):
+        return np.sqrt(sq / count)
+
+
+def identify_walking(robot: Robot, logs: Sequence[WalkingLog], *, physics_dt: float = 0.001,
+                     terms: tuple[str, ...] = tuple(TERMS), max_iters: int = 30) -> WalkingFit:
+    """Fit `terms` per motor model to the free cycles of walking logs, from robot.yaml's values."""
+    started, cpu_started = time.perf_counter(), time.process_time()
+    model = rigid_model(robot)
+    runs = [_Run(robot, log, cycle_terms(model, robot, log)) for log in logs]
+    residual = WalkingResidual(robot, runs, physics_dt)
+    params = fit_parameters(robot, terms)
+    fitted, result = sysid.optimize(params, residual, optimizer="mujoco", verbose=False, max_iters=max_iters,
+                                    eps=FD_STEP)
+    seconds, cpu_seconds = time.perf_counter() - started, time.process_time() - cpu_started
+    residuals, _, _ = residual(fitted.as_vector(), fitted)
+    _, half_widths = sysid.calculate_intervals(residuals, result.jac)
+    nominal_params = params.copy()
+    nominal_params.update_from_vector(nominal_vector(params, robot))
+    before = _torque_rms(residual, nominal_params)
+    after = _torque_rms(residual, fitted)
+    names = list(fitted.keys())
+    intervals, cycles = {}, {}
+    for name, joints in motor_groups(robot).items():
+        motor = joints[0].motor.model
+        intervals[name] = {term: float(half_widths[names.index(parameter_name(name, term))])
+                           * TERMS[term].scale(motor) for term in terms}
+        cycles[name] = int(sum(run.free[:, residual.groups[name]].sum() for run in runs))
+    values = si_values(fitted, robot)
+    traces = [{"times": run.times[:-1], "free": run.free,
+               "measured": run.terms.rigid_impulse / np.diff(run.times)[:, None],
+               "after": residual.modelled(run, values) / np.diff(run.times)[:, None]} for run in runs]
+    return WalkingFit(values, intervals, si_values(nominal_params, robot), before, after, cycles, traces,
+                      len(result.extras.get("objective", [])), seconds, cpu_seconds)
