@@ -1,6 +1,6 @@
 """hiwalk-sysid: identify the motors (armature, damping, friction loss, gain, delay per motor model) from the run
-folders of a hung robot's excitation (hiwalk-deploy --excite) with mujoco.sysid; writes identified.yaml and
-report.png (docs/sysid.md)."""
+folders of a hung robot's excitation (hiwalk-deploy --excite) or of walking runs, with mujoco.sysid; writes
+identified.yaml and report.png (docs/sysid.md)."""
 
 from __future__ import annotations
 
@@ -27,7 +27,8 @@ def _terms(text: str) -> tuple[str, ...]:
 def parser() -> OneLineParser:
     """hiwalk-sysid's arguments."""
     p = OneLineParser(prog="hiwalk-sysid", description=__doc__.split(":", 1)[1].strip())
-    p.add_argument("runs", nargs="+", type=Path, metavar="RUN", help="hiwalk-deploy run folders (--excite)")
+    p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
+                   help="hiwalk-deploy run folders: a hung robot's excitations (--excite) or walking runs")
     p.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
     p.add_argument("--out", type=Path, help="where identified.yaml and report.png go (default: the first RUN/sysid)")
     p.add_argument("--terms", type=checked(_terms, lambda v: True, "terms"), default=TERM_CHOICES,
@@ -36,9 +37,10 @@ def parser() -> OneLineParser:
                    help="the simulation's step: the motors' PD rate as the fit models it (the mock's step)")
     p.add_argument("--seconds", type=positive_seconds, help="use only the first SECONDS of each run")
     p.add_argument("--warm-start", type=positive_seconds, default=5.0,
-                   help="seconds of each run the fit first converges on, before refining on all of it")
+                   help="excitation runs: seconds of each run the fit first converges on, before refining on all of it")
     p.add_argument("--iterations", type=checked(int, lambda v: v >= 1, "an integer >= 1"), default=1,
-                   help="optimiser iterations on all of the data after the warm start (which comes most of the way)")
+                   help="excitation runs: optimiser iterations on all of the data after the warm start (which comes "
+                        "most of the way)")
     add_verbosity(p)
     return p
 
@@ -58,10 +60,16 @@ def main(argv: list[str] | None = None) -> int:
     except RobotConfigError as error:
         log.error(f"hiwalk-sysid: {error}")
         return 2
-    from hiwalk.sysid.runs import RunError, read_segment
+    from hiwalk.sysid.runs import RunError, is_excitation, read_segment, read_walking
 
     try:
-        segments = [read_segment(run, robot).window(args.seconds) for run in args.runs]
+        kinds = {run: is_excitation(run) for run in args.runs}
+        if len(set(kinds.values())) > 1:
+            walking = next(run for run, excited in kinds.items() if not excited)
+            raise RunError(f"{walking}: a walking run among excitation runs: fit each kind on its own")
+        walking_fit = not next(iter(kinds.values()))
+        reader = read_walking if walking_fit else read_segment
+        segments = [reader(run, robot).window(args.seconds) for run in args.runs]
     except RunError as error:
         log.error(f"hiwalk-sysid: {error}")
         return 2
@@ -76,32 +84,46 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as error:
         log.error(f"hiwalk-sysid: --out {out}: cannot make it ({error})")
         return 2
-    from hiwalk.sysid.identify import identify  # MuJoCo loads here, after the arguments
-    from hiwalk.sysid.parameters import TERMS
-    from hiwalk.sysid.report import (
-        IDENTIFIED_FILE,
-        REPORT_FILE,
-        identified_record,
-        write_identified,
-        write_report,
-    )
+    from hiwalk.sysid.parameters import TERMS  # MuJoCo loads here, after the arguments
+    from hiwalk.sysid.report import IDENTIFIED_FILE, REPORT_FILE, write_identified
 
     seconds = sum(s.times[-1] - s.times[0] for s in segments)
     log.info(f"hiwalk-sysid: fitting {', '.join(args.terms)} per motor model to {seconds:.0f} s of "
-             f"{len(segments)} run(s)")
-    progress = sys.stderr if args.log_level <= logging.DEBUG else None
-    fit = identify(robot, segments, physics_dt=args.physics_dt, terms=args.terms, warm_start_s=args.warm_start,
-                   refine_iters=args.iterations, progress=progress)
-    record = identified_record(fit, robot, [str(r) for r in args.runs], args.physics_dt)
+             f"{len(segments)} {'walking' if walking_fit else 'excitation'} run(s)")
+    runs = [str(r) for r in args.runs]
+    if walking_fit:
+        from hiwalk.sysid.report import walking_record, write_walking_report
+        from hiwalk.sysid.walking_fit import NotObservableError, identify_walking
+
+        try:
+            fit = identify_walking(robot, segments, physics_dt=args.physics_dt, terms=args.terms)
+        except NotObservableError as error:
+            log.error(f"hiwalk-sysid: {error}")
+            return 2
+        record = walking_record(fit, robot, runs, args.physics_dt)
+        write_walking_report(out / REPORT_FILE, fit, robot)
+    else:
+        from hiwalk.sysid.identify import identify
+        from hiwalk.sysid.report import identified_record, write_report
+
+        progress = sys.stderr if args.log_level <= logging.DEBUG else None
+        fit = identify(robot, segments, physics_dt=args.physics_dt, terms=args.terms, warm_start_s=args.warm_start,
+                       refine_iters=args.iterations, progress=progress)
+        record = identified_record(fit, robot, runs, args.physics_dt)
+        write_report(out / REPORT_FILE, fit, robot)
     write_identified(out / IDENTIFIED_FILE, record)
-    write_report(out / REPORT_FILE, fit, robot)
     for model, values in fit.values.items():
         log.info(f"  {model}: " + ", ".join(f"{k} {v:.5g} ± {fit.intervals[model][k]:.2g} {TERMS[k].unit}".rstrip()
                                            for k, v in values.items() if k in args.terms))
-    rms = record["identification"]["position_rms_rad"]
-    log.info(f"hiwalk-sysid: position RMS {rms['before'] * 1e3:.3f} -> {rms['after'] * 1e3:.3f} mrad "
-             f"({rms['before'] / max(rms['after'], 1e-12):.1f}x) in {fit.seconds:.0f} s "
-             f"({fit.cpu_seconds:.0f} s of CPU); {out / IDENTIFIED_FILE}, {out / REPORT_FILE}")
+    where = f"in {fit.seconds:.0f} s ({fit.cpu_seconds:.0f} s of CPU); {out / IDENTIFIED_FILE}, {out / REPORT_FILE}"
+    if walking_fit:
+        rms = record["identification"]["torque_rms_nm"]
+        log.info(f"hiwalk-sysid: torque imbalance RMS over the contact-free cycles {rms['before']:.4f} -> "
+                 f"{rms['after']:.4f} N m {where}")
+    else:
+        rms = record["identification"]["position_rms_rad"]
+        log.info(f"hiwalk-sysid: position RMS {rms['before'] * 1e3:.3f} -> {rms['after'] * 1e3:.3f} mrad "
+                 f"({rms['before'] / max(rms['after'], 1e-12):.1f}x) {where}")
     return 0
 
 

@@ -111,8 +111,8 @@ def read_segment(folder: str | Path, robot: Robot) -> Segment:
     if meta.get("joint_names") != list(robot.joint_names):
         raise RunError(f"{folder}: joint_names differ from robot.yaml's (another robot description)")
     if not meta.get("excitation"):
-        raise RunError(f"{folder}: not an excitation run (hiwalk-deploy --excite with the robot hung); a walking "
-                       "run has no base state to simulate from (docs/sysid.md)")
+        raise RunError(f"{folder}: not an excitation run (hiwalk-deploy --excite with the robot hung): the hung "
+                       "fit simulates the robot with its pelvis held (read_walking reads a walking run)")
     if meta.get("options", {}).get("mock") and meta.get("mock_initial") != "hanging":
         raise RunError(f"{folder}: the mock was not hanging (--initial hanging): its feet touched the floor")
     states = meta["states"]

@@ -17,6 +17,7 @@ same Parameters) finds the delay with them, and its Jacobian gives the intervals
 
 from __future__ import annotations
 
+import io
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -33,6 +34,11 @@ from hiwalk.sysid.wire import wire_gains, wire_targets
 RESIDUAL_SCALE = 1e-3  # N m s: a residual of 1 is this much impulse over a cycle
 FD_STEP = 1e-4  # fit units: the residual is smooth (no simulation)
 MAX_GAP = 1.5  # a cycle longer than this many times the usual one spans a gap in the log
+MIN_CYCLES = 50  # free (cycle, joint) pairs per motor model below which its terms are not determined
+
+
+class NotObservableError(ValueError):
+    """The walking runs leave a motor model without contact-free cycles; the message names it."""
 
 
 @dataclass(frozen=True)
@@ -137,9 +143,13 @@ def identify_walking(robot: Robot, logs: Sequence[WalkingLog], *, physics_dt: fl
     model = rigid_model(robot)
     runs = [_Run(robot, log, cycle_terms(model, robot, log)) for log in logs]
     residual = WalkingResidual(robot, runs, physics_dt)
+    for name, joints in residual.groups.items():
+        if (count := sum(int(run.free[:, joints].sum()) for run in runs)) < MIN_CYCLES:
+            raise NotObservableError(f"motor model {name}: {count} contact-free cycles of its joints in these runs "
+                                     f"(at least {MIN_CYCLES}: walk longer, or excite the hung robot)")
     params = fit_parameters(robot, terms)
     fitted, result = sysid.optimize(params, residual, optimizer="mujoco", verbose=False, max_iters=max_iters,
-                                    eps=FD_STEP)
+                                    eps=FD_STEP, output=io.StringIO())
     seconds, cpu_seconds = time.perf_counter() - started, time.process_time() - cpu_started
     residuals, _, _ = residual(fitted.as_vector(), fitted)
     _, half_widths = sysid.calculate_intervals(residuals, result.jac)
