@@ -45,7 +45,7 @@ class CycleTerms:
     rigid_impulse: np.ndarray  # (k, n) R: the rigid body's impulse, N m s, at no base velocity change
     base_coupling: np.ndarray  # (k, n, 3) B: the impulse per m/s of the base's velocity change (world)
     free: np.ndarray  # (k, n) bool: the joint's subtree touches nothing, it slips, the PD law holds
-    position_integral: np.ndarray  # (k, n) int p dt (cubic between the rows' positions and velocities)
+    inertia: np.ndarray  # (k, n) M_jj, the rigid body's (mean of the two rows')
     position_change: np.ndarray  # (k, n)
     velocity_change: np.ndarray  # (k, n)
     slip_time: np.ndarray  # (k, n) T sign(v): the friction's impulse per Nm
@@ -133,12 +133,10 @@ def cycle_terms(model: mujoco.MjModel, robot: Robot, log: WalkingLog) -> CycleTe
     impulse = np.einsum("kij,kj->ki", mean_mass, np.diff(qdot, axis=0)) + 0.5 * steps[:, None] * (bias[1:]
                                                                                                   + bias[:-1])
     p, v = log.positions, log.velocities
-    # Hermite cubic through both rows' positions and velocities
-    position_integral = 0.5 * steps[:, None] * (p[1:] + p[:-1]) + steps[:, None] ** 2 / 12 * (v[:-1] - v[1:])
     free = _free(model, robot, log, heights)
     free &= (free.sum(1) >= MIN_FREE_JOINTS)[:, None]
     return CycleTerms(log.times, impulse[:, joint_dofs], mean_mass[:, joint_dofs, :3], free,
-                      position_integral, np.diff(p, axis=0), np.diff(v, axis=0),
+                      np.einsum("kii->ki", mean_mass)[:, joint_dofs], np.diff(p, axis=0), np.diff(v, axis=0),
                       steps[:, None] * np.sign(v[1:]), heights)
 
 

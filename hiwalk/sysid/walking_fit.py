@@ -28,6 +28,7 @@ from mujoco import sysid
 from hiwalk.robot import Robot
 from hiwalk.sysid.parameters import TERMS, fit_parameters, motor_groups, nominal_vector, parameter_name, si_values
 from hiwalk.sysid.runs import WalkingLog
+from hiwalk.sysid.stepping import step_sums
 from hiwalk.sysid.walking import CycleTerms, cycle_terms, projectors, rigid_model
 from hiwalk.sysid.wire import wire_gains, wire_targets
 
@@ -59,7 +60,7 @@ class _Run:
     """One run's cycle terms with what the residual needs precomputed: the held wire targets' running integral."""
 
     def __init__(self, robot: Robot, log: WalkingLog, terms: CycleTerms) -> None:
-        self.terms, self.times = terms, log.times
+        self.terms, self.times, self.log = terms, log.times, log
         steps = np.diff(log.times)
         self.free = terms.free & (steps < MAX_GAP * np.median(steps))[:, None]
         self.projector = projectors(replace(terms, free=self.free))
@@ -67,13 +68,13 @@ class _Run:
         self.area = np.concatenate([np.zeros((1, self.targets.shape[1])),
                                     np.cumsum(self.targets[:-1] * steps[:, None], 0)])
 
-    def target_integral(self, joints: np.ndarray, delay: float) -> np.ndarray:
-        """(k, len(joints)) int over each cycle of the targets held from their row's time plus `delay`."""
-        def area(at: np.ndarray) -> np.ndarray:
-            k = np.clip(np.searchsorted(self.times, at, side="right") - 1, 0, len(self.times) - 1)
-            return self.area[k][:, joints] + self.targets[k][:, joints] * (at - self.times[k])[:, None]
-
-        return area(self.times[1:] - delay) - area(self.times[:-1] - delay)
+    def step_targets(self, joints: np.ndarray, delay: float, steps: int) -> np.ndarray:
+        """(k, steps, len(joints)) each physics step's mean target, the targets held from their row's time plus
+        `delay` (a step the target changes in gets the blend: the fit's delay is not bound to the step)."""
+        grid = self.times[:-1, None] + np.diff(self.times)[:, None] * np.arange(steps + 1) / steps - delay
+        k = np.clip(np.searchsorted(self.times, grid, side="right") - 1, 0, len(self.times) - 1)
+        area = self.area[k][..., joints] + self.targets[k][..., joints] * (grid - self.times[k])[..., None]
+        return np.diff(area, axis=1) / (np.diff(self.times)[:, None, None] / steps)
 
 
 class WalkingResidual:
@@ -93,17 +94,20 @@ class WalkingResidual:
 
     def modelled(self, run: _Run, values: dict[str, dict[str, float]]) -> np.ndarray:
         """(k, n) the impulse the motor model leaves for the rigid body (the equation's left side)."""
-        t, h = run.terms, self.physics_dt
+        t, log = run.terms, run.log
+        steps = max(1, round(float(np.median(np.diff(run.times))) / self.physics_dt))
+        h = (np.diff(run.times) / steps)[:, None]
         out = np.zeros_like(t.rigid_impulse)
         for model, joints in self.groups.items():
             v = values[model]
-            target = run.target_integral(joints, v["delay"])
+            targets = run.step_targets(joints, v["delay"], steps)
+            kp, kd = self.kp[joints], self.kd[joints]
+            position_sum, velocity_sum = step_sums(
+                (log.positions[:-1, joints], log.velocities[:-1, joints]),
+                (log.positions[1:, joints], log.velocities[1:, joints]), targets,
+                t.inertia[:, joints] + v["armature"], v["gain"], kp, kd, v["damping"], h)
             dp, dv = t.position_change[:, joints], t.velocity_change[:, joints]
-            # the PD law acts on each step's starting state (semi-implicit Euler, p_i+1 = p_i + h v_i+1): the
-            # step sums of p and v lag their integrals; the joint's damping acts on the step's end (implicit)
-            position_sum = t.position_integral[:, joints] - h / 2 * dp + h * h / 12 * dv
-            velocity_sum = dp - h * dv
-            out[:, joints] = (v["gain"] * (self.kp[joints] * (target - position_sum) - self.kd[joints] * velocity_sum)
+            out[:, joints] = (v["gain"] * (kp * (targets.sum(1) * h - position_sum) - kd * velocity_sum)
                               - v["damping"] * dp - v["armature"] * dv - v["frictionloss"] * t.slip_time[:, joints])
         return out
 
