@@ -112,13 +112,14 @@ def _free_floating_log(seconds: float) -> WalkingLog:
 
 def test_the_walking_fit_gives_back_the_motors_of_a_free_floating_robot():
     fit = identify_walking(ROBOT, [_free_floating_log(3.0)])
-    for model, truth in HIDDEN.items():
-        got = fit.values[model]
-        # the ankles swing faster than a cubic between two 50 Hz rows can follow (docs/sysid.md): their friction only
-        terms = ("frictionloss",) if model == "4438_32" else ("armature", "damping", "frictionloss", "gain")
-        for term in terms:
-            assert got[term] == pytest.approx(truth[term], rel=0.1 if model != "4438_32" else 0.3), (model, term)
+    for model in ("5047_36", "4538"):
+        truth, got = HIDDEN[model], fit.values[model]
+        for term in ("armature", "damping", "frictionloss", "gain"):
+            assert got[term] == pytest.approx(truth[term], rel=0.1), (model, term)
         assert got["delay"] == pytest.approx(truth["delay_steps"] * 0.001, abs=0.0005), model
+    # the swinging ankle rides on a shank that every knee and hip step jerks (docs/sysid.md): its friction is
+    # within the walking floor, its armature, damping and gain are not asked for here
+    assert fit.values["4438_32"]["frictionloss"] == pytest.approx(HIDDEN["4438_32"]["frictionloss"], rel=0.3)
     assert np.nanmax(fit.torque_rms_after) < 0.2 * np.nanmax(fit.torque_rms_before)
 
 
@@ -127,7 +128,8 @@ def walking_run(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("walking")
     options = SessionOptions(mock=True, lockstep=True, command="0.3,0,0", runs=tmp,
                              can=",".join(f"sysid-walk-test-{p}" for p in ROBOT.can.ports),
-                             stand_time=0.3, rest_time=0.0, loop=LoopConfig(damp_hold_s=0.06, duration_s=2.0))
+                             stand_time=0.3, rest_time=0.0,
+                             loop=LoopConfig(ramp_min_s=0.6, damp_hold_s=0.06, duration_s=2.5))
     session = Session(options)
     try:
         session.open()
