@@ -113,7 +113,8 @@ def cycle_terms(model: mujoco.MjModel, robot: Robot, log: WalkingLog) -> CycleTe
     qdot = np.zeros((rows, model.nv))
     heights = np.zeros((rows, len(feet)))
     steps = np.diff(log.times)
-    for k in range(rows):
+    readable = _finite_rows(log)
+    for k in np.flatnonzero(readable):  # a row with a reading missing is no cycle's end (the rest stays 0)
         q, v = log.positions[k], log.velocities[k]
         rel_rot, rel_omega = base.relative(q, v)
         imu_rot = _quat_to_matrix(log.quaternions[k])
@@ -135,9 +136,9 @@ def cycle_terms(model: mujoco.MjModel, robot: Robot, log: WalkingLog) -> CycleTe
     p, v = log.positions, log.velocities
     free = _free(model, robot, log, heights)
     free &= (free.sum(1) >= MIN_FREE_JOINTS)[:, None]
-    return CycleTerms(log.times, impulse[:, joint_dofs], mean_mass[:, joint_dofs, :3], free,
-                      np.einsum("kii->ki", mean_mass)[:, joint_dofs], np.diff(p, axis=0), np.diff(v, axis=0),
-                      steps[:, None] * np.sign(v[1:]), heights)
+    inertia = np.maximum(np.einsum("kii->ki", mean_mass)[:, joint_dofs], 1e-6)  # 0 where a row is missing
+    return CycleTerms(log.times, impulse[:, joint_dofs], mean_mass[:, joint_dofs, :3], free, inertia,
+                      np.diff(p, axis=0), np.diff(v, axis=0), steps[:, None] * np.sign(v[1:]), heights)
 
 
 def _free(model: mujoco.MjModel, robot: Robot, log: WalkingLog, heights: np.ndarray) -> np.ndarray:
@@ -153,9 +154,14 @@ def _free(model: mujoco.MjModel, robot: Robot, log: WalkingLog, heights: np.ndar
     slipping = _keeps_moving(log.times, log.positions, v)
     limits = np.array([j.motor.model.torque_limit for j in robot.joints])
     unsaturated = (np.abs(tau[1:]) < TORQUE_MARGIN * limits) & (np.abs(tau[:-1]) < TORQUE_MARGIN * limits)
-    finite = np.isfinite(np.concatenate([log.targets, log.positions, log.velocities, log.torques], 1)).all(1)
-    finite &= np.isfinite(np.concatenate([log.quaternions, log.gyros], 1)).all(1)
+    finite = _finite_rows(log)
     return ~touching & slipping & unsaturated & (finite[1:] & finite[:-1])[:, None]
+
+
+def _finite_rows(log: WalkingLog) -> np.ndarray:
+    """(k + 1,) rows whose every reading and target is there (a lost reply or IMU sample is logged as nan)."""
+    finite = np.isfinite(np.concatenate([log.targets, log.positions, log.velocities, log.torques], 1)).all(1)
+    return finite & np.isfinite(np.concatenate([log.quaternions, log.gyros], 1)).all(1)
 
 
 def _keeps_moving(times: np.ndarray, p: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -90,7 +90,8 @@ class WalkingResidual:
     @staticmethod
     def imbalance(run: _Run, modelled: np.ndarray) -> np.ndarray:
         """(k, n) the equation's imbalance left after each cycle's best base velocity change (0 off the free)."""
-        return np.einsum("kij,kj->ki", run.projector, modelled - run.terms.rigid_impulse)
+        # off the free entries anything (a row with a reading missing gives nan): 0 before the projection
+        return np.einsum("kij,kj->ki", run.projector, np.where(run.free, modelled - run.terms.rigid_impulse, 0.0))
 
     def modelled(self, run: _Run, values: dict[str, dict[str, float]]) -> np.ndarray:
         """(k, n) the impulse the motor model leaves for the rigid body (the equation's left side)."""

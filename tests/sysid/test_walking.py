@@ -55,6 +55,11 @@ def test_a_leg_counts_only_while_its_foot_is_in_the_air_and_a_joint_only_while_i
     still = cycle_terms(model, ROBOT, _moving_log(LIFTED, slow))
     assert not still.free[:, NAMES.index("l_elbow")].any() and still.free[:, NAMES.index("r_elbow")].all()
 
+    lost = _moving_log(LIFTED, velocity)
+    lost.positions[2, 0] = lost.gyros[4, 1] = np.nan  # a lost reply, a lost IMU sample
+    gaps = cycle_terms(model, ROBOT, lost).free
+    assert not gaps[[1, 2, 3, 4]].any() and gaps[0, UPPER].all()
+
     reversing = _moving_log(LIFTED, velocity)
     elbow = NAMES.index("r_elbow")
     reversing.positions[:, elbow] = LIFTED[elbow] - 0.3 * reversing.times  # moves back between forward readings
@@ -111,7 +116,9 @@ def _free_floating_log(seconds: float) -> WalkingLog:
 
 
 def test_the_walking_fit_gives_back_the_motors_of_a_free_floating_robot():
-    fit = identify_walking(ROBOT, [_free_floating_log(3.0)])
+    log = _free_floating_log(3.0)
+    log.velocities[70, 3] = log.quaternions[100, 0] = np.nan  # what is lost leaves its cycles out, nothing else
+    fit = identify_walking(ROBOT, [log])
     for model in ("5047_36", "4538"):
         truth, got = HIDDEN[model], fit.values[model]
         for term in ("armature", "damping", "frictionloss", "gain"):
