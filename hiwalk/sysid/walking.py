@@ -32,7 +32,7 @@ from hiwalk.robot import Robot
 from hiwalk.sysid.runs import WalkingLog
 
 FOOT_CLEARANCE_M = 0.02  # a foot this much above the other is in the air (flat ground)
-MIN_SPEED = 0.05  # rad/s: slower at either end of a cycle, a joint may stick (friction is not Coulomb there)
+MIN_SPEED = 0.2  # rad/s: slower anywhere in the cycle, a joint may stick or its friction not be at its Coulomb level
 TORQUE_MARGIN = 0.9  # of the torque limit: above it the motor may saturate, the PD law no longer holds
 MIN_FREE_JOINTS = 6  # a cycle with fewer free joints says little once its 3 base velocity changes are fitted
 
