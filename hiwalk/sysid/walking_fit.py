@@ -2,14 +2,14 @@
 of walking runs (hiwalk.sysid.walking's equation), with mujoco.sysid's optimiser and confidence intervals.
 
 Per cycle and free joint the residual is the equation's imbalance, the motor's impulse as the PD law at the
-wire's gains and targets gives it (the targets held, delayed by `delay`, integrated over the cycle), stepped as
-the motors step it (every `physics_dt` h, on the step's starting state):
+wire's gains and targets gives it (the targets held, delayed by `delay`), stepped as the motors step it (every
+`physics_dt` h, on the step's starting state):
 
-    gain (kp (int p*(t - delay) dt - S_p) - kd S_v) - damping dp - armature dv - frictionloss T sign(v) - R
-    S_p = int p dt - h dp / 2 + h^2 dv / 12,   S_v = dp - h dv   (the step sums of p and v)
+    gain (kp (h sum p*_i - S_p) - kd S_v) - damping dp - armature dv - frictionloss T sign(v) - R
 
-projected off the cycle's base velocity change (hiwalk.sysid.walking). At 1 kHz the step sums matter: without
-them kd h (30 % of a 5047's armature) went into the armature and kp h / 2 into the damping.
+with S_p, S_v the step sums of position and velocity between the two rows (hiwalk.sysid.stepping), projected off
+the cycle's base velocity change (hiwalk.sysid.walking). At 1 kHz the step sums matter: the PD law integrated
+continuously put kd h (30 % of a 5047's armature) into the armature and kp h / 2 into the damping.
 
 Linear in every term but the delay; the optimiser (the same mujoco.sysid least squares as the hung fit, over the
 same Parameters) finds the delay with them, and its Jacobian gives the intervals.
@@ -57,7 +57,8 @@ class WalkingFit:
 
 
 class _Run:
-    """One run's cycle terms with what the residual needs precomputed: the held wire targets' running integral."""
+    """One run's cycle terms with what the residual needs precomputed: the projections, the held wire targets'
+    running integral."""
 
     def __init__(self, robot: Robot, log: WalkingLog, terms: CycleTerms) -> None:
         self.terms, self.times, self.log = terms, log.times, log
