@@ -102,3 +102,19 @@ def test_a_run_that_is_not_an_excitation_is_refused_in_one_line(hidden_run, tmp_
     assert sysid_main([str(tmp_path / "nothing")]) == 2
     lines = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
     assert len(lines) == 2 and all("\n" not in line and line.startswith("hiwalk-sysid: ") for line in lines)
+
+
+def test_excitation_and_walking_runs_together_are_refused_in_one_line(hidden_run, tmp_path, caplog):
+    run, _ = hidden_run
+    walk = tmp_path / "walk"
+    walk.mkdir()
+    for item in run.iterdir():
+        if item.is_file():
+            (walk / item.name).write_bytes(item.read_bytes())
+    meta = json.loads((run / "meta.json").read_text())
+    meta["excitation"] = None
+    (walk / "meta.json").write_text(json.dumps(meta))
+    assert sysid_main([str(run), str(walk), "--out", str(tmp_path / "fit")]) == 2
+    lines = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
+    assert len(lines) == 1 and "a walking run among excitation runs" in lines[0] and str(walk) in lines[0]
+    assert not (tmp_path / "fit" / "identified.yaml").exists()
