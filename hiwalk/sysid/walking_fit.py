@@ -50,7 +50,7 @@ class WalkingFit:
     torque_rms_before: np.ndarray  # (n,) N m: the cycles' mean torque imbalance at robot.yaml's motors
     torque_rms_after: np.ndarray  # (n,) at the identified ones (nan: a joint with no free cycle)
     cycles: dict[str, int]  # motor model -> (cycle, joint) pairs fitted
-    traces: list[dict[str, np.ndarray]]  # per run: times (k,), free (k, n), measured R and modelled (k, n) N m
+    traces: list[dict[str, np.ndarray]]  # per run: times (k,), free (k, n), the rigid body's and the motors' (k, n) N m
     iterations: int
     seconds: float
     cpu_seconds: float
@@ -171,8 +171,11 @@ def identify_walking(robot: Robot, logs: Sequence[WalkingLog], *, physics_dt: fl
                            * TERMS[term].scale(motor) for term in terms}
         cycles[name] = int(sum(run.free[:, residual.groups[name]].sum() for run in runs))
     values = si_values(fitted, robot)
-    traces = [{"times": run.times[:-1], "free": run.free,
-               "measured": run.terms.rigid_impulse / np.diff(run.times)[:, None],
-               "after": residual.modelled(run, values) / np.diff(run.times)[:, None]} for run in runs]
+    traces = []
+    for run in runs:
+        modelled, cycle = residual.modelled(run, values), np.diff(run.times)[:, None]
+        # the rigid body's, with the base velocity change that fits the cycle best (the projection's)
+        rigid = modelled - residual.imbalance(run, modelled)
+        traces.append({"times": run.times[:-1], "free": run.free, "measured": rigid / cycle, "after": modelled / cycle})
     return WalkingFit(values, intervals, si_values(nominal_params, robot), before, after, cycles, traces,
                       len(result.extras.get("objective", [])), seconds, cpu_seconds)
