@@ -1,10 +1,12 @@
 """The README's main job (`hiwalk-deploy --can vcan0 --mock --command policies/demo_commands.yaml --duration 65`)
 beside busy loops, with the real-time settings and without them, in turns in one run.
 
-    .venv/bin/python benchmarks/main_job_load.py [--sessions 10] [--hogs 2] [--duration 65] [--runs DIR]
+    .venv/bin/python benchmarks/main_job_load.py [--sessions 10] [--hogs 2] [--duration 65]
+                                                 [--baseline-sessions N] [--runs DIR]
 
-Each round runs the job twice: as the README gives it (robot.yaml's SCHED_FIFO priority, memory locked) and with
-`--realtime-priority 0` (the default scheduler), so both see the same machine. Printed per session: the setting,
+Each round runs the job as the README gives it (robot.yaml's SCHED_FIFO priority, memory locked) and, in the first
+`--baseline-sessions` rounds, again with `--realtime-priority 0` (the default scheduler), so both see the same
+machine. Printed per session: the setting,
 exit code, deadline misses, the loop's own cycle jitter p50 / p99 / max (ms: how far each cycle's start was from
 its slot) and the session's ending message; then per setting how many ended as planned (exit 0) and the jitter
 p99 over its sessions (median / max). With `--hogs 2` on 2 cores every core is busy.
@@ -43,10 +45,15 @@ def one_session(setting: str, duration: float, runs: Path) -> tuple[int, dict]:
 def main(argv: list[str] | None = None) -> int:
     parser = OneLineParser(description=__doc__.split("\n")[0])
     parser.add_argument("--sessions", type=positive_int, default=10, help="sessions per setting (default 10)")
+    parser.add_argument("--baseline-sessions", type=non_negative_int,
+                        help="sessions with the default scheduler (default: as many; each runs far behind the wall "
+                             "clock beside busy loops, so minutes long)")
     parser.add_argument("--hogs", type=non_negative_int, default=2, help="busy loops beside the job (default 2)")
     parser.add_argument("--duration", type=positive_seconds, default=65.0, help="seconds per session (default 65)")
     parser.add_argument("--runs", type=Path, help="keep the sessions' run folders here (default: deleted)")
     args = parser.parse_args(argv)
+    baseline = args.sessions if args.baseline_sessions is None else args.baseline_sessions
+    runs = {"real-time": args.sessions, "default scheduler": min(baseline, args.sessions)}
     planned = dict.fromkeys(SETTINGS, 0)
     jitter: dict[str, list[float]] = {setting: [] for setting in SETTINGS}
     print(f"{args.sessions} rounds of the main job ({args.duration:g} s), {args.hogs} CPU hogs beside it, "
@@ -54,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     with cpu_hogs(args.hogs), tempfile.TemporaryDirectory() as scratch:
         folder = args.runs or Path(scratch)
         for index in range(args.sessions):
-            for setting in SETTINGS:
+            for setting in SETTINGS if index < baseline else ("real-time",):
                 code, meta = one_session(setting, args.duration, folder / f"{setting}-{index}")
                 timing = meta.get("timing") or {}
                 planned[setting] += code == 0
@@ -67,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     for setting in SETTINGS:
         p99 = jitter[setting]
         spread = f"{statistics.median(p99):.3f} / {max(p99):.3f} ms" if p99 else "-"
-        print(f"{setting}: {planned[setting]} of {args.sessions} exit 0; jitter p99 median / max {spread}")
+        print(f"{setting}: {planned[setting]} of {runs[setting]} exit 0; jitter p99 median / max {spread}")
     print(f"load average {os.getloadavg()[0]:.2f}")
     return 0
 
