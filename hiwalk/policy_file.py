@@ -145,6 +145,8 @@ class PolicyMetadata:
     gait: GaitRecord | None = None  # not in DIGEST_FORMAT: the gait reference's joints (and clock)
     randomization: RandomizationRecord | None = None  # not in DIGEST_FORMAT: the training randomisation ranges
     format: Literal["hiwalk-policy/2", "hiwalk-policy/3", "hiwalk-policy/4"] = FORMAT
+    # the policy file a fine-tune's actor started from (hiwalk-train --init-policy): SHA-256 of its bytes
+    init_policy_sha256: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")] | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> PolicyMetadata:
@@ -187,6 +189,8 @@ class PolicyMetadata:
         for name in EVALUATION_FIELDS:  # a DIGEST_FORMAT record is written as it was, without them
             if record[name] is None:
                 del record[name]
+        if record["init_policy_sha256"] is None:  # a policy trained from scratch: the record as before
+            del record["init_policy_sha256"]
         return json.dumps(record, sort_keys=True)
 
 

@@ -3,6 +3,7 @@
     hiwalk-train --preset default --arch lstm --run-name walk1 --background
     tail -f runs/walk1/train.log
     hiwalk-train --run-name walk1 --resume [--max-iterations 3000]
+    hiwalk-train --init-policy policies/hi_lstm.onnx --identified identified.yaml --run-name walk_id
     hiwalk-export runs/walk1 [--checkpoint model_500.pt] [--output walk1.onnx]
     hiwalk-export --restamp old_policy.onnx [--output new_policy.onnx]
 
@@ -73,6 +74,10 @@ def _train_parser() -> argparse.ArgumentParser:
     parser.add_argument("--robot", type=Path, default=DEFAULT_ROBOT_DIR, help="robot description directory")
     parser.add_argument("--identified", type=Path, metavar="FILE",
                         help="hiwalk-sysid's identified.yaml: the motor randomisation's centres (docs/sysid.md)")
+    parser.add_argument("--init-policy", type=Path, metavar="FILE",
+                        help="a new run whose actor starts from this ONNX policy (its network, observation "
+                             "layout and robot description must be the config's); the fresh critic learns "
+                             "alone for init.critic_warmup_iterations first (docs/training.md)")
     parser.add_argument("--backend", choices=("mujoco_batch", "warp"),
                         help="physics: MuJoCo's CPU batch or MuJoCo Warp, hiwalk[gpu] (default: the config's, "
                              "mujoco_batch)")
@@ -166,6 +171,12 @@ def _resolve_run(args: argparse.Namespace, robot: Robot) -> tuple[TrainConfig, P
         if args.resume:
             raise ConfigError(f"--identified applies to new runs: {run_dir} keeps the centres it started with")
         cfg = with_identified(cfg, read_identified(args.identified, robot), robot)
+    if args.init_policy is not None:
+        from hiwalk.train.init_policy import read_init_policy, with_init_policy
+
+        if args.resume:
+            raise ConfigError(f"--init-policy applies to new runs: {run_dir} continues from its checkpoint")
+        cfg = with_init_policy(cfg, read_init_policy(args.init_policy, cfg, robot))
     if world_size > 1 and cfg.runner.device.startswith("cuda"):
         # torchrun: each process its own GPU, as rsl-rl's multi-GPU training expects
         cfg = apply_overrides(cfg, [f"runner.device=cuda:{os.getenv('LOCAL_RANK', '0')}"])

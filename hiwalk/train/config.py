@@ -217,6 +217,20 @@ class RunnerConfig:
     seed: Integer = Field(0, ge=0, description="random seed")
 
 
+@section("init")
+class InitConfig:
+    """A run whose actor starts from a policy file (`hiwalk-train --init-policy FILE`, hiwalk.train.init_policy)."""
+
+    policy: Name | None = Field(None, description="the ONNX policy file the actor was loaded from (null: a "
+                                                  "fresh actor)")
+    policy_sha256: Annotated[str, Field(strict=True, pattern=r"^[0-9a-f]{64}$")] | None = Field(
+        None, description="SHA-256 of that file's bytes")
+    critic_warmup_iterations: Integer = Field(30, ge=0, description=(
+        "first iterations of a loaded actor's run in which only the fresh critic learns"))
+    noise_std: Number = Field(0.2, gt=0, description=(
+        "initial action noise std of a loaded actor (model.init_noise_std is a fresh one's)"))
+
+
 @pydantic_dataclass
 class TrainConfig:
     env: EnvConfig = Field(default_factory=EnvConfig)
@@ -229,6 +243,7 @@ class TrainConfig:
     algorithm: AlgorithmConfig = Field(default_factory=AlgorithmConfig)
     model: ModelConfig = Field(default_factory=ModelConfig)
     runner: RunnerConfig = Field(default_factory=RunnerConfig)
+    init: InitConfig = Field(default_factory=InitConfig)
 
     def validate(self) -> None:
         """Check every table again, e.g. after fields were edited in place."""

@@ -98,6 +98,7 @@ def policy_record(
         "arch": cfg.model.arch,
         "iteration": iteration,
         "env_steps": env_steps,
+        **({"init_policy_sha256": cfg.init.policy_sha256} if cfg.init.policy_sha256 else {}),
     }
 
 

@@ -42,6 +42,7 @@ from hiwalk.outputs import RUN_CONFIG_FILE
 from hiwalk.robot import Robot
 from hiwalk.schema import read_yaml
 from hiwalk.train.config import ConfigError, TrainConfig
+from hiwalk.train.critic_warmup import CRITIC_WARMUP_PPO_CLASS
 from hiwalk.train.errors import CheckpointError
 from hiwalk.train.export import export_policy
 from hiwalk.train.models import RECURRENT_CLASSES, configured_model_cfgs
@@ -105,7 +106,7 @@ def build_train_cfg(cfg: TrainConfig, robot: Robot, run_name: str | None = None)
         "num_steps_per_env": cfg.runner.num_steps_per_env,
         "save_interval": cfg.runner.save_interval,
         "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
-        "algorithm": {"class_name": "PPO", **dataclasses.asdict(algorithm)},
+        "algorithm": _algorithm(cfg),
         "actor": actor,
         "critic": critic,
         "logger": {"class_name": f"{__name__}:RunLogWriter",
@@ -114,6 +115,15 @@ def build_train_cfg(cfg: TrainConfig, robot: Robot, run_name: str | None = None)
         "run_name": run_name,
         "check_for_nan": True,
     }
+
+
+def _algorithm(cfg: TrainConfig) -> dict[str, Any]:
+    """rsl-rl's PPO; from a loaded actor, the PPO whose first updates train the critic alone."""
+    settings = dataclasses.asdict(cfg.algorithm)
+    if cfg.init.policy is None:
+        return {"class_name": "PPO", **settings}
+    return {"class_name": CRITIC_WARMUP_PPO_CLASS, **settings,
+            "critic_warmup_updates": cfg.init.critic_warmup_iterations}
 
 
 class RunLogWriter(LogWriter):
@@ -383,8 +393,10 @@ def load_config(run_dir: Path) -> TrainConfig:
         raise ConfigError(f"{path}: no such file (not a hiwalk run directory?)")
     data = read_yaml(path, ConfigError)
     whole = TrainConfig().to_dict()
-    if isinstance(data, dict) and "terrain" not in data:
-        del whole["terrain"]  # a run from before the terrain section trained on the plane: its default, off
+    for later in ("terrain", "init"):
+        # a run from before the section: on the plane, from a fresh actor (their defaults)
+        if isinstance(data, dict) and later not in data:
+            del whole[later]
     missing = _missing_settings(data, whole)
     if missing:
         raise ConfigError(f"{path}: {missing}: missing (the file is cut short or not written by hiwalk-train; "
@@ -406,6 +418,24 @@ def _missing_settings(data: Any, whole: dict[str, Any]) -> str | None:
         if absent:
             return f"{section}.{absent[0]}"
     return None
+
+
+def _start_from_policy(runner: HiWalkRunner, cfg: TrainConfig, robot: Robot, start: int) -> None:
+    """A new run's actor from `init.policy` (the file it was checked against, by its digest); on resume the
+    checkpoint holds it, and only the warm-up's iterations left are counted."""
+    from hiwalk.train.init_policy import load_actor, read_init_policy
+
+    runner.alg.critic_warmup_updates = max(0, cfg.init.critic_warmup_iterations - start)
+    if start:
+        return
+    init = read_init_policy(Path(cfg.init.policy), cfg, robot)
+    if init.sha256 != cfg.init.policy_sha256:
+        raise ConfigError(f"{init.path}: sha256 {init.sha256[:16]}... is not the init.policy_sha256 the run was "
+                          f"configured with ({str(cfg.init.policy_sha256)[:16]}...): the file changed")
+    error = load_actor(runner.alg.get_policy(), init, cfg.init.noise_std)
+    log.info(f"[{runner.logger.run_name}] actor loaded from {init.path} (iteration {init.metadata.iteration}, "
+             f"actions within {error:.1g} of the file's); the critic learns alone for "
+             f"{runner.alg.critic_warmup_updates} iterations")
 
 
 RANK_SEED_STRIDE = 100_000   # seeds of different processes never meet those of a resumed session
@@ -448,6 +478,8 @@ def train(
     runner.logger.threads = threads
     if found:
         runner.resume(found[-1][1])
+    if cfg.init.policy is not None:
+        _start_from_policy(runner, cfg, robot, start)
     remaining = cfg.runner.max_iterations - start
     try:
         if remaining > 0:
