@@ -21,7 +21,7 @@ from hiwalk.train.export import export_policy
 from hiwalk.train.init_policy import load_actor, read_init_policy
 from hiwalk.train.models import configured_model_cfgs
 from hiwalk.train.null_env import null_env_for
-from hiwalk.train.runner import build_train_cfg
+from hiwalk.train.runner import build_train_cfg, save_config
 
 ROBOT = load_robot()
 SMALL = ["env.num_envs=6", "runner.num_steps_per_env=5", "algorithm.num_mini_batches=2",
@@ -142,3 +142,12 @@ def test_a_fine_tune_records_the_file_it_started_from(tmp_path, null_training_en
     config = yaml.safe_load((run / "config.yaml").read_text())
     assert config["init"]["policy"] == str(path) and config["init"]["policy_sha256"] == digest
     assert read_metadata(run / "latest.onnx").init_policy_sha256 == digest
+
+
+def test_a_resumed_run_keeps_the_actor_of_its_checkpoint(tmp_path, capsys):
+    save_config(small_cfg(), tmp_path / "ft")
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["--init-policy", "policies/hi_lstm.onnx", "--runs-dir", str(tmp_path), "--run-name", "ft",
+                  "--resume"])
+    assert exit_.value.code == 2
+    assert "--init-policy applies to new runs" in capsys.readouterr().err
