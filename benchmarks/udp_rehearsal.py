@@ -2,7 +2,7 @@
 `hiwalk-deploy` in another, each session on fresh ports; how each session ended.
 
     .venv/bin/python benchmarks/udp_rehearsal.py [--sessions 10] [--command policies/demo_commands.yaml]
-                                                 [--duration 65] [--hogs 0] [--realtime-priority 0..98]
+                                                 [--duration 65] [--hogs 0] [--realtime-priority 0..98] [--runs DIR]
 
 Both processes run in real time on the wall clock, so the figures depend on the machine and on what else it runs
 (`--hogs N` starts N busy loops beside them); this is why the rehearsal lives here and not in the test suite.
@@ -17,7 +17,6 @@ transport, whose own cost is tens of microseconds a frame (docs/log/2026-12-22-o
 from __future__ import annotations
 
 import math
-import multiprocessing
 import os
 import random
 import subprocess
@@ -26,17 +25,14 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
+from cpu_hogs import cpu_hogs  # beside this script
+
 from hiwalk.cli_args import OneLineParser, non_negative_int, positive_int, positive_seconds
 from hiwalk.deploy.telemetry import read_cycles, read_meta
 from hiwalk.robot import load_robot
 
 SCRIPTS = Path(sysconfig.get_path("scripts"))
 DEMO = Path(__file__).resolve().parent.parent / "policies" / "demo_commands.yaml"
-
-
-def spin() -> None:
-    while True:
-        pass
 
 
 def one_session(index: int, command: str, duration: float, folder: Path,
@@ -86,23 +82,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--hogs", type=non_negative_int, default=0, help="busy loops beside the two processes")
     parser.add_argument("--realtime-priority", type=int, choices=range(99), metavar="0..98",
                         help="both processes' SCHED_FIFO priority (0: the default scheduler; default robot.yaml's)")
+    parser.add_argument("--runs", type=Path, help="keep the sessions' run folders here (default: deleted)")
     args = parser.parse_args(argv)
     realtime = [] if args.realtime_priority is None else ["--realtime-priority", str(args.realtime_priority)]
-    hogs = [multiprocessing.Process(target=spin, daemon=True) for _ in range(args.hogs)]
-    for hog in hogs:
-        hog.start()
     planned = 0
-    try:
-        with tempfile.TemporaryDirectory() as folder:
-            print(f"{args.sessions} sessions of {args.duration:g} s, {args.hogs} CPU hogs beside them, "
-                  f"realtime priority {args.realtime_priority if realtime else 'robot.yaml'}")
-            for index in range(args.sessions):
-                code, line = one_session(index, args.command, args.duration, Path(folder), realtime)
-                planned += code == 0
-                print(line, flush=True)
-    finally:
-        for hog in hogs:
-            hog.terminate()
+    with cpu_hogs(args.hogs), tempfile.TemporaryDirectory() as scratch:
+        folder = args.runs or Path(scratch)
+        print(f"{args.sessions} sessions of {args.duration:g} s, {args.hogs} CPU hogs beside them, "
+              f"realtime priority {args.realtime_priority if realtime else 'robot.yaml'}")
+        for index in range(args.sessions):
+            code, line = one_session(index, args.command, args.duration, folder, realtime)
+            planned += code == 0
+            print(line, flush=True)
     print(f"{planned} of {args.sessions} ended as planned; load average {os.getloadavg()[0]:.2f} "
           f"on {os.cpu_count()} cores")
     return 0
