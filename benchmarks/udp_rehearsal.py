@@ -58,7 +58,7 @@ def one_session(index: int, command: str, duration: float, folder: Path,
                                 capture_output=True, text=True, check=False)
     finally:
         mock.terminate()
-        mock.communicate(timeout=30)
+        mock_said = (mock.communicate(timeout=30)[0] or "").strip().splitlines()
     folders = list(runs.iterdir()) if runs.is_dir() else []
     if not folders:
         return deploy.returncode, (f"{index:>3}  exit {deploy.returncode}: no run folder "
@@ -71,7 +71,8 @@ def one_session(index: int, command: str, duration: float, folder: Path,
     timing = meta.get("timing", {})
     receive = f"{timing.get('receive_p50_ms', math.nan):.1f} / {timing.get('receive_p99_ms', math.nan):.1f}"
     return deploy.returncode, (f"{index:>3}  exit {deploy.returncode:>3}  lost {lost:6.2%}  late {late:6.2%}  "
-                               f"receive {receive} ms  {meta['message']}")
+                               f"receive {receive} ms  {meta['message']}"
+                               + ("" if deploy.returncode == 0 else f"  [{mock_said[-1] if mock_said else ''}]"))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -46,7 +46,7 @@ def test_the_installed_package_finds_its_robot_and_policy_inside_itself(wheel, t
     site = tmp_path / "site-packages"
     zipfile.ZipFile(wheel).extractall(site)
     result = subprocess.run(
-        [sys.executable, "-c", "from hiwalk.deploy.session import DEFAULT_POLICY\n"
+        [sys.executable, "-c", "from hiwalk.shipped import DEFAULT_POLICY\n"
                                "from hiwalk.deploy.gamepad import load_mapping\n"
                                "from hiwalk.robot import load_robot\n"
                                "print(load_robot().directory, DEFAULT_POLICY, load_mapping('xbox').name, sep='\\n')"],

@@ -33,3 +33,5 @@ class MockStats:
     encode_errors: int = 0  # replies whose values did not fit the wire
     overflows: int = 0  # frames python-can could not deliver (a reader's queue full)
     imu_frames: int = 0
+    behind_max_s: float = 0.0  # hiwalk-mock: the furthest the simulation fell behind the wall clock
+    behind_dropped_s: float = 0.0  # hiwalk-mock: wall time the simulation gave up instead of catching up

@@ -186,8 +186,10 @@ class MockRobot(OwnsChannels):
         wall_start, sim_start = time.monotonic(), self.sim_time
         while not stop_event.is_set():
             behind = (time.monotonic() - wall_start) - (self.sim_time - sim_start)
+            self.stats.behind_max_s = max(self.stats.behind_max_s, behind)
             if behind > _MAX_LAG_S:
                 wall_start += behind
+                self.stats.behind_dropped_s += behind
             elif behind >= 0:
                 self._step()
             else:
