@@ -85,19 +85,23 @@ def discrete_blocks(x: np.ndarray, y: np.ndarray, size: float, half: float,
 
 @dataclass(frozen=True)
 class TerrainTerm:
-    """One tile type: its height function, what its size means and its largest sensible size."""
+    """One tile type: its height function, what its size means, its largest sensible size, and whether MuJoCo gets
+    it as boxes: a term whose heights are constant over axis-aligned squares of whole samples (on any sample
+    spacing that divides PLATFORM_HALF_WIDTH, STEP_WIDTH and BLOCK_SIZE) is built from box geoms, exactly and far
+    cheaper to collide with than the heightfield (docs/training.md, "What the terrain costs")."""
 
     function: HeightFunction
     size_unit: str          # "m" or "deg"
     max_size: float
+    boxes: bool = False
 
 
 TERRAIN_TABLE: dict[str, TerrainTerm] = {
-    "flat": TerrainTerm(flat, "m", 0.0),
+    "flat": TerrainTerm(flat, "m", 0.0, boxes=True),
     "rough": TerrainTerm(random_rough, "m", 0.3),
     "slope_up": TerrainTerm(pyramid_slope_up, "deg", 40.0),
     "slope_down": TerrainTerm(pyramid_slope_down, "deg", 40.0),
-    "stairs_up": TerrainTerm(pyramid_stairs_up, "m", 0.3),
-    "stairs_down": TerrainTerm(pyramid_stairs_down, "m", 0.3),
-    "blocks": TerrainTerm(discrete_blocks, "m", 0.3),
+    "stairs_up": TerrainTerm(pyramid_stairs_up, "m", 0.3, boxes=True),
+    "stairs_down": TerrainTerm(pyramid_stairs_down, "m", 0.3, boxes=True),
+    "blocks": TerrainTerm(discrete_blocks, "m", 0.3, boxes=True),
 }

@@ -17,6 +17,16 @@ from hiwalk.terrain.config import TerrainConfig
 from hiwalk.terrain.layout import TerrainMap, build_terrain, ground_height
 
 SPAWN_FOOTPRINT = 0.15  # m: a start is lifted to the highest ground within this of its point, so no sole starts in it
+GOLDEN = (5 ** 0.5 - 1) / 2
+
+
+def spread_columns(shares: list[float], num_envs: int, device: torch.device) -> torch.Tensor:
+    """(num_envs,) the column of each environment: columns in proportion to `shares`, interleaved over the
+    environment ids (environment i takes the column its point (i + 1/2) x golden ratio mod 1 falls in), so that
+    any run of ids covers the types about in proportion."""
+    edges = torch.cumsum(torch.tensor(shares, dtype=torch.float64), dim=0)
+    points = torch.remainder((torch.arange(num_envs, dtype=torch.float64) + 0.5) * GOLDEN, 1.0)
+    return torch.searchsorted(edges, points, right=True).clamp(max=len(shares) - 1).to(device)
 
 
 class TerrainCurriculum:
@@ -24,12 +34,13 @@ class TerrainCurriculum:
                  generator: torch.Generator) -> None:
         self.cfg, self.map = cfg, terrain
         self._device, self._generator = device, generator
-        self._heights = torch.as_tensor(terrain.heights, dtype=torch.float32, device=device)
+        self._field = torch.as_tensor(terrain.field_heights, dtype=torch.float32, device=device)
+        self._tops = torch.as_tensor(terrain.box_tops, dtype=torch.float32, device=device)
         self._centres = torch.as_tensor(terrain.centres, dtype=torch.float32, device=device)
         self.num_levels = cfg.levels
         self.levels = torch.randint(0, min(cfg.start_levels, cfg.levels), (num_envs,), device=device,
                                     generator=generator)
-        self.columns = torch.arange(num_envs, device=device) % cfg.columns
+        self.columns = spread_columns(cfg.column_shares(), num_envs, device)
         self._start_xy = torch.zeros(num_envs, 2, device=device)
         self._commanded_xy = torch.zeros(num_envs, 2, device=device)
 
@@ -41,7 +52,7 @@ class TerrainCurriculum:
 
     def ground_height(self, xy: torch.Tensor) -> torch.Tensor:
         """The ground height (...,) under world points (..., 2)."""
-        return ground_height(torch, self._heights, self.map.corner, self.map.scale, xy)
+        return ground_height(torch, self._field, self._tops, self.map.corner, self.map.scale, xy)
 
     def spawn(self, env_ids: torch.Tensor) -> torch.Tensor:
         """(k, 3) where these environments start: their tile's centre, moved by a random spawn_radius in a random

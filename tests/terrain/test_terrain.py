@@ -141,3 +141,51 @@ def test_bad_terrain_specs_say_what_was_expected(text, message):
     with pytest.raises(TerrainSpecError) as caught:
         parse_terrain(text)
     assert message in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_the_flat_tiles_are_boxes_and_the_heightfield_spans_only_the_other_tiles():
+    cfg = TerrainConfig(enabled=True, levels=2, columns=7, tile_size=2.0, border=0.5,
+                        proportions=dict.fromkeys(terms.TERRAIN_TABLE, 1.0))
+    terrain = build_terrain(cfg)
+    model = terrain_model_spec(str(load_robot().mjcf_path), terrain).compile()
+    floor = model.geom("floor")
+    assert floor.type[0] == mujoco.mjtGeom.mjGEOM_HFIELD
+    heightfield_types = [c for c, name in enumerate(terrain.column_types) if not terms.TERRAIN_TABLE[name].boxes]
+    assert heightfield_types == [1, 2, 3]   # rough and the slopes, side by side in the table's order
+    # columns run along y: the heightfield covers those three columns and one sample each side, no more
+    half_y = model.hfield_size[0][1]
+    y_min, y_max = floor.pos[1] - half_y, floor.pos[1] + half_y
+    assert y_min == pytest.approx(1 * 2.0 - 1.0 - 1.5 * cfg.horizontal_scale)
+    assert y_max == pytest.approx(3 * 2.0 + 1.0 + 1.5 * cfg.horizontal_scale)
+    boxes = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+             and model.geom_bodyid[g] == 0]
+    assert len(boxes) == len(terrain.boxes()) > 4 * cfg.levels   # stairs and blocks, not one box a tile
+    assert (model.geom_contype[boxes] == floor.contype).all() and (model.geom_conaffinity[boxes] == 0).all()
+
+
+def test_a_terrain_of_boxes_alone_has_no_heightfield():
+    model = terrain_model_spec(str(load_robot().mjcf_path), build_terrain(fixed_terrain("blocks", 0.06))).compile()
+    assert model.nhfield == 0 and model.geom("floor").type[0] == mujoco.mjtGeom.mjGEOM_BOX
+
+
+def test_sleeping_on_for_the_static_geoms_leaves_the_robot_dynamics_as_they_were():
+    """The terrain turns MuJoCo's sleeping on, so that its static geoms cost nothing in kinematics; the robot must
+    never sleep: with and without the flag a robot driven by random targets follows the same states, bit for bit."""
+    spec = terrain_model_spec(str(load_robot().mjcf_path), build_terrain(fixed_terrain("steps", 0.06)))
+    sleeping = spec.compile()
+    assert sleeping.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP
+    spec.option.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    awake = spec.compile()
+    states = []
+    for model in (sleeping, awake):
+        data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data, model.key("default").id)
+        held = data.qpos[model.jnt_qposadr[model.actuator_trnid[:, 0]]].copy()
+        rng, visited = np.random.default_rng(0), []
+        for step in range(600):
+            if step % 4 == 0:
+                data.ctrl[:] = held + (rng.normal(0.0, 0.2, model.nu) if step > 200 else 0.0)
+            mujoco.mj_step(model, data)
+            visited.append(data.qpos.copy())
+        states.append(np.array(visited))
+    np.testing.assert_array_equal(states[0], states[1])

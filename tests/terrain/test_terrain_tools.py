@@ -45,7 +45,7 @@ def test_the_deploy_refuses_a_bad_terrain_and_a_terrain_without_the_mock(capsys,
 def test_the_mock_stands_on_its_terrain_at_the_origin():
     mock = MockRobot(ROBOT, terrain=parse_terrain("steps:0.06"))
     floor = mock.model.geom("floor")
-    assert floor.type[0] == mujoco.mjtGeom.mjGEOM_HFIELD
+    assert floor.type[0] == mujoco.mjtGeom.mjGEOM_BOX and mock.model.nhfield == 0   # stairs are boxes alone
     only_floor, hit = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8), np.zeros(1, dtype=np.int32)
     away = 5.0 - mujoco.mj_ray(mock.model, mock.data, np.array([3.0, 0.0, 5.0]), np.array([0.0, 0.0, -1.0]),
                                only_floor, 1, -1, hit)
