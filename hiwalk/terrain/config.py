@@ -2,8 +2,9 @@
 
 Training lays out `levels` x `columns` square tiles: a level is a row of tiles of one difficulty, a column one
 type of the terrain table for every level, the columns shared among the types by `proportions` (so a flat
-column, when flat has a share, is part of every level). A tile of level l of a type whose sizes are [lo, hi]
-is built at size lo + (hi - lo) l / (levels - 1).
+column, when flat has a share, is part of every level), and the environments shared among the types by the same
+proportions whatever the columns (the default, one column a type, keeps the model's box count low). A tile of
+level l of a type whose sizes are [lo, hi] is built at size lo + (hi - lo) l / (levels - 1).
 
 The tools take one terrain at one size (`fixed_terrain`), written `rough:0.05` (bumps up to 5 cm), `slope:15`
 (pyramids of 15 deg, up and down), `steps:0.06` (pyramid stairs of 6 cm, up and down), `blocks:0.06` (0.4 m
@@ -72,10 +73,10 @@ class TerrainConfig:
     tile_size: Number = Field(4.0, gt=0, description="m, side of a square tile")
     horizontal_scale: Number = Field(0.1, gt=0, description="m between heightfield samples (legged_gym's 0.1)")
     levels: Integer = Field(10, ge=1, description="difficulty levels (rows of tiles)")
-    columns: Integer = Field(10, ge=1, description="tiles per level, shared among the types by proportion")
+    columns: Integer = Field(7, ge=1, description="tiles per level, shared among the types by proportion")
     border: Number = Field(4.0, ge=0, description="m of flat ground around the grid")
     proportions: Proportions = Field(default_factory=lambda: dict(DEFAULT_PROPORTIONS),
-                                     description="share of the columns of each terrain type")
+                                     description="share of the environments (and columns) of each terrain type")
     sizes: Sizes = Field(default_factory=lambda: dict(DEFAULT_SIZES), description=(
         "[easiest, hardest] size of each type: m (rough, stairs, blocks) or deg (slopes)"))
     start_levels: Integer = Field(4, ge=1, description="environments start on a level below this")
@@ -119,6 +120,14 @@ class TerrainConfig:
         for name in by_remainder[:self.columns - sum(counts.values())]:
             counts[name] += 1
         return [name for name in TERRAIN_TABLE for _ in range(counts.get(name, 0))]
+
+
+    def column_shares(self) -> list[float]:
+        """The share of the environments on each column: its type's proportion, split evenly among the type's
+        columns."""
+        types = self.column_types()
+        total = sum(self.proportions[name] for name in set(types))
+        return [self.proportions[name] / total / types.count(name) for name in types]
 
 
 class TerrainSpecError(ValueError):

@@ -16,7 +16,7 @@ from hiwalk.terrain.layout import build_terrain
 from hiwalk.train.config import ConfigError, apply_overrides, preset
 from hiwalk.train.env import HiWalkEnv
 from hiwalk.train.runner import load_config, train
-from hiwalk.train.terrain_curriculum import TerrainCurriculum
+from hiwalk.train.terrain_curriculum import TerrainCurriculum, spread_columns
 
 ROBOT = load_robot()
 SMALL = TerrainConfig(enabled=True, tile_size=2.0, horizontal_scale=0.1, levels=4, columns=2, border=1.0,
@@ -27,6 +27,18 @@ SMALL = TerrainConfig(enabled=True, tile_size=2.0, horizontal_scale=0.1, levels=
 def curriculum(num_envs: int, cfg: TerrainConfig = SMALL, seed: int = 0) -> TerrainCurriculum:
     return TerrainCurriculum(cfg, build_terrain(cfg), num_envs, torch.device("cpu"),
                              torch.Generator().manual_seed(seed))
+
+
+def test_the_environments_share_the_types_by_proportion_interleaved_whatever_the_columns():
+    cfg = TerrainConfig(enabled=True, columns=4, proportions={"flat": 0.1, "rough": 0.6, "blocks": 0.3})
+    assert cfg.column_types() == ["flat", "rough", "rough", "blocks"]
+    assert cfg.column_shares() == pytest.approx([0.1, 0.3, 0.3, 0.3])
+    columns = spread_columns(cfg.column_shares(), 1000, torch.device("cpu"))
+    np.testing.assert_allclose(torch.bincount(columns).numpy() / 1000, [0.1, 0.3, 0.3, 0.3], atol=0.005)
+    for start in (0, 137, 500):   # any run of 40 ids holds every column, about in proportion
+        window = torch.bincount(columns[start:start + 40], minlength=4).numpy() / 40
+        np.testing.assert_allclose(window, [0.1, 0.3, 0.3, 0.3], atol=0.06)
+    assert spread_columns([0.5, 0.5], 2, torch.device("cpu")).tolist() == [0, 1]
 
 
 def test_far_walkers_move_up_short_ones_down_and_the_top_spills_to_any_level():
