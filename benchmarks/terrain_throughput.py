@@ -8,8 +8,10 @@ Both environments are the training's (`default` preset, its randomisation, eager
 (the default terrain table: every type, levels spread as the curriculum starts them, `start_levels` set to all
 levels so that the hardest tiles count too). Each round steps both for --steps policy steps with zero actions
 (robots standing where they started) and with random actions (an untrained policy: robots fall and restart),
-timing the physics (`backend.step`, the decimation's physics steps) and the whole env step. Prints env-steps/s
-(the best round of each) and the ratio of cost per env-step, terrain over flat: the floor is 1.5.
+timing the physics (`backend.step`, the decimation's physics steps) and the whole env step in this process's CPU
+time (`time.process_time`, every thread of it), so that other work on a shared machine does not count. Prints
+env-steps/s per CPU second (the best round of each) and the ratio of cost per env-step, terrain over flat: the
+floor is 1.5.
 """
 
 from __future__ import annotations
@@ -33,18 +35,18 @@ def measure(env: HiWalkEnv, steps: int, scenario: str, generator: torch.Generato
 
     def timed_step(nsteps: int) -> None:
         nonlocal physics_s
-        start = time.perf_counter()
+        start = time.process_time()
         step(nsteps)
-        physics_s += time.perf_counter() - start
+        physics_s += time.process_time() - start
 
     env.backend.step = timed_step  # type: ignore[method-assign]
     try:
-        start = time.perf_counter()
+        start = time.process_time()
         for _ in range(steps):
             actions = torch.zeros(env.num_envs, env.num_actions) if scenario == "standing" else \
                 torch.randn(env.num_envs, env.num_actions, generator=generator)
             env.step(actions)
-        total_s = time.perf_counter() - start
+        total_s = time.process_time() - start
     finally:
         env.backend.step = step  # type: ignore[method-assign]
     n = steps * env.num_envs
