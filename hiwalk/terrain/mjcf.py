@@ -40,11 +40,6 @@ def add_terrain(spec: mujoco.MjSpec, terrain: TerrainMap) -> None:
         spec.delete(first)
     else:
         _make_heightfield(spec, floor, terrain, crop)
-    # MuJoCo computes the poses of static geoms every step unless sleeping is on; the robots never sleep, so the
-    # dynamics stay as they were (bit for bit) and a thousand boxes cost nothing in kinematics
-    spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
-    for body in spec.worldbody.bodies:
-        body.sleep = mujoco.mjtSleepPolicy.mjSLEEP_NEVER
 
 
 def _add_box(spec: mujoco.MjSpec, floor: mujoco.MjsGeom, box: tuple[float, float, float, float, float],

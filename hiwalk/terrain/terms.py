@@ -87,8 +87,9 @@ def discrete_blocks(x: np.ndarray, y: np.ndarray, size: float, half: float,
 class TerrainTerm:
     """One tile type: its height function, what its size means, its largest sensible size, and whether MuJoCo gets
     it as boxes: a term whose heights are constant over axis-aligned squares of whole samples (on any sample
-    spacing that divides PLATFORM_HALF_WIDTH, STEP_WIDTH and BLOCK_SIZE) is built from box geoms, exactly and far
-    cheaper to collide with than the heightfield (docs/training.md, "What the terrain costs")."""
+    spacing that divides PLATFORM_HALF_WIDTH and STEP_WIDTH) can be built from box geoms, its risers vertical
+    faces. The blocks could be too, but their thousand boxes cost more than the heightfield saves
+    (docs/training.md, "Resolution and cost"), so they stay on it."""
 
     function: HeightFunction
     size_unit: str          # "m" or "deg"
@@ -96,12 +97,12 @@ class TerrainTerm:
     boxes: bool = False
 
 
-TERRAIN_TABLE: dict[str, TerrainTerm] = {
+TERRAIN_TABLE: dict[str, TerrainTerm] = {   # the boxes' types first: the heightfield's columns side by side
     "flat": TerrainTerm(flat, "m", 0.0, boxes=True),
+    "stairs_up": TerrainTerm(pyramid_stairs_up, "m", 0.3, boxes=True),
+    "stairs_down": TerrainTerm(pyramid_stairs_down, "m", 0.3, boxes=True),
     "rough": TerrainTerm(random_rough, "m", 0.3),
     "slope_up": TerrainTerm(pyramid_slope_up, "deg", 40.0),
     "slope_down": TerrainTerm(pyramid_slope_down, "deg", 40.0),
-    "stairs_up": TerrainTerm(pyramid_stairs_up, "m", 0.3, boxes=True),
-    "stairs_down": TerrainTerm(pyramid_stairs_down, "m", 0.3, boxes=True),
-    "blocks": TerrainTerm(discrete_blocks, "m", 0.3, boxes=True),
+    "blocks": TerrainTerm(discrete_blocks, "m", 0.3),
 }

@@ -74,9 +74,7 @@ class MujocoBatchBackend(PhysicsBackend):
         self.model = model
         self.num_envs = num_envs
         self.device = torch.device(device)
-        # a model with sleeping on (the terrain's, terrain/mjcf.py) needs an MjData per simulation, MuJoCo's rule
-        sleeping = bool(model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP)
-        self._batch = mujoco_batch.Batch(model, num_envs, num_threads, persistent=sleeping)
+        self._batch = mujoco_batch.Batch(model, num_envs, num_threads)
         self._qpos = self._batch.bind("qpos")
         self._qvel = self._batch.bind("qvel")
         self._ctrl = self._batch.bind("ctrl")

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from copy import copy as copy_model
 
 import mujoco
 import torch
@@ -41,18 +40,6 @@ CONTACTS_PER_WORLD = 64
 CONSTRAINT_ROWS_PER_WORLD = 320
 
 
-def awake(model: mujoco.MjModel) -> mujoco.MjModel:
-    """`model` without sleeping, as MuJoCo Warp takes it: the terrain turns sleeping on only to spare the CPU the
-    static geoms' poses, its robots never sleep (terrain/mjcf.py), and Warp refuses their mjSLEEP_NEVER policy."""
-    if not model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP:
-        return model
-    copy = copy_model(model)
-    copy.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
-    never = copy.tree_sleep_policy == mujoco.mjtSleepPolicy.mjSLEEP_NEVER
-    copy.tree_sleep_policy[never] = mujoco.mjtSleepPolicy.mjSLEEP_AUTO_NEVER
-    return copy
-
-
 class MujocoWarpBackend(PhysicsBackend):
     def __init__(self, model: mujoco.MjModel, num_envs: int, device: torch.device | str,
                  fields: Sequence[str]) -> None:
@@ -66,8 +53,8 @@ class MujocoWarpBackend(PhysicsBackend):
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
         with wp.ScopedDevice(self._wp_device):
-            self._m = mjw.put_model(awake(model), batch_sizes=dict.fromkeys(
-                RANDOMIZED_FIELDS + DERIVED_CONSTANTS, num_envs))
+            self._m = mjw.put_model(model, batch_sizes=dict.fromkeys(RANDOMIZED_FIELDS + DERIVED_CONSTANTS,
+                                                                     num_envs))
             # cfrc_ext is read every step; MuJoCo's CPU step computes it for the same reason (rne_postconstraint)
             self._m.opt.run_rne_postconstraint = True
             # MuJoCo's CPU step stops its solver at (ls_)iterations silently; Warp would print a line per world

@@ -89,11 +89,13 @@ def test_the_heightfield_in_the_model_is_the_grid_mujoco_collides_with():
     x_min, x_max, y_min, y_max = terrain.extent
     points = np.stack([rng.uniform(x_min, x_max, 300), rng.uniform(y_min, y_max, 300)], axis=-1)
     only_floor = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)  # geom group 0: the robot's geoms are in 2 and 3
-    hit = np.zeros(1, dtype=np.int32)
-    top = 5.0
-    ray = [top - mujoco.mj_ray(model, data, np.array([x, y, top]), np.array([0.0, 0.0, -1.0]), only_floor, 1, -1,
-                               hit) for x, y in points]
-    assert hit[0] == model.geom("floor").id
+    hit, hits, ray, top = np.zeros(1, dtype=np.int32), [], [], 5.0
+    for x, y in points:
+        ray.append(top - mujoco.mj_ray(model, data, np.array([x, y, top]), np.array([0.0, 0.0, -1.0]), only_floor,
+                                       1, -1, hit))
+        hits.append(int(hit[0]))
+    # the rays land on the heightfield and on the boxes, and the ground is the higher of the two everywhere
+    assert set(model.geom_type[hits].tolist()) == {mujoco.mjtGeom.mjGEOM_HFIELD, mujoco.mjtGeom.mjGEOM_BOX}
     np.testing.assert_allclose(ray, terrain.ground_height(points), atol=1e-6)
 
 
@@ -151,41 +153,19 @@ def test_the_flat_tiles_are_boxes_and_the_heightfield_spans_only_the_other_tiles
     floor = model.geom("floor")
     assert floor.type[0] == mujoco.mjtGeom.mjGEOM_HFIELD
     heightfield_types = [c for c, name in enumerate(terrain.column_types) if not terms.TERRAIN_TABLE[name].boxes]
-    assert heightfield_types == [1, 2, 3]   # rough and the slopes, side by side in the table's order
+    assert heightfield_types == [3, 4, 5, 6]   # rough, the slopes and the blocks, side by side in the table's order
     # columns run along y: the heightfield covers those three columns and one sample each side, no more
     half_y = model.hfield_size[0][1]
     y_min, y_max = floor.pos[1] - half_y, floor.pos[1] + half_y
-    assert y_min == pytest.approx(1 * 2.0 - 1.0 - 1.5 * cfg.horizontal_scale)
-    assert y_max == pytest.approx(3 * 2.0 + 1.0 + 1.5 * cfg.horizontal_scale)
+    assert y_min == pytest.approx(3 * 2.0 - 1.0 - 1.5 * cfg.horizontal_scale)
+    assert y_max == pytest.approx(6 * 2.0 + 1.0 + 1.5 * cfg.horizontal_scale)
     boxes = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
              and model.geom_bodyid[g] == 0]
-    assert len(boxes) == len(terrain.boxes()) > 4 * cfg.levels   # stairs and blocks, not one box a tile
+    assert len(boxes) == len(terrain.boxes()) > 4 * cfg.levels   # stairs in rings, not one box a tile
     assert (model.geom_contype[boxes] == floor.contype).all() and (model.geom_conaffinity[boxes] == 0).all()
 
 
 def test_a_terrain_of_boxes_alone_has_no_heightfield():
-    model = terrain_model_spec(str(load_robot().mjcf_path), build_terrain(fixed_terrain("blocks", 0.06))).compile()
+    model = terrain_model_spec(str(load_robot().mjcf_path), build_terrain(fixed_terrain("steps", 0.06))).compile()
     assert model.nhfield == 0 and model.geom("floor").type[0] == mujoco.mjtGeom.mjGEOM_BOX
 
-
-def test_sleeping_on_for_the_static_geoms_leaves_the_robot_dynamics_as_they_were():
-    """The terrain turns MuJoCo's sleeping on, so that its static geoms cost nothing in kinematics; the robot must
-    never sleep: with and without the flag a robot driven by random targets follows the same states, bit for bit."""
-    spec = terrain_model_spec(str(load_robot().mjcf_path), build_terrain(fixed_terrain("steps", 0.06)))
-    sleeping = spec.compile()
-    assert sleeping.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP
-    spec.option.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
-    awake = spec.compile()
-    states = []
-    for model in (sleeping, awake):
-        data = mujoco.MjData(model)
-        mujoco.mj_resetDataKeyframe(model, data, model.key("default").id)
-        held = data.qpos[model.jnt_qposadr[model.actuator_trnid[:, 0]]].copy()
-        rng, visited = np.random.default_rng(0), []
-        for step in range(600):
-            if step % 4 == 0:
-                data.ctrl[:] = held + (rng.normal(0.0, 0.2, model.nu) if step > 200 else 0.0)
-            mujoco.mj_step(model, data)
-            visited.append(data.qpos.copy())
-        states.append(np.array(visited))
-    np.testing.assert_array_equal(states[0], states[1])
