@@ -6,7 +6,7 @@ their one robot, is centred at the origin; the whole grid is shifted vertically 
 origin is at z = 0 (a robot standing there stands as it does on hi.xml's plane). Heights are sampled every
 `horizontal_scale` m, rows along y and columns along x, as MuJoCo's heightfields are.
 
-The samples of the tiles whose term is built from boxes (terms.py: flat, stairs, blocks) and of the border are
+The samples of the tiles whose term is built from boxes (terms.py: flat and the stairs) and of the border are
 "boxed": each such sample's cell (the square of one sample spacing about it) is the top of a box geom at the
 sample's height, equal cells merged into rectangles. The heightfield carries the other tiles; under the boxes its
 samples are buried (`BURY` m below the lowest ground) except the boxed samples next to a heightfield sample, which
@@ -17,6 +17,7 @@ the two surfaces, which is what MuJoCo collides with.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from types import ModuleType
 from typing import Any
 
@@ -39,7 +40,7 @@ class TerrainMap:
     centres: np.ndarray        # (levels, columns, 3) m: each tile's centre on its ground
     boxed: np.ndarray          # (rows, cols) bool: the sample's cell is a box top
 
-    @property
+    @cached_property
     def field_heights(self) -> np.ndarray:
         """(rows, cols) m: the heightfield's samples, those under the boxes buried (but the boxed samples next to
         a heightfield sample)."""
@@ -51,7 +52,7 @@ class TerrainMap:
                 interior &= padded[di:di + rows, dj:dj + cols]
         return np.where(interior, self.heights.min() - BURY, self.heights)
 
-    @property
+    @cached_property
     def box_tops(self) -> np.ndarray:
         """(rows, cols) m: the height of each boxed cell's top, -inf where the heightfield is the ground."""
         return np.where(self.boxed, self.heights, -np.inf)
