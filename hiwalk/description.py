@@ -162,17 +162,8 @@ def build_mjcf(robot: Robot, links: list[Link], visuals: Visuals | None = None, 
         ET.SubElement(ET.SubElement(default, "default", {"class": "visual"}), "geom", contype="0",
                       conaffinity="0", group=str(VISUAL_GROUP), mass="0")
     asset = ET.SubElement(root, "asset")
-    ET.SubElement(
-        asset,
-        "texture",
-        name="grid",
-        type="2d",
-        builtin="checker",
-        width="512",
-        height="512",
-        rgb1="0.2 0.3 0.4",
-        rgb2="0.1 0.15 0.2",
-    )
+    ET.SubElement(asset, "texture", name="grid", type="2d", builtin="checker", width="512", height="512",
+                  rgb1="0.2 0.3 0.4", rgb2="0.1 0.15 0.2")
     ET.SubElement(asset, "material", name="grid", texture="grid", texrepeat="1 1", texuniform="true")
     ET.SubElement(asset, "texture", name="sky", type="skybox", builtin="gradient", width="256", height="1536",
                   rgb1="0.55 0.7 0.85", rgb2="0.1 0.12 0.15")
@@ -181,17 +172,8 @@ def build_mjcf(robot: Robot, links: list[Link], visuals: Visuals | None = None, 
 
     world = ET.SubElement(root, "worldbody")
     ET.SubElement(world, "light", directional="true", pos="0 0 4", dir="0 0 -1", diffuse="0.7 0.7 0.7")
-    ET.SubElement(
-        world,
-        "geom",
-        name="floor",
-        type="plane",
-        size="0 0 0.05",
-        material="grid",
-        contype="1",
-        conaffinity="0",
-        condim="3",
-    )
+    ET.SubElement(world, "geom", name="floor", type="plane", size="0 0 0.05", material="grid", contype="1",
+                  conaffinity="0", condim="3")
     bodies: dict[str | None, ET.Element] = {None: world}
     for link in links:
         attributes = {"name": link.name, "pos": _fmt(link.xyz)}
@@ -298,16 +280,8 @@ def build_urdf(robot: Robot, links: list[Link], visuals: Visuals | None = None) 
         ET.SubElement(inertial, "origin", xyz=_fmt(link.com), rpy="0 0 0")
         ET.SubElement(inertial, "mass", value=f"{link.mass:.9g}")
         ixx, iyy, izz, ixy, ixz, iyz = link.inertia
-        ET.SubElement(
-            inertial,
-            "inertia",
-            ixx=f"{ixx:.9g}",
-            ixy=f"{ixy:.9g}",
-            ixz=f"{ixz:.9g}",
-            iyy=f"{iyy:.9g}",
-            iyz=f"{iyz:.9g}",
-            izz=f"{izz:.9g}",
-        )
+        ET.SubElement(inertial, "inertia", ixx=f"{ixx:.9g}", ixy=f"{ixy:.9g}", ixz=f"{ixz:.9g}", iyy=f"{iyy:.9g}",
+                      iyz=f"{iyz:.9g}", izz=f"{izz:.9g}")
         for shape in visuals.links.get(link.name, []) if visuals else []:
             for xyz, rpy, geometry, sizes in urdf_shapes(shape):
                 visual = ET.SubElement(element, "visual")
@@ -327,14 +301,8 @@ def build_urdf(robot: Robot, links: list[Link], visuals: Visuals | None = None) 
             ET.SubElement(element, "child", link=link.name)
             ET.SubElement(element, "axis", xyz=_fmt(joint.axis))
             lower, upper = joint.position_limits
-            ET.SubElement(
-                element,
-                "limit",
-                lower=f"{lower:g}",
-                upper=f"{upper:g}",
-                effort=f"{joint.effort_limit:g}",
-                velocity=f"{joint.velocity_limit:g}",
-            )
+            ET.SubElement(element, "limit", lower=f"{lower:g}", upper=f"{upper:g}", effort=f"{joint.effort_limit:g}",
+                          velocity=f"{joint.velocity_limit:g}")
             model = joint.motor.model
             ET.SubElement(
                 element, "dynamics", damping=f"{model.damping:g}", friction=f"{model.frictionloss:g}"

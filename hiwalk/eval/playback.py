@@ -17,11 +17,10 @@ from hiwalk.eval.errors import EvalError
 from hiwalk.eval.metrics import gait_metrics_over, tracking_metrics
 from hiwalk.eval.rollout import (
     env_config,
-    fallback_notice,
     hold_commands,
     load_policy,
     make_env,
-    randomization_settings,
+    randomization_for,
     rollout,
 )
 from hiwalk.eval.segments import Segment
@@ -99,9 +98,7 @@ def play(policy_path: Path, segments: list[Segment], seconds: float | None, robo
     # the env draws the first command (so its first observation holds it) and never redraws
     commands = {**metadata.commands, "lin_vel_x": [first[0]] * 2, "lin_vel_y": [first[1]] * 2,
                 "ang_vel_z": [first[2]] * 2, "standing_fraction": 0.0, "resample_interval_s": 2.0 * duration}
-    randomization, source = randomization_settings("off", metadata, policy_path)
-    if notice := fallback_notice(metadata, policy_path, source):
-        log.warning(notice)
+    randomization, _ = randomization_for("off", metadata, policy_path, log)
     ground = terrain.table() if terrain is not None and terrain.enabled else None
     env = make_env(env_config(metadata, 1, duration, randomization, commands=commands, terrain=ground), robot, seed=0)
 

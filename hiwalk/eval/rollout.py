@@ -12,6 +12,7 @@ defaults' joints and to the run's config.yaml beside the file, or the training d
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -94,6 +95,15 @@ def fallback_notice(metadata: PolicyMetadata, where: str | Path, randomization_s
     return (f"{where}: a {metadata.format} record carries no gait joints or randomisation ranges: the gait is "
             f"scored on the training defaults' joints; randomisation: {randomization_source} (re-export the "
             f"checkpoint with hiwalk-export for a record that says)")
+
+
+def randomization_for(level: str, metadata: PolicyMetadata, policy_path: Path, log: logging.Logger
+                      ) -> tuple[dict[str, Any], str]:
+    """randomization_settings for `level`; what evaluation assumes for an older record goes to `log`."""
+    table, source = randomization_settings(level, metadata, policy_path)
+    if notice := fallback_notice(metadata, policy_path, source):
+        log.warning(notice)
+    return table, source
 
 
 def load_policy(policy_path: Path, robot: Robot, batch_size: int) -> OnnxPolicy:

@@ -39,11 +39,10 @@ from hiwalk.eval.metrics import (
 from hiwalk.eval.rollout import (
     Rollout,
     env_config,
-    fallback_notice,
     hold_commands,
     load_policy,
     make_env,
-    randomization_settings,
+    randomization_for,
     rollout,
 )
 from hiwalk.eval.settings import GAIT_SETTLE_S, TRIALS
@@ -298,9 +297,7 @@ def evaluate(policy_path: Path, cfg: EvalConfig, robot: Robot | None = None) -> 
     if not walk_range[0] <= cfg.walk_speed <= walk_range[1]:
         raise EvalError(f"walk_speed: {cfg.walk_speed:g} m/s is outside the policy's trained forward range "
                         f"[{walk_range[0]:g}, {walk_range[1]:g}]")
-    randomization, randomization_source = randomization_settings(cfg.randomization, metadata, policy_path)
-    if notice := fallback_notice(metadata, policy_path, randomization_source):
-        log.warning(notice)
+    randomization, randomization_source = randomization_for(cfg.randomization, metadata, policy_path, log)
     traces = Traces(gait_cycle_s=metadata.cycle_time)
     trials = _Trials(policy_path, metadata, robot, cfg, randomization, traces)
     runs = {"random": ("random_commands", trials.random_commands), "push": ("push", trials.push),

@@ -71,14 +71,14 @@ def write_identified(path: Path, record: dict[str, Any]) -> None:
     path.write_text(header + yaml.safe_dump(record, sort_keys=False))
 
 
-def write_report(path: Path, fit: Fit, robot: Robot, window_s: float = 4.0) -> None:
-    """Per motor model its most moved joint over `window_s` of the first run, then every joint's RMS error."""
+def _figure(trace: dict[str, np.ndarray], robot: Robot, window_s: float) -> tuple[Any, Any, list, np.ndarray, Any]:
+    """A figure with a row per motor model (the models and their joints, sorted) and one for every joint; the
+    times of the trace from its start, and the `window_s` from its middle that the rows show."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    trace = fit.traces[0]
     groups: dict[str, list[int]] = {}
     for i, joint in enumerate(robot.joints):
         groups.setdefault(joint.motor.model.name, []).append(i)
@@ -86,7 +86,22 @@ def write_report(path: Path, fit: Fit, robot: Robot, window_s: float = 4.0) -> N
     times = trace["times"] - trace["times"][0]
     middle = times[-1] / 2
     shown = (times >= middle) & (times <= middle + window_s)
-    for axis, (model, joints) in zip(axes, sorted(groups.items()), strict=False):
+    return figure, axes, sorted(groups.items()), times, shown
+
+
+def _save(figure: Any, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    figure.tight_layout()
+    figure.savefig(path, dpi=80)
+    plt.close(figure)
+
+
+def write_report(path: Path, fit: Fit, robot: Robot, window_s: float = 4.0) -> None:
+    """Per motor model its most moved joint over `window_s` of the first run, then every joint's RMS error."""
+    trace = fit.traces[0]
+    figure, axes, groups, times, shown = _figure(trace, robot, window_s)
+    for axis, (model, joints) in zip(axes, groups, strict=False):
         j = max(joints, key=lambda i: np.ptp(trace["measured"][:, i]))
         for key, style in (("measured", "k-"), ("before", "r--"), ("after", "b:")):
             axis.plot(times[shown], trace[key][shown, j], style, label=f"{key}")
@@ -101,28 +116,15 @@ def write_report(path: Path, fit: Fit, robot: Robot, window_s: float = 4.0) -> N
     axis.set_ylabel("position RMS error (mrad)")
     axis.set_yscale("log")
     axis.legend()
-    figure.tight_layout()
-    figure.savefig(path, dpi=80)
-    plt.close(figure)
+    _save(figure, path)
 
 
 def write_walking_report(path: Path, fit: WalkingFit, robot: Robot, window_s: float = 4.0) -> None:
     """Per motor model its most often free joint over `window_s` of the first run (the rigid body's mean torque
     over each free cycle against the identified motors'), then every joint's imbalance before and after."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     trace = fit.traces[0]
-    groups: dict[str, list[int]] = {}
-    for i, joint in enumerate(robot.joints):
-        groups.setdefault(joint.motor.model.name, []).append(i)
-    figure, axes = plt.subplots(len(groups) + 1, 1, figsize=(11, 3 * (len(groups) + 1)))
-    times = trace["times"] - trace["times"][0]
-    middle = times[-1] / 2
-    shown = (times >= middle) & (times <= middle + window_s)
-    for axis, (model, joints) in zip(axes, sorted(groups.items()), strict=False):
+    figure, axes, groups, times, shown = _figure(trace, robot, window_s)
+    for axis, (model, joints) in zip(axes, groups, strict=False):
         j = max(joints, key=lambda i: trace["free"][:, i].sum())
         free = shown & trace["free"][:, j]
         axis.plot(times[free], trace["measured"][free, j], "k.", label="rigid body (inverse dynamics)")
@@ -138,6 +140,4 @@ def write_walking_report(path: Path, fit: WalkingFit, robot: Robot, window_s: fl
     axis.set_ylabel("torque imbalance RMS (N m)")
     axis.set_yscale("log")
     axis.legend()
-    figure.tight_layout()
-    figure.savefig(path, dpi=80)
-    plt.close(figure)
+    _save(figure, path)

@@ -79,15 +79,21 @@ def is_excitation(folder: str | Path) -> bool:
         raise RunError(str(exc)) from None
 
 
-def read_walking(folder: str | Path, robot: Robot) -> WalkingLog:
-    """The WALK cycles of one walking run; refused in one line when a column the fit needs is missing."""
-    folder = Path(folder)
+def _read_for(folder: Path, robot: Robot) -> tuple[dict, dict]:
+    """A run folder's meta.json and cycles, refused in one line unless recorded with `robot`'s joints."""
     try:
         meta, cycles, _ = read_run(folder)
     except RunFolderError as exc:
         raise RunError(str(exc)) from None
     if meta.get("joint_names") != list(robot.joint_names):
         raise RunError(f"{folder}: joint_names differ from robot.yaml's (another robot description)")
+    return meta, cycles
+
+
+def read_walking(folder: str | Path, robot: Robot) -> WalkingLog:
+    """The WALK cycles of one walking run; refused in one line when a column the fit needs is missing."""
+    folder = Path(folder)
+    meta, cycles = _read_for(folder, robot)
     if meta.get("options", {}).get("mock") and meta.get("mock_initial") == "hanging":
         raise RunError(f"{folder}: a walking run of the hanging mock: its feet never touched the floor")
     missing = [c for c in _WALKING_COLUMNS if c not in cycles]
@@ -104,12 +110,7 @@ def read_walking(folder: str | Path, robot: Robot) -> WalkingLog:
 def read_segment(folder: str | Path, robot: Robot) -> Segment:
     """The excitation of one run folder, from LEAD_S of standing before it to its end."""
     folder = Path(folder)
-    try:
-        meta, cycles, _ = read_run(folder)
-    except RunFolderError as exc:
-        raise RunError(str(exc)) from None
-    if meta.get("joint_names") != list(robot.joint_names):
-        raise RunError(f"{folder}: joint_names differ from robot.yaml's (another robot description)")
+    meta, cycles = _read_for(folder, robot)
     if not meta.get("excitation"):
         raise RunError(f"{folder}: not an excitation run (hiwalk-deploy --excite with the robot hung): the hung "
                        "fit simulates the robot with its pelvis held (read_walking reads a walking run)")

@@ -257,7 +257,7 @@ class TrainConfig:
             if isinstance(table, ObservationSpec):
                 data[f.name] = {k: v for k, v in table.to_dict().items() if k != "actor_terms"}
             else:
-                data[f.name] = _plain(dataclasses.asdict(table))
+                data[f.name] = plain_data(dataclasses.asdict(table))
         return data
 
     @classmethod
@@ -358,11 +358,12 @@ def apply_overrides(cfg: TrainConfig, overrides: list[str]) -> TrainConfig:
     return TrainConfig.from_dict(data)
 
 
-def _plain(value: Any) -> Any:
+def plain_data(value: Any) -> Any:
+    """Tuples as lists, all the way down: the shape YAML and JSON give back."""
     if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
+        return {k: plain_data(v) for k, v in value.items()}
     if isinstance(value, (tuple, list)):
-        return [_plain(v) for v in value]
+        return [plain_data(v) for v in value]
     return value
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from hiwalk.policy import PolicyFileError
 from hiwalk.policy_file import PolicyMetadata, read_policy_file
 from hiwalk.robot import Robot
-from hiwalk.train.config import ConfigError, TrainConfig
+from hiwalk.train.config import ConfigError, TrainConfig, plain_data
 
 if TYPE_CHECKING:
     import onnx
@@ -111,19 +111,13 @@ def _check_record(record: PolicyMetadata, cfg: TrainConfig, robot: Robot, where:
     ours = cfg.observation.to_dict()
     for name in ("layout", "actor_frames", "actor_terms", "scales"):
         theirs, wanted = record.observation[name], ours[name]  # type: ignore[literal-required]
-        if _plain(theirs) != _plain(wanted):
-            raise ConfigError(f"{where}: observation.{name} {_plain(theirs)} differs from the config's "
-                              f"{_plain(wanted)}")
+        if plain_data(theirs) != plain_data(wanted):
+            raise ConfigError(f"{where}: observation.{name} {plain_data(theirs)} differs from the config's "
+                              f"{plain_data(wanted)}")
     if record.obs_dim != cfg.observation.actor_dim:
         raise ConfigError(f"{where}: obs_dim {record.obs_dim}, the config's layout gives {cfg.observation.actor_dim}")
 
 
-def _plain(value: object) -> object:
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
 
 
 def _actor_weights(model: onnx.ModelProto, cfg: TrainConfig, where: str) -> dict[str, np.ndarray]:
