@@ -12,13 +12,14 @@ import yaml
 
 from hiwalk.deploy.excitation import ExcitationConfig
 from hiwalk.deploy.loop import LoopConfig
-from hiwalk.deploy.session import Session, SessionOptions
+from hiwalk.deploy.session import SessionOptions
 from hiwalk.mock.actuators import ActuatorModel
 from hiwalk.robot import load_robot
 from hiwalk.sysid.cli import main as sysid_main
 from hiwalk.sysid.rollouts import held_targets
 from hiwalk.sysid.runs import RunError, read_segment
 from hiwalk.sysid.wire import wire_gains
+from tests.sysid.sessions import recorded_run
 
 ROBOT = load_robot()
 HIDDEN = {"5047_36": {"armature": 0.018, "frictionloss": 0.15},
@@ -32,14 +33,7 @@ def _excitation_run(tmp: Path, name: str, actuators: Path | None, seconds: float
                              passive_time=0.02, stand_time=1.0, rest_time=0.0,
                              excite=ExcitationConfig(duration_s=seconds, fade_s=0.3),
                              loop=LoopConfig(ramp_min_s=0.6, damp_hold_s=0.06))
-    session = Session(options.__class__(**{**options.__dict__, **changes}))
-    try:
-        session.open()
-        session.connect()
-        assert session.run() == "finished"
-    finally:
-        session.close("finished", None)
-    return session.folder
+    return recorded_run(options.__class__(**{**options.__dict__, **changes}))
 
 
 @pytest.fixture(scope="module")

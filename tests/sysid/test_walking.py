@@ -13,13 +13,14 @@ import numpy as np
 import pytest
 
 from hiwalk.deploy.loop import LoopConfig
-from hiwalk.deploy.session import Session, SessionOptions
+from hiwalk.deploy.session import SessionOptions
 from hiwalk.robot import load_robot
 from hiwalk.sysid.cli import main as sysid_main
 from hiwalk.sysid.runs import WalkingLog
 from hiwalk.sysid.walking import FOOT_CLEARANCE_M, cycle_terms, rigid_model
 from hiwalk.sysid.walking_fit import identify_walking
 from hiwalk.sysid.wire import wire_gains
+from tests.sysid.sessions import recorded_run
 
 ROBOT = load_robot()
 NAMES = ROBOT.joint_names
@@ -137,14 +138,7 @@ def walking_run(tmp_path_factory) -> Path:
                              can=",".join(f"sysid-walk-test-{p}" for p in ROBOT.can.ports),
                              stand_time=0.3, rest_time=0.0,
                              loop=LoopConfig(ramp_min_s=0.6, damp_hold_s=0.06, duration_s=2.5))
-    session = Session(options)
-    try:
-        session.open()
-        session.connect()
-        assert session.run() == "finished"
-    finally:
-        session.close("finished", None)
-    return session.folder
+    return recorded_run(options)
 
 
 def _one_error_line(caplog) -> str:

@@ -1,0 +1,19 @@
+"""What the sysid tests share: a lockstep mock session run to its end, its run folder kept."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hiwalk.deploy.session import Session, SessionOptions
+
+
+def recorded_run(options: SessionOptions) -> Path:
+    """Run the session to its planned end (asserted) and return its run folder."""
+    session = Session(options)
+    try:
+        session.open()
+        session.connect()
+        assert session.run() == "finished"
+    finally:
+        session.close("finished", None)
+    return session.folder
