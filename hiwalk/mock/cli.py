@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import math
 import signal
@@ -118,6 +119,10 @@ def main(argv: list[str] | None = None) -> int:
     wiring = ", ".join(f"{port}={channel}" for port, channel in mock.channels.items())
     log.info(f"hiwalk-mock: {robot.name} ({args.initial}) answering on {args.interface} {wiring}; Ctrl-C stops")
     log.info(f"hiwalk-mock: motors: {mock.actuators.describe(robot)}")
+    # A collection of the oldest generation walks every tracked object: 40-55 ms for the mock's 66,000, past the
+    # deploy's 30 ms IMU age limit (the rehearsal tripped on it). Collect now and keep the collector off them.
+    gc.collect()
+    gc.freeze()
     try:
         # A robot standing with its motors off falls within a second: it is held until a host speaks.
         if mock.wait_for_host(stop):
