@@ -119,8 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     wiring = ", ".join(f"{port}={channel}" for port, channel in mock.channels.items())
     log.info(f"hiwalk-mock: {robot.name} ({args.initial}) answering on {args.interface} {wiring}; Ctrl-C stops")
     log.info(f"hiwalk-mock: motors: {mock.actuators.describe(robot)}")
-    # A collection of the oldest generation walks every tracked object: 40-55 ms for the mock's 66,000, past the
-    # deploy's 30 ms IMU age limit (the rehearsal tripped on it). Collect now and keep the collector off them.
+    # A collection of the oldest generation walks every tracked object: 40-55 ms for the mock's 66,000, longer
+    # than the deploy's 30 ms IMU age limit. Collect now and keep the collector off them, as the deploy does.
     gc.collect()
     gc.freeze()
     try:
