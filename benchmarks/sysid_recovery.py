@@ -32,7 +32,7 @@ import yaml
 
 from hiwalk.deploy.excitation import ExcitationConfig
 from hiwalk.deploy.loop import LoopConfig
-from hiwalk.deploy.session import Session, SessionOptions
+from hiwalk.deploy.session import Session, SessionOptions, run_to_end
 from hiwalk.robot import load_robot
 from hiwalk.sysid.cli import main as sysid_main
 
@@ -73,13 +73,7 @@ def walking_run(robot, actuators: Path, runs: Path, seconds: float) -> Path:
 
 
 def _finished(session: Session) -> Path:
-    try:
-        session.open()
-        session.connect()
-        code = session.run()
-    finally:
-        session.close("finished", None)
-    if code != "finished":
+    if (code := run_to_end(session)) != "finished":
         sys.exit(f"the run ended {code}: {session.folder}")
     assert session.folder is not None
     return session.folder

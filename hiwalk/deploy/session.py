@@ -358,3 +358,13 @@ def go_real_time(robot: Robot, options: SessionOptions, log: RunLog) -> Realtime
     _log.info(f"hiwalk-deploy: {grant.line()}")
     log.event(0.0, "realtime", **grant.record())
     return grant
+
+
+def run_to_end(session: Session) -> str:
+    """Open, connect and run `session`, closing it whatever happens: how it ended (tests and benchmarks)."""
+    try:
+        session.open()
+        session.connect()
+        return session.run()
+    finally:
+        session.close("finished", None)

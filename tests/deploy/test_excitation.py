@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hiwalk.deploy.excitation import Excitation, ExcitationConfig, joint_groups, joint_room
-from hiwalk.deploy.session import Session
+from hiwalk.deploy.session import Session, run_to_end
 from hiwalk.deploy.telemetry import read_run
 from hiwalk.robot import load_robot
 
@@ -50,12 +50,7 @@ def test_a_bad_excitation_config_is_refused():
 def test_a_hung_excitation_session_records_the_excited_targets_and_comes_to_rest(policy_path, tmp_path):
     config = ExcitationConfig(duration_s=3.0, fade_s=0.5)
     session = Session(quick_options(policy_path, tmp_path / "runs", mock_initial="hanging", excite=config))
-    try:
-        session.open()
-        session.connect()
-        code = session.run()
-    finally:
-        session.close("finished", None)
+    code = run_to_end(session)
     assert code == "finished"
     meta, cycles, _ = read_run(session.folder)
     walking = cycles["state"] == meta["states"].index("walk")

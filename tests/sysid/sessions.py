@@ -4,16 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hiwalk.deploy.session import Session, SessionOptions
+from hiwalk.deploy.session import Session, SessionOptions, run_to_end
 
 
 def recorded_run(options: SessionOptions) -> Path:
     """Run the session to its planned end (asserted) and return its run folder."""
     session = Session(options)
-    try:
-        session.open()
-        session.connect()
-        assert session.run() == "finished"
-    finally:
-        session.close("finished", None)
+    assert run_to_end(session) == "finished"
     return session.folder
